@@ -1,0 +1,1 @@
+"""Synthetic TransFrag27K-style data: parametric objects, Voronoi fracture, Cycles renders, annotations."""

@@ -1,0 +1,1 @@
+"""Everything that imports bpy: materials, scene building, Cycles rendering, ID-pass masks."""

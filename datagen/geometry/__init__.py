@@ -1,0 +1,1 @@
+"""Pure-Python geometry (no Blender): parametric transparent objects, Voronoi fracture, fragment labels."""

@@ -1,0 +1,1 @@
+"""The paper's algorithms (numpy/scipy/OpenCV/SQLite only; no torch at import)."""
