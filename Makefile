@@ -1,0 +1,64 @@
+# TransFrag: two commands on a fresh machine, `make dataset` and `make test`.
+PY      ?= python3.11
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+PYTHON  := $(BIN)/python
+# Extras installed by `make setup` (see pyproject.toml); all of them by default.
+EXTRAS  ?= datagen,train,hardware,dev
+ARGS    ?=
+PYTEST_ARGS ?=
+comma   := ,
+STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
+
+.PHONY: setup dataset dataset-shards verify preview test test-fast lint format bench clean-venv
+
+$(STAMP): pyproject.toml
+	@test -x $(PYTHON) || $(PY) -m venv $(VENV)
+	$(PYTHON) -m pip install --quiet --upgrade "pip>=24" wheel
+	$(PYTHON) -m pip install --quiet -e ".[$(EXTRAS)]"
+	@touch $@
+
+## setup: create .venv (Python 3.11) and install the project with its extras
+setup: $(STAMP)
+
+## dataset: render the embedded default dataset (override anything: make dataset ARGS="num_images=100 seed=3")
+dataset: setup
+	$(PYTHON) -m datagen.generate $(ARGS)
+
+## dataset-shards: the same job split into SHARDS local parallel jobs (Hydra joblib launcher), then merged
+SHARDS ?= 2
+OUT    ?= data/transfrag_sharded
+dataset-shards: setup
+	$(PYTHON) -m datagen.generate --multirun hydra/launcher=joblib hydra.launcher.n_jobs=$(SHARDS) \
+	  output_dir=$(OUT) shard.count=$(SHARDS) shard.index=$$(seq -s, 0 $$(($(SHARDS)-1))) \
+	  render.threads=1 $(ARGS)
+	$(BIN)/datagen merge $(OUT)
+
+## verify / preview: check a dataset (DIR=...) or write its contact sheet
+DIR ?= data/transfrag_default
+verify: setup
+	$(BIN)/datagen verify $(DIR)
+preview: setup
+	$(BIN)/datagen preview $(DIR)
+
+## test: the whole suite, as CI runs it (fast, slow, blender and train tests)
+test: setup
+	$(PYTHON) -m pytest $(PYTEST_ARGS)
+
+## test-fast: only the quick tests (no rendering, no training)
+test-fast: setup
+	$(PYTHON) -m pytest -m "not slow and not blender and not train" $(PYTEST_ARGS)
+
+## lint: ruff
+lint: setup
+	$(BIN)/ruff check .
+
+format: setup
+	$(BIN)/ruff check --fix .
+
+## bench: the data-generator benchmarks (JSON under benchmarks/results/)
+bench: setup
+	$(PYTHON) benchmarks/bench_datagen.py $(ARGS)
+
+clean-venv:
+	rm -rf $(VENV)

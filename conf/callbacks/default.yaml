@@ -1,0 +1,12 @@
+model_checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: "epoch{epoch:03d}-iou{val/iou:.4f}"
+  auto_insert_metric_name: false
+  monitor: val/iou
+  mode: max
+  save_top_k: 1
+  save_last: true     # last.ckpt is what ckpt_path=last resumes from
+learning_rate_monitor:
+  _target_: lightning.pytorch.callbacks.LearningRateMonitor
+  logging_interval: epoch

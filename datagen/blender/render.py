@@ -1,0 +1,196 @@
+"""Cycles rendering of one SceneSpec: RGB, object-ID pass (instance map) and depth.
+
+Headless, the compositor's Viewer image is never filled, so the ID and depth passes go through a
+File Output node into a 32-bit float multilayer EXR that we read back with OpenEXR; the RGB comes
+from the colour-managed PNG Blender writes, as a camera would see it.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import bpy
+import cv2
+import numpy as np
+import OpenEXR
+
+from datagen.blender.scene import build_scene
+from datagen.scene import SceneSpec
+
+GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI")
+
+
+@dataclass
+class RenderResult:
+    rgb: np.ndarray          # HxWx3 uint8, RGB
+    instances: np.ndarray    # HxW uint16, 0 = background
+    depth: np.ndarray        # HxW float32 metres along the optical axis, 0 = no surface
+    render_seconds: float    # Cycles' own time for the final frame (pre-pass excluded)
+    info: dict
+
+
+def reset_blender() -> None:
+    """Start from an empty file (no default cube, light or camera)."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+def clear_scene() -> None:
+    """Remove every data-block of the previous frame and purge orphans, so memory stays bounded."""
+    for collection in (bpy.data.objects, bpy.data.meshes, bpy.data.materials, bpy.data.lights,
+                       bpy.data.cameras, bpy.data.worlds, bpy.data.images, bpy.data.node_groups,
+                       bpy.data.textures):
+        for block in list(collection):
+            if collection is bpy.data.images and block.name in ("Render Result", "Viewer Node"):
+                continue
+            collection.remove(block, do_unlink=True)
+    bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True)
+
+
+def _enable_gpu() -> str:
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    for backend in GPU_BACKENDS:
+        try:
+            prefs.compute_device_type = backend
+        except TypeError:
+            continue
+        prefs.get_devices()
+        devices = [d for d in prefs.devices if d.type == backend]
+        if devices:
+            for d in prefs.devices:
+                d.use = d.type == backend
+            return backend
+    raise RuntimeError("render.device: GPU was asked for but Cycles found no GPU (tried "
+                       + ", ".join(GPU_BACKENDS) + "); use render.device=CPU")
+
+
+def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:
+    """Set up Cycles and the compositor passes once per process."""
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    device = str(render_cfg["device"]).upper()
+    backend = _enable_gpu() if device == "GPU" else "CPU"
+    scene.cycles.device = "GPU" if device == "GPU" else "CPU"
+    scene.render.resolution_x, scene.render.resolution_y = int(width), int(height)
+    scene.render.resolution_percentage = 100
+    scene.render.threads_mode = "AUTO" if int(render_cfg["threads"]) == 0 else "FIXED"
+    if int(render_cfg["threads"]) > 0:
+        scene.render.threads = int(render_cfg["threads"])
+    c = scene.cycles
+    c.samples = int(render_cfg["samples"])
+    c.use_adaptive_sampling = float(render_cfg["adaptive_threshold"]) > 0
+    c.adaptive_threshold = float(render_cfg["adaptive_threshold"])
+    denoiser = str(render_cfg["denoiser"]).upper()
+    c.use_denoising = denoiser != "NONE"
+    if denoiser != "NONE":
+        c.denoiser = denoiser
+    c.max_bounces = int(render_cfg["max_bounces"])
+    c.transmission_bounces = int(render_cfg["transmission_bounces"])
+    c.glossy_bounces = int(render_cfg["glossy_bounces"])
+    c.diffuse_bounces = int(render_cfg["diffuse_bounces"])
+    c.transparent_max_bounces = int(render_cfg["transparent_max_bounces"])
+    c.volume_bounces = 2
+    c.caustics_refractive = c.caustics_reflective = bool(render_cfg["caustics"])
+    c.seed = 0
+    scene.view_settings.view_transform = str(render_cfg["view_transform"])
+    scene.view_settings.look = "None"
+    scene.render.image_settings.file_format = "PNG"
+    scene.render.image_settings.color_mode = "RGB"
+    scene.render.image_settings.color_depth = "8"
+    scene.render.film_transparent = False
+
+    layer = scene.view_layers[0]
+    layer.use_pass_object_index = True
+    layer.use_pass_z = True
+    scene.use_nodes = True
+    tree = scene.node_tree
+    tree.nodes.clear()
+    layers = tree.nodes.new("CompositorNodeRLayers")
+    out = tree.nodes.new("CompositorNodeOutputFile")
+    out.name = "passes"
+    out.format.file_format = "OPEN_EXR_MULTILAYER"
+    out.format.color_depth = "32"
+    out.format.exr_codec = "ZIP"
+    out.file_slots.clear()
+    for name in ("IndexOB", "Depth"):
+        out.file_slots.new(name)
+        tree.links.new(layers.outputs[name], out.inputs[name])
+    composite = tree.nodes.new("CompositorNodeComposite")
+    tree.links.new(layers.outputs["Image"], composite.inputs["Image"])
+    return {"engine": "CYCLES", "device": backend, "samples": c.samples,
+            "adaptive_threshold": c.adaptive_threshold, "denoiser": denoiser,
+            "bounces": {"max": c.max_bounces, "transmission": c.transmission_bounces,
+                        "glossy": c.glossy_bounces, "transparent": c.transparent_max_bounces},
+            "view_transform": scene.view_settings.view_transform, "blender": bpy.app.version_string}
+
+
+def read_passes(path: Path, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    with OpenEXR.File(str(path)) as exr:
+        channels = {name: ch.pixels for part in exr.parts for name, ch in part.channels.items()}
+    index = next(v for k, v in channels.items() if k.startswith("IndexOB"))
+    depth = next(v for k, v in channels.items() if k.startswith("Depth"))
+    if index.shape != (height, width):
+        raise RuntimeError(f"{path}: pass has shape {index.shape}, expected {(height, width)}")
+    instances = np.rint(index).astype(np.uint16)
+    depth = depth.astype(np.float32)
+    depth[(depth > 1e3) | ~np.isfinite(depth)] = 0.0  # world background: no surface
+    return instances, depth
+
+
+def _render_to(directory: Path, prefix: str, compositing: bool) -> float:
+    scene = bpy.context.scene
+    scene.render.filepath = str(directory / f"{prefix}.png")
+    scene.render.use_compositing = compositing
+    scene.node_tree.nodes["passes"].base_path = str(directory / f"{prefix}_passes")
+    start = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    return time.perf_counter() - start
+
+
+def _measure_brightness(directory: Path, prepass_scale: float, prepass_samples: int) -> float:
+    """Mean display brightness (0..1) of a tiny, noisy pre-render: cheap and good enough for exposure."""
+    scene = bpy.context.scene
+    saved = (scene.render.resolution_percentage, scene.cycles.samples, scene.cycles.use_denoising)
+    scene.render.resolution_percentage = max(1, int(round(100 * prepass_scale)))
+    scene.cycles.samples, scene.cycles.use_denoising = int(prepass_samples), False
+    try:
+        _render_to(directory, "prepass", compositing=False)
+    finally:
+        scene.render.resolution_percentage, scene.cycles.samples, scene.cycles.use_denoising = saved
+    img = cv2.imread(str(directory / "prepass.png"), cv2.IMREAD_COLOR)
+    return float(img.mean() / 255.0)
+
+
+def render(spec: SceneSpec, render_cfg: Mapping[str, Any], brightness_cfg: Mapping[str, Any]) -> RenderResult:
+    """Build, render and read back one scene, then clear it."""
+    scene = bpy.context.scene
+    clear_scene()
+    build_scene(spec)
+    info: dict[str, Any] = {"exposure": 0.0}
+    scene.view_settings.exposure = 0.0
+    with tempfile.TemporaryDirectory(prefix="transfrag_render_") as tmp:
+        tmp_dir = Path(tmp)
+        if spec.brightness_target is not None:
+            measured = _measure_brightness(tmp_dir, float(brightness_cfg["prepass_scale"]),
+                                           int(brightness_cfg["prepass_samples"]))
+            # display values are roughly linear**(1/2.2): a ratio r in display is r**2.2 in light
+            ratio = spec.brightness_target / max(measured, 1e-3)
+            scene.view_settings.exposure = float(np.clip(2.2 * math.log2(ratio), -4.0, 4.0))
+            info.update(measured_brightness_prepass=measured, brightness_target=spec.brightness_target,
+                        exposure=scene.view_settings.exposure)
+        seconds = _render_to(tmp_dir, "frame", compositing=True)
+        bgr = cv2.imread(str(tmp_dir / "frame.png"), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise RuntimeError(f"image {spec.stem}: Blender wrote no readable RGB frame")
+        exr = sorted(tmp_dir.glob("frame_passes*.exr"))
+        if not exr:
+            raise RuntimeError(f"image {spec.stem}: Blender wrote no ID/depth pass EXR")
+        instances, depth = read_passes(exr[0], spec.width, spec.height)
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    info["mean_brightness"] = float(rgb.mean() / 255.0)
+    clear_scene()
+    return RenderResult(rgb=rgb, instances=instances, depth=depth, render_seconds=seconds, info=info)

@@ -1,0 +1,283 @@
+"""Fragment shape classes (planar / curved / irregular) and size measures, per the paper.
+
+Paper rule (Sec. III-A): a fragment is *Planar* if at least 70 % of its surface area fits a plane
+within 1 mm; otherwise *Curved* if its intact facets show a consistent cylindrical or spherical
+curvature within a fitting-error tolerance; otherwise *Irregular*.
+
+Interpretation used here, because a glass shard is a thin slab with two faces:
+
+* Planar: the shard has two sheets (front/back, told apart by the sign of their normal along
+  the dominant normal direction); each sheet gets its own least-squares plane and a face
+  "fits" if all its vertices are within `planar_tol` of its sheet's plane. The fraction is
+  measured over the *intact* area by default (``area_basis="intact"``): for 3-6 mm glass and
+  2 cm shards the cut faces alone can exceed 30 % of the area, which would make even a window
+  shard non-planar. ``area_basis="total"`` gives the paper's literal reading.
+* Curved: intact faces are split into smooth sheets (neighbouring faces meeting at less than
+  `sheet_angle_deg`). Every sheet holding at least `min_sheet_fraction` of the intact area must
+  fit a cylinder or sphere with RMSE <= `curved_rmse` (default 0.5 mm: about 1/6 of a typical
+  wall thickness, well above the 0.1 mm facetting error of 48-segment revolved meshes and well
+  below what fitting a cylinder across a wall/bottom corner gives) and fit it clearly better
+  than a plane. Cylinder sheets must share an axis direction (within 20 degrees): that is the
+  "consistent curvature". A flat sheet next to a curved one (wall + bottom) means multiple
+  curvature modes, hence Irregular.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.optimize import least_squares
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+PLANAR = "planar"
+CURVED = "curved"
+IRREGULAR = "irregular"
+SHAPE_CLASSES: tuple[str, ...] = (PLANAR, CURVED, IRREGULAR)
+
+DEFAULT_CURVED_RMSE = 0.0005  # metres, see module docstring
+_MAX_CURVED_RADIUS = 1.0  # metres; flatter than this is treated as a plane
+_MAX_AXIS_ANGLE_DEG = 20.0
+
+
+def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Extents of the minimum-volume oriented bounding box, sorted ascending (metres)."""
+    _, extents = trimesh.bounds.oriented_bounds(mesh)
+    return np.sort(np.asarray(extents, dtype=np.float64))
+
+
+# --------------------------------------------------------------------------- primitive fits
+
+
+def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares plane: (centroid, unit normal, RMSE of point-plane distances)."""
+    pts = np.asarray(points, dtype=np.float64)
+    c = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    n = vt[-1]
+    rmse = float(np.sqrt(np.mean(((pts - c) @ n) ** 2)))
+    return c, n, rmse
+
+
+def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Algebraic least-squares sphere refined geometrically: (centre, radius, RMSE)."""
+    pts = np.asarray(points, dtype=np.float64)
+    # |p|^2 = 2 c.p + (r^2 - |c|^2) is linear in (c, k).
+    a = np.column_stack([2.0 * pts, np.ones(len(pts))])
+    sol, *_ = np.linalg.lstsq(a, (pts**2).sum(axis=1), rcond=None)
+    c0 = sol[:3]
+    r0 = float(np.sqrt(max(sol[3] + c0 @ c0, 0.0)))
+
+    def resid(x: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(pts - x[:3], axis=1) - x[3]
+
+    res = least_squares(resid, np.append(c0, r0), method="lm")
+    rmse = float(np.sqrt(np.mean(res.fun**2)))
+    return res.x[:3], float(abs(res.x[3])), rmse
+
+
+def _perp_basis(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(a, helper)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(a, e1)
+
+
+def fit_cylinder(
+    points: np.ndarray, normals: np.ndarray, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Least-squares cylinder: (point on axis, unit axis, radius, RMSE of radial residuals).
+
+    Initial axis: surface normals of a cylinder are all perpendicular to its axis, so the axis
+    is the least-spread direction of the normals. Initial centre and radius solve p = c + r n
+    linearly in the cross-section plane; then all five parameters are refined.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    w = np.ones(len(nrm)) if weights is None else np.asarray(weights, dtype=np.float64)
+    evals, evecs = np.linalg.eigh((nrm * w[:, None]).T @ nrm)
+    a0 = evecs[:, 0]
+    e1, e2 = _perp_basis(a0)
+    p2 = np.column_stack([pts @ e1, pts @ e2])
+    n2 = np.column_stack([nrm @ e1, nrm @ e2])
+    if len(pts) == len(nrm):
+        # p_i = c + r n_i, stacked over both coordinates.
+        rows = np.zeros((2 * len(pts), 3))
+        rows[0::2, 0] = 1.0
+        rows[1::2, 1] = 1.0
+        rows[0::2, 2] = n2[:, 0]
+        rows[1::2, 2] = n2[:, 1]
+        sol, *_ = np.linalg.lstsq(rows, p2.reshape(-1), rcond=None)
+        c2, r0 = sol[:2], abs(float(sol[2]))
+    else:
+        c2, r0 = p2.mean(axis=0), float(np.ptp(p2, axis=0).max())
+    c0 = c2[0] * e1 + c2[1] * e2
+
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        axis = a0 + x[0] * e1 + x[1] * e2
+        axis /= np.linalg.norm(axis)
+        return c0 + x[2] * e1 + x[3] * e2, axis
+
+    def resid(x: np.ndarray) -> np.ndarray:
+        c, axis = unpack(x)
+        d = pts - c
+        radial = d - np.outer(d @ axis, axis)
+        return np.linalg.norm(radial, axis=1) - x[4]
+
+    res = least_squares(resid, np.array([0.0, 0.0, 0.0, 0.0, max(r0, 1e-6)]), method="lm")
+    c, axis = unpack(res.x)
+    rmse = float(np.sqrt(np.mean(res.fun**2)))
+    return c, axis, float(abs(res.x[4])), rmse
+
+
+# --------------------------------------------------------------------------- surface sheets
+
+
+def smooth_sheets(mesh: trimesh.Trimesh, face_mask: np.ndarray, max_angle_deg: float = 30.0) -> list[np.ndarray]:
+    """Group the masked faces into smooth connected sheets (face index arrays, largest first)."""
+    mask = np.asarray(face_mask, dtype=bool)
+    idx = np.flatnonzero(mask)
+    if len(idx) == 0:
+        return []
+    adj = mesh.face_adjacency
+    keep = (mesh.face_adjacency_angles < np.radians(max_angle_deg)) & mask[adj[:, 0]] & mask[adj[:, 1]]
+    adj = adj[keep]
+    n = len(mesh.faces)
+    graph = coo_matrix((np.ones(len(adj)), (adj[:, 0], adj[:, 1])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    groups: dict[int, list[int]] = {}
+    for f in idx:
+        groups.setdefault(int(comp[f]), []).append(int(f))
+    area = mesh.area_faces
+    sheets = [np.array(g) for g in groups.values()]
+    sheets.sort(key=lambda g: -float(area[g].sum()))
+    return sheets
+
+
+def _sheet_points(mesh: trimesh.Trimesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Deterministic samples of a sheet: face centroids and edge midpoints, with face normals.
+
+    Vertices alone sit only on the sheet's boundary for long revolved facets; centroids and
+    midpoints spread the samples over the patch without any random state.
+    """
+    tri = mesh.triangles[faces]
+    nrm = mesh.face_normals[faces]
+    area = mesh.area_faces[faces]
+    mids = [tri.mean(axis=1), 0.5 * (tri[:, 0] + tri[:, 1]), 0.5 * (tri[:, 1] + tri[:, 2]),
+            0.5 * (tri[:, 2] + tri[:, 0])]
+    pts = np.vstack(mids)
+    return pts, np.vstack([nrm] * 4), np.concatenate([area] * 4)
+
+
+@dataclass
+class SheetFit:
+    """Best primitive for one smooth sheet."""
+
+    kind: str  # "flat" | "cylinder" | "sphere" | "free"
+    area: float
+    rmse: float
+    axis: np.ndarray | None = None
+
+
+def fit_sheet(mesh: trimesh.Trimesh, faces: np.ndarray, curved_rmse: float) -> SheetFit:
+    """Classify one sheet as flat, cylinder, sphere or free-form by least-squares fits."""
+    pts, nrm, w = _sheet_points(mesh, faces)
+    area = float(mesh.area_faces[faces].sum())
+    _, _, plane_rmse = fit_plane(pts)
+    best = SheetFit("free", area, np.inf)
+    if len(faces) >= 3:
+        try:
+            _, axis, r_cyl, cyl_rmse = fit_cylinder(pts, nrm, w)
+            if r_cyl <= _MAX_CURVED_RADIUS and cyl_rmse < best.rmse:
+                best = SheetFit("cylinder", area, cyl_rmse, axis)
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+        try:
+            _, r_sph, sph_rmse = fit_sphere(pts)
+            if r_sph <= _MAX_CURVED_RADIUS and sph_rmse < best.rmse:
+                best = SheetFit("sphere", area, sph_rmse)
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+    # Curved only if curvature explains the sheet clearly better than a plane does.
+    if best.rmse <= curved_rmse and best.rmse < 0.5 * plane_rmse:
+        return best
+    if plane_rmse <= curved_rmse:
+        return SheetFit("flat", area, plane_rmse)
+    return SheetFit("free", area, min(plane_rmse, best.rmse))
+
+
+# --------------------------------------------------------------------------- planar test
+
+
+def planar_area_fraction(
+    mesh: trimesh.Trimesh, tol: float = 0.001, face_mask: np.ndarray | None = None, iterations: int = 3
+) -> float:
+    """Fraction of the (masked) area lying within `tol` of the slab's front or back plane."""
+    mask = np.ones(len(mesh.faces), bool) if face_mask is None else np.asarray(face_mask, bool)
+    area = mesh.area_faces
+    total = float(area[mask].sum())
+    if total <= 0.0:
+        return 0.0
+    normals = mesh.face_normals
+    # Dominant normal direction of the slab (front and back normals are +-n, both count).
+    scatter = (normals[mask] * area[mask, None]).T @ normals[mask]
+    n_dom = np.linalg.eigh(scatter)[1][:, -1]
+    tri = mesh.triangles
+    fitted = 0.0
+    for sign in (1.0, -1.0):
+        side = mask & (sign * (normals @ n_dom) > np.cos(np.radians(30.0)))
+        inliers = side.copy()
+        for _ in range(iterations):
+            if inliers.sum() < 1:
+                break
+            pts = tri[inliers].reshape(-1, 3)
+            c, n, _ = fit_plane(pts)
+            dist = np.abs((tri - c) @ n).max(axis=1)
+            new = side & (dist <= tol)
+            if np.array_equal(new, inliers):
+                break
+            inliers = new
+        fitted += float(area[inliers].sum())
+    return fitted / total
+
+
+# --------------------------------------------------------------------------- classification
+
+
+def classify_shape(
+    mesh: trimesh.Trimesh,
+    intact_faces: np.ndarray,
+    planar_tol: float = 0.001,
+    planar_fraction: float = 0.7,
+    curved_rmse: float = DEFAULT_CURVED_RMSE,
+    min_sheet_fraction: float = 0.1,
+    sheet_angle_deg: float = 30.0,
+    area_basis: str = "intact",
+) -> str:
+    """Return "planar", "curved" or "irregular" for a fragment (see module docstring)."""
+    intact = np.asarray(intact_faces, dtype=bool)
+    if intact.shape != (len(mesh.faces),):
+        raise ValueError(f"intact_faces: expected {len(mesh.faces)} flags, got shape {intact.shape}")
+    if area_basis not in ("intact", "total"):
+        raise ValueError(f"area_basis: expected 'intact' or 'total', got {area_basis!r}")
+    if not intact.any():
+        return IRREGULAR
+    basis = intact if area_basis == "intact" else None
+    if planar_area_fraction(mesh, planar_tol, basis) >= planar_fraction:
+        return PLANAR
+    sheets = smooth_sheets(mesh, intact, sheet_angle_deg)
+    intact_area = float(mesh.area_faces[intact].sum())
+    fits = [
+        fit_sheet(mesh, s, curved_rmse)
+        for s in sheets
+        if mesh.area_faces[s].sum() >= min_sheet_fraction * intact_area
+    ]
+    if not fits or any(f.kind not in ("cylinder", "sphere") for f in fits):
+        return IRREGULAR
+    axes = [f.axis for f in fits if f.kind == "cylinder" and f.axis is not None]
+    for a in axes[1:]:
+        if np.degrees(np.arccos(min(1.0, abs(float(a @ axes[0]))))) > _MAX_AXIS_ANGLE_DEG:
+            return IRREGULAR
+    return CURVED

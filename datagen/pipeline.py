@@ -1,0 +1,152 @@
+"""The dataset job: sample, render and write every image of one shard, resumably.
+
+Each image depends only on (global seed, index), every file is written atomically, and the meta
+file of an image is written last, so a killed job restarted with the same command renders exactly
+the images that are missing and nothing else.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import resource
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from tqdm import tqdm
+
+from datagen.assets import AssetLibrary, load_assets
+from datagen.config import validate_config
+from datagen.ranges import ConfigError, image_seed
+from datagen.scene import SceneSpec, sample_scene
+from datagen.writers.atomic import atomic_write_bytes, atomic_write_json, cleanup_partial
+from datagen.writers.coco import write_coco
+from datagen.writers.manifest import write_manifest
+from datagen.writers.preview import write_preview
+from datagen.writers.sample import is_sample_complete, write_sample
+
+log = logging.getLogger("datagen")
+
+FORMAT_VERSION = 1
+MAX_ATTEMPTS = 5
+# Keys that may change between runs into the same directory without changing any image.
+_RUN_ONLY_KEYS = ("num_images", "finalize", "shard", "render", "hydra")
+
+
+def shard_root(cfg: Mapping[str, Any]) -> Path:
+    root = Path(cfg["output_dir"])
+    if int(cfg["shard"]["count"]) > 1:
+        root = root / "shards" / f"shard_{int(cfg['shard']['index']):03d}"
+    return root
+
+
+def shard_indices(num_images: int, index: int, count: int) -> range:
+    """Contiguous block of global image indices of one shard (the union over shards is 0..N-1)."""
+    return range(index * num_images // count, (index + 1) * num_images // count)
+
+
+def content_hash(cfg: Mapping[str, Any]) -> str:
+    """Hash of every setting that changes image content (render settings change pixels, not labels)."""
+    content = {k: v for k, v in cfg.items() if k not in _RUN_ONLY_KEYS}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _check_existing(root: Path, cfg: Mapping[str, Any]) -> None:
+    info_path = root / "dataset.json"
+    if not info_path.is_file():
+        return
+    previous = json.loads(info_path.read_text())
+    if previous.get("content_hash") != content_hash(cfg):
+        raise ConfigError(f"output_dir: {root} holds a dataset made with a different config "
+                          f"(content hash {previous.get('content_hash')} != {content_hash(cfg)}); "
+                          "use another output_dir or delete it")
+
+
+def _image_meta(spec: SceneSpec, index: int, seed: int, global_seed: int, attempt: int,
+                render_info: dict) -> dict:
+    return {"image_id": index, "stem": spec.stem, "index": index, "seed": seed, "global_seed": global_seed,
+            "attempt": attempt, "width": spec.width, "height": spec.height,
+            "camera": spec.camera, "fragments": [f.meta() for f in spec.fragments],
+            "render": render_info, "scene": spec.meta(), "format_version": FORMAT_VERSION}
+
+
+def _sample_with_retries(cfg: Mapping[str, Any], index: int, lib: AssetLibrary) -> tuple[SceneSpec, int, int]:
+    last: Exception | None = None
+    for attempt in range(MAX_ATTEMPTS):
+        seed = image_seed(int(cfg["seed"]), index, attempt)
+        try:
+            return sample_scene(cfg, index, lib, np.random.default_rng(seed)), seed, attempt
+        except RuntimeError as exc:  # nothing placeable: a deterministic retry with the next sub-seed
+            last = exc
+    raise RuntimeError(f"image {index:06d}: no valid scene after {MAX_ATTEMPTS} attempts ({last})")
+
+
+def _write_meshes(root: Path, spec: SceneSpec) -> None:
+    for frag in spec.fragments:
+        data = trimesh.exchange.ply.export_ply(frag.mesh, encoding="binary")
+        atomic_write_bytes(root / "meshes" / f"{frag.fragment_id}.ply", data)
+
+
+def rss_mb() -> float:
+    """Current resident set size of this process in MiB (Linux /proc; peak as a fallback)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * resource.getpagesize() / 2**20
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def run(cfg: Mapping[str, Any], progress: bool = True) -> dict:
+    """Render the missing images of this shard, then (optionally) finalise it. Returns a summary."""
+    validate_config(cfg)
+    lib = load_assets(cfg["assets_manifest"])
+    root = shard_root(cfg)
+    root.mkdir(parents=True, exist_ok=True)
+    _check_existing(root, cfg)
+    removed = cleanup_partial(root)
+    if removed:
+        log.info("removed %d partial files left by an interrupted run", len(removed))
+    atomic_write_json(root / "dataset.json", {
+        "name": "TransFrag27K-style synthetic dataset", "format_version": FORMAT_VERSION,
+        "global_seed": int(cfg["seed"]), "content_hash": content_hash(cfg),
+        "num_images": int(cfg["num_images"]), "shard": dict(cfg["shard"]),
+        "config": {k: v for k, v in cfg.items() if k != "hydra"}})
+
+    indices = shard_indices(int(cfg["num_images"]), int(cfg["shard"]["index"]), int(cfg["shard"]["count"]))
+    todo = [i for i in indices if not is_sample_complete(root, f"{i:06d}")]
+    summary: dict[str, Any] = {"root": str(root), "images": len(indices), "skipped": len(indices) - len(todo),
+                               "rendered": 0, "render_seconds": 0.0, "wall_seconds": 0.0, "rss_mb": []}
+    if todo:
+        from datagen.blender import render as blender_render  # bpy only when there is work
+
+        blender_render.reset_blender()
+        render_setup = blender_render.configure(cfg["render"], *cfg["resolution"])
+        bar = tqdm(todo, desc=f"rendering {root.name}", unit="img", disable=not progress)
+        for index in bar:
+            start = time.perf_counter()
+            spec, seed, attempt = _sample_with_retries(cfg, index, lib)
+            result = blender_render.render(spec, cfg["render"], cfg["brightness"])
+            info = {**render_setup, **result.info, "render_seconds": result.render_seconds}
+            _write_meshes(root, spec)
+            meta = _image_meta(spec, index, seed, int(cfg["seed"]), attempt, info)
+            meta["render"]["wall_seconds"] = time.perf_counter() - start
+            write_sample(root, meta, result.rgb, result.instances, result.depth)
+            summary["rendered"] += 1
+            summary["render_seconds"] += result.render_seconds
+            summary["wall_seconds"] += time.perf_counter() - start
+            summary["rss_mb"].append(rss_mb())
+            bar.set_postfix(render_s=f"{result.render_seconds:.1f}", rss_mb=f"{summary['rss_mb'][-1]:.0f}")
+    if cfg["finalize"]:
+        finalize(root, max_preview=24)
+    return summary
+
+
+def finalize(root: Path, max_preview: int = 24) -> None:
+    """Write the COCO JSON, the preview and the checksum manifest (last, so it covers the others)."""
+    write_coco(root)
+    write_preview(root, root / "preview.png", max_images=max_preview)
+    write_manifest(root)

@@ -1,0 +1,351 @@
+"""Fragment database (paper section IV.D-E): SQLite by default, schema portable to a server DB.
+
+Design choices, and why:
+
+* plain tables with explicit column types (TEXT / INTEGER / REAL / BLOB) and no SQLite-only
+  features beyond PRAGMAs, so the same DDL maps onto PostgreSQL (BLOB -> BYTEA);
+* a ``schema_version`` table and an ordered list of migrations, each applied in its own
+  transaction, so later versions add columns without rebuilding;
+* arrays are BLOBs: binary masks and 8-bit images as PNG (small, lossless), float fields as
+  compressed npz; the ``codec`` column says which;
+* every insert is one explicit transaction (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on any error);
+  the fragment row records how many array rows and profile rows belong to it, so ``verify`` can
+  prove that no half-written fragment survived a crash;
+* the retrieval prefilter descriptors (area, perimeter, Hu moments) live in indexed REAL columns.
+"""
+from __future__ import annotations
+
+import io
+import json
+import sqlite3
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from reassembly.contour import FusedContour
+from reassembly.descriptors import ShapeDescriptor, contour_descriptor
+from reassembly.geometry import mask_to_contour
+from reassembly.types import MATERIALS, TactileProfile
+
+SOURCES: tuple[str, ...] = ("sim", "real")
+
+# Each entry is one schema version; never edit a released entry, append a new one.
+MIGRATIONS: list[list[str]] = [
+    [
+        """CREATE TABLE fragments (
+            id TEXT PRIMARY KEY,
+            parent_object TEXT,
+            material TEXT,
+            mm_per_px REAL NOT NULL,
+            area_mm2 REAL NOT NULL,
+            perimeter_mm REAL NOT NULL,
+            hu1 REAL NOT NULL, hu2 REAL NOT NULL, hu3 REAL NOT NULL, hu4 REAL NOT NULL,
+            hu5 REAL NOT NULL, hu6 REAL NOT NULL, hu7 REAL NOT NULL,
+            n_arrays INTEGER NOT NULL,
+            n_profiles INTEGER NOT NULL,
+            sampled_at TEXT NOT NULL,
+            source TEXT NOT NULL CHECK (source IN ('sim', 'real')),
+            sensor TEXT NOT NULL,
+            notes TEXT NOT NULL,
+            created_at TEXT NOT NULL
+        )""",
+        "CREATE INDEX idx_fragments_area ON fragments (area_mm2)",
+        "CREATE INDEX idx_fragments_material_area ON fragments (material, area_mm2)",
+        "CREATE INDEX idx_fragments_hu1 ON fragments (hu1)",
+        "CREATE INDEX idx_fragments_parent ON fragments (parent_object)",
+        """CREATE TABLE fragment_arrays (
+            fragment_id TEXT NOT NULL REFERENCES fragments (id) ON DELETE CASCADE,
+            name TEXT NOT NULL,
+            codec TEXT NOT NULL CHECK (codec IN ('png', 'npz')),
+            data BLOB NOT NULL,
+            PRIMARY KEY (fragment_id, name)
+        )""",
+        """CREATE TABLE tactile_profiles (
+            fragment_id TEXT NOT NULL REFERENCES fragments (id) ON DELETE CASCADE,
+            idx INTEGER NOT NULL,
+            mm_per_px REAL NOT NULL,
+            data BLOB NOT NULL,
+            meta TEXT NOT NULL,
+            PRIMARY KEY (fragment_id, idx)
+        )""",
+    ],
+]
+SCHEMA_VERSION = len(MIGRATIONS)
+
+
+@dataclass
+class SamplingInfo:
+    """When and how a fragment was sampled."""
+
+    source: str = "sim"
+    sensor: str = ""
+    notes: str = ""
+    timestamp: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise ValueError(f"SamplingInfo.source: must be one of {SOURCES}, got {self.source!r}")
+
+
+@dataclass
+class FragmentRecord:
+    """Everything stored per fragment. ``contour_mm`` is derived from the mask when omitted."""
+
+    id: str
+    mask: np.ndarray
+    mm_per_px: float
+    material: str | None = None
+    parent_object: str | None = None
+    sampling: SamplingInfo = field(default_factory=SamplingInfo)
+    rgb: np.ndarray | None = None
+    contour_mm: np.ndarray | None = None
+    tactile: list[TactileProfile] = field(default_factory=list)
+    fused: FusedContour | None = None
+
+    def __post_init__(self) -> None:
+        if not self.id:
+            raise ValueError("FragmentRecord.id: must be a non-empty string, got ''")
+        if self.material is not None and self.material not in MATERIALS:
+            raise ValueError(f"FragmentRecord.material: must be one of {MATERIALS} or None, got {self.material!r}")
+        if not self.mm_per_px > 0:
+            raise ValueError(f"FragmentRecord.mm_per_px: must be > 0, got {self.mm_per_px}")
+        if self.mask.ndim != 2:
+            raise ValueError(f"FragmentRecord.mask: expected (H, W), got {self.mask.shape}")
+        if self.contour_mm is None:
+            self.contour_mm = mask_to_contour(self.mask) * self.mm_per_px
+
+
+# --- array codecs -------------------------------------------------------------------------------
+
+def encode_png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img))
+    if not ok:
+        raise ValueError(f"encode_png: cannot encode array of shape {img.shape} dtype {img.dtype}")
+    return buf.tobytes()
+
+
+def decode_png(data: bytes) -> np.ndarray:
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def encode_npz(**arrays: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def decode_npz(data: bytes) -> dict[str, np.ndarray]:
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _encode_profile(p: TactileProfile) -> bytes:
+    arrays = {"contact_mask": p.contact_mask.astype(bool), "edge_mask": p.edge_mask.astype(bool),
+              "gradient": p.gradient.astype(np.float32), "height_mm": p.height_mm.astype(np.float32)}
+    if p.pose is not None:
+        arrays["pose"] = np.asarray(p.pose, dtype=np.float64)
+    if p.rgb is not None:
+        arrays["rgb"] = np.asarray(p.rgb)
+    return encode_npz(**arrays)
+
+
+def _decode_profile(data: bytes, mm_per_px: float, meta: str) -> TactileProfile:
+    a = decode_npz(data)
+    return TactileProfile(contact_mask=a["contact_mask"], edge_mask=a["edge_mask"], gradient=a["gradient"],
+                          height_mm=a["height_mm"], mm_per_px=mm_per_px, pose=a.get("pose"),
+                          rgb=a.get("rgb"), meta=json.loads(meta))
+
+
+def _record_arrays(rec: FragmentRecord) -> Iterator[tuple[str, str, bytes]]:
+    """(name, codec, blob) per stored array; a generator so encoding happens inside the transaction."""
+    yield "mask", "png", encode_png((rec.mask > 0).astype(np.uint8) * 255)
+    yield "contour_mm", "npz", encode_npz(points=np.asarray(rec.contour_mm, dtype=np.float64))
+    if rec.rgb is not None:
+        yield "rgb", "png", encode_png(np.asarray(rec.rgb, dtype=np.uint8))
+    if rec.fused is not None:
+        f = rec.fused
+        yield "fused_contour", "npz", encode_npz(points_mm=f.points_mm, source=f.source, height_mm=f.height_mm,
+                                                 gradient=f.gradient, profile_index=f.profile_index)
+
+
+def _n_arrays(rec: FragmentRecord) -> int:
+    return 2 + (rec.rgb is not None) + (rec.fused is not None)
+
+
+@dataclass(frozen=True)
+class CandidateRow:
+    id: str
+    material: str | None
+    parent_object: str | None
+    descriptor: ShapeDescriptor
+
+
+class FragmentDB:
+    """The fragment database. Use as a context manager or call ``close``."""
+
+    def __init__(self, path: str | Path = ":memory:") -> None:
+        self.path = str(path)
+        # Autocommit mode: transactions are explicit, so a failed insert can never be half-committed
+        # by the driver's implicit transaction handling.
+        self._conn = sqlite3.connect(self.path, isolation_level=None)
+        self._conn.execute("PRAGMA foreign_keys = ON")
+        if self.path != ":memory:":
+            self._conn.execute("PRAGMA journal_mode = WAL")
+            self._conn.execute("PRAGMA synchronous = NORMAL")
+        self._migrate()
+
+    # --- lifecycle ---
+    def __enter__(self) -> FragmentDB:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def _migrate(self) -> None:
+        c = self._conn
+        c.execute("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL, applied_at TEXT NOT NULL)")
+        current = c.execute("SELECT COALESCE(MAX(version), 0) FROM schema_version").fetchone()[0]
+        if current > SCHEMA_VERSION:
+            raise RuntimeError(f"FragmentDB: database schema v{current} is newer than this code (v{SCHEMA_VERSION})")
+        for version in range(current + 1, SCHEMA_VERSION + 1):
+            c.execute("BEGIN IMMEDIATE")
+            try:
+                for stmt in MIGRATIONS[version - 1]:
+                    c.execute(stmt)
+                c.execute("INSERT INTO schema_version VALUES (?, ?)",
+                          (version, datetime.now(UTC).isoformat(timespec="seconds")))
+                c.execute("COMMIT")
+            except BaseException:
+                c.execute("ROLLBACK")
+                raise
+
+    @property
+    def schema_version(self) -> int:
+        return int(self._conn.execute("SELECT MAX(version) FROM schema_version").fetchone()[0])
+
+    # --- writes ---
+    def insert(self, rec: FragmentRecord) -> None:
+        """Insert one fragment atomically; raises ValueError if the id exists."""
+        d = contour_descriptor(rec.contour_mm)
+        c = self._conn
+        c.execute("BEGIN IMMEDIATE")
+        try:
+            c.execute(
+                "INSERT INTO fragments (id, parent_object, material, mm_per_px, area_mm2, perimeter_mm,"
+                " hu1, hu2, hu3, hu4, hu5, hu6, hu7, n_arrays, n_profiles, sampled_at, source, sensor, notes,"
+                " created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (rec.id, rec.parent_object, rec.material, float(rec.mm_per_px), d.area_mm2, d.perimeter_mm,
+                 *d.hu, _n_arrays(rec), len(rec.tactile), rec.sampling.timestamp, rec.sampling.source,
+                 rec.sampling.sensor, rec.sampling.notes, datetime.now(UTC).isoformat(timespec="seconds")))
+            for name, codec, blob in _record_arrays(rec):
+                c.execute("INSERT INTO fragment_arrays VALUES (?, ?, ?, ?)", (rec.id, name, codec, blob))
+            for i, prof in enumerate(rec.tactile):
+                c.execute("INSERT INTO tactile_profiles VALUES (?, ?, ?, ?, ?)",
+                          (rec.id, i, float(prof.mm_per_px), _encode_profile(prof),
+                           json.dumps(prof.meta, default=str)))
+            c.execute("COMMIT")
+        except sqlite3.IntegrityError as exc:
+            c.execute("ROLLBACK")
+            if rec.id in self:
+                raise ValueError(f"FragmentDB.insert: fragment id {rec.id!r} already exists") from exc
+            raise
+        except BaseException:
+            c.execute("ROLLBACK")
+            raise
+
+    def delete(self, fragment_id: str) -> None:
+        c = self._conn
+        c.execute("BEGIN IMMEDIATE")
+        try:
+            c.execute("DELETE FROM fragments WHERE id = ?", (fragment_id,))
+            c.execute("COMMIT")
+        except BaseException:
+            c.execute("ROLLBACK")
+            raise
+
+    # --- reads ---
+    def __contains__(self, fragment_id: object) -> bool:
+        return self._conn.execute("SELECT 1 FROM fragments WHERE id = ?", (fragment_id,)).fetchone() is not None
+
+    def __len__(self) -> int:
+        return int(self._conn.execute("SELECT COUNT(*) FROM fragments").fetchone()[0])
+
+    def ids(self, material: str | None = None, parent_object: str | None = None) -> list[str]:
+        sql, args = "SELECT id FROM fragments WHERE 1 = 1", []
+        if material is not None:
+            sql += " AND material = ?"
+            args.append(material)
+        if parent_object is not None:
+            sql += " AND parent_object = ?"
+            args.append(parent_object)
+        return [r[0] for r in self._conn.execute(sql + " ORDER BY id", args)]
+
+    def _array(self, fragment_id: str, name: str) -> np.ndarray | dict[str, np.ndarray] | None:
+        row = self._conn.execute("SELECT codec, data FROM fragment_arrays WHERE fragment_id = ? AND name = ?",
+                                 (fragment_id, name)).fetchone()
+        if row is None:
+            return None
+        return decode_png(row[1]) if row[0] == "png" else decode_npz(row[1])
+
+    def contour(self, fragment_id: str) -> np.ndarray:
+        """The stored visual contour in mm (the only array retrieval needs)."""
+        arr = self._array(fragment_id, "contour_mm")
+        if arr is None:
+            raise KeyError(f"FragmentDB.contour: no fragment {fragment_id!r}")
+        return arr["points"]
+
+    def get(self, fragment_id: str) -> FragmentRecord:
+        row = self._conn.execute(
+            "SELECT parent_object, material, mm_per_px, sampled_at, source, sensor, notes FROM fragments"
+            " WHERE id = ?", (fragment_id,)).fetchone()
+        if row is None:
+            raise KeyError(f"FragmentDB.get: no fragment {fragment_id!r}")
+        parent, material, mm_per_px, sampled_at, source, sensor, notes = row
+        mask = self._array(fragment_id, "mask") > 0
+        rgb = self._array(fragment_id, "rgb")
+        fz = self._array(fragment_id, "fused_contour")
+        fused = None if fz is None else FusedContour(fz["points_mm"], fz["source"], fz["height_mm"], fz["gradient"],
+                                                     fz["profile_index"])
+        profiles = [_decode_profile(data, mpp, meta) for data, mpp, meta in self._conn.execute(
+            "SELECT data, mm_per_px, meta FROM tactile_profiles WHERE fragment_id = ? ORDER BY idx", (fragment_id,))]
+        return FragmentRecord(id=fragment_id, mask=mask, mm_per_px=mm_per_px, material=material,
+                              parent_object=parent,
+                              sampling=SamplingInfo(source=source, sensor=sensor, notes=notes, timestamp=sampled_at),
+                              rgb=rgb, contour_mm=self.contour(fragment_id), tactile=profiles, fused=fused)
+
+    def prefilter(self, desc: ShapeDescriptor, area_tol: float = 0.25, hu1_tol: float = 0.15,
+                  material: str | None = None, limit: int | None = None) -> list[CandidateRow]:
+        """Fragments whose area is within ``area_tol`` (relative) and log-Hu1 within ``hu1_tol``.
+
+        Both ranges hit indexes; the rows are then ranked by descriptor distance and cut to ``limit``.
+        """
+        sql = ("SELECT id, material, parent_object, area_mm2, perimeter_mm, hu1, hu2, hu3, hu4, hu5, hu6, hu7"
+               " FROM fragments WHERE area_mm2 BETWEEN ? AND ? AND hu1 BETWEEN ? AND ?")
+        args: list[object] = [desc.area_mm2 / (1 + area_tol), desc.area_mm2 * (1 + area_tol),
+                              desc.hu[0] - hu1_tol, desc.hu[0] + hu1_tol]
+        if material is not None:
+            sql += " AND material = ?"
+            args.append(material)
+        rows = [CandidateRow(r[0], r[1], r[2], ShapeDescriptor(r[3], r[4], tuple(r[5:12])))
+                for r in self._conn.execute(sql, args)]
+        rows.sort(key=lambda r: desc.distance(r.descriptor))
+        return rows if limit is None else rows[:limit]
+
+    def verify(self) -> list[str]:
+        """Consistency problems (empty list when the database is sound)."""
+        problems = [r[0] for r in self._conn.execute("PRAGMA integrity_check") if r[0] != "ok"]
+        problems += [f"foreign key violation in {r[0]}" for r in self._conn.execute("PRAGMA foreign_key_check")]
+        for fid, n_arr, n_prof, got_arr, got_prof in self._conn.execute(
+                "SELECT f.id, f.n_arrays, f.n_profiles,"
+                " (SELECT COUNT(*) FROM fragment_arrays a WHERE a.fragment_id = f.id),"
+                " (SELECT COUNT(*) FROM tactile_profiles t WHERE t.fragment_id = f.id) FROM fragments f"):
+            if n_arr != got_arr or n_prof != got_prof:
+                problems.append(f"fragment {fid!r}: {got_arr}/{n_arr} arrays, {got_prof}/{n_prof} profiles")
+        return problems

@@ -1,0 +1,99 @@
+"""Rigid 2D registration: closed-form least-squares fit and a trimmed point-to-point ICP."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from reassembly.geometry import apply_transform
+
+
+def rigid_fit(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Least-squares rotation + translation taking ``src`` onto ``dst`` (paired rows); no reflection.
+
+    In 2D the optimal angle has a closed form (atan2 of the summed cross and dot products of the
+    centred pairs), which is cheaper and never flips, unlike a generic SVD/Kabsch step.
+    """
+    src = np.asarray(src, dtype=float)
+    dst = np.asarray(dst, dtype=float)
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=float)
+    w = w / w.sum()
+    cs = w @ src
+    cd = w @ dst
+    a = src - cs
+    b = dst - cd
+    cross = np.sum(w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+    dot = np.sum(w * (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
+    theta = np.arctan2(cross, dot)
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.array([[c, -s], [s, c]])
+    T = np.eye(3)
+    T[:2, :2] = R
+    T[:2, 2] = cd - R @ cs
+    return T
+
+
+def rigid_fit_batch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised ``rigid_fit`` over a batch (B, n, 2) -> transforms (B, 3, 3) and RMS residuals (B,)."""
+    cs = src.mean(axis=1, keepdims=True)
+    cd = dst.mean(axis=1, keepdims=True)
+    a = src - cs
+    b = dst - cd
+    cross = np.sum(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], axis=1)
+    dot = np.sum(a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1], axis=1)
+    theta = np.arctan2(cross, dot)
+    c, s = np.cos(theta), np.sin(theta)
+    T = np.zeros((len(src), 3, 3))
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = 1.0
+    R = T[:, :2, :2]
+    T[:, :2, 2] = cd[:, 0] - np.einsum("bij,bj->bi", R, cs[:, 0])
+    moved = np.einsum("bij,bnj->bni", R, src) + T[:, None, :2, 2]
+    rms = np.sqrt(np.mean(np.sum((moved - dst) ** 2, axis=2), axis=1))
+    return T, rms
+
+
+@dataclass
+class IcpResult:
+    transform: np.ndarray  # 3x3, maps source points onto the target
+    rmse: float  # over the inlier correspondences of the last iteration
+    n_inliers: int
+    iterations: int
+    converged: bool
+
+
+def icp_2d(source: np.ndarray, target: np.ndarray, init: np.ndarray | None = None, max_iter: int = 50,
+           tol: float = 1e-7, max_dist: float | None = None, trim_fraction: float = 0.0,
+           target_tree: cKDTree | None = None) -> IcpResult:
+    """Point-to-point ICP of ``source`` onto ``target``.
+
+    Two robustness knobs, both needed when only part of one set overlaps the other (a fracture
+    edge shared with one neighbour, a tactile patch on a long visual contour):
+    ``max_dist`` drops correspondences farther than that, ``trim_fraction`` drops the worst
+    fraction of the remaining pairs each iteration (trimmed ICP).
+    """
+    src = np.asarray(source, dtype=float)
+    tree = target_tree if target_tree is not None else cKDTree(np.asarray(target, dtype=float))
+    tgt = tree.data
+    T = np.eye(3) if init is None else np.asarray(init, dtype=float).copy()
+    prev = np.inf
+    rmse, n_in, it, converged = np.inf, 0, 0, False
+    for it in range(1, max_iter + 1):  # noqa: B007 - the last value is reported
+        moved = apply_transform(T, src)
+        d, idx = tree.query(moved, k=1)
+        keep = np.ones(len(d), dtype=bool) if max_dist is None else d <= max_dist
+        if trim_fraction > 0 and keep.sum() > 3:
+            cut = np.quantile(d[keep], 1.0 - trim_fraction)
+            keep &= d <= cut
+        n_in = int(keep.sum())
+        if n_in < 3:
+            break
+        step = rigid_fit(moved[keep], tgt[idx[keep]])
+        T = step @ T
+        rmse = float(np.sqrt(np.mean(d[keep] ** 2)))
+        if abs(prev - rmse) < tol:
+            converged = True
+            break
+        prev = rmse
+    return IcpResult(transform=T, rmse=rmse, n_inliers=n_in, iterations=it, converged=converged)

@@ -1,0 +1,88 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from datagen.writers.merge import MergeCollisionWarning, merge_shards
+from datagen.writers.sample import list_complete_stems, read_meta
+from datagen.writers.verify import verify_dataset
+
+
+def test_merge_with_collision(tmp_path: Path, make_dataset) -> None:
+    a = make_dataset(tmp_path / "shard_a", [0, 1, 2], finalize=False)
+    b = make_dataset(tmp_path / "shard_b", [2, 3], finalize=False)
+    out = tmp_path / "merged"
+    with pytest.warns(MergeCollisionWarning, match="000002->000004"):
+        assert merge_shards([a, b], out) == out
+    assert list_complete_stems(out) == ["000000", "000001", "000002", "000003", "000004"]
+    assert verify_dataset(out) == []
+    rekeyed = read_meta(out, "000004")
+    assert (rekeyed["image_id"], rekeyed["index"], rekeyed["stem"]) == (4, 4, "000004")
+    assert rekeyed["merged_from"] == {"shard": "shard_b", "shard_index": 1, "stem": "000002"}
+    assert [f["fragment_id"] for f in rekeyed["fragments"]] == ["000004_o0_f00", "000004_o0_f01", "000004_o0_f02"]
+    assert all(f["object_id"] == "000004_o0" for f in rekeyed["fragments"])
+    assert (out / "meshes" / "000004_o0_f01.ply").is_file()
+    kept = read_meta(out, "000002")
+    assert kept["merged_from"]["shard"] == "shard_a" and kept["fragments"][0]["fragment_id"] == "000002_o0_f00"
+    coco = json.loads((out / "annotations" / "coco_instances.json").read_text())
+    assert sorted(im["id"] for im in coco["images"]) == [0, 1, 2, 3, 4]
+    fids = [an["attributes"]["fragment_id"] for an in coco["annotations"]]
+    assert len(fids) == len(set(fids))
+    ds = json.loads((out / "dataset.json").read_text())
+    assert [s["name"] for s in ds["merged_from"]] == ["shard_a", "shard_b"]
+    # the shard itself is untouched
+    assert list_complete_stems(b) == ["000002", "000003"] and verify_dataset(out, checksums=True) == []
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_merge_disjoint_no_warning(tmp_path: Path, make_dataset, recwarn) -> None:
+    a = make_dataset(tmp_path / "a", [0, 1], finalize=False)
+    b = make_dataset(tmp_path / "b", [10, 11], finalize=False)
+    merge_shards([a, b], tmp_path / "m")
+    assert not [w for w in recwarn if issubclass(w.category, MergeCollisionWarning)]
+    assert list_complete_stems(tmp_path / "m") == ["000000", "000001", "000010", "000011"]
+    assert verify_dataset(tmp_path / "m") == []
+
+
+def test_merge_bad_inputs(tmp_path: Path, make_dataset) -> None:
+    a = make_dataset(tmp_path / "a", [0], finalize=False)
+    with pytest.raises(ValueError, match="no shard"):
+        merge_shards([], tmp_path / "m")
+    with pytest.raises(ValueError, match="listed twice"):
+        merge_shards([a, a], tmp_path / "m")
+    with pytest.raises(ValueError, match="must not be a shard"):
+        merge_shards([a], a / "sub")
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("x")
+    with pytest.raises(ValueError, match="not an empty directory"):
+        merge_shards([a], tmp_path / "full")
+
+
+def test_merge_renames_colliding_fragment_ids_and_links(tmp_path: Path, make_dataset) -> None:
+    a = make_dataset(tmp_path / "a", [0], finalize=False)
+    b = make_dataset(tmp_path / "b", [1], finalize=False)
+    # Shard b names its fragments like shard a (no stem prefix): ids would clash after the merge.
+    meta_b = json.loads((b / "meta" / "000001.json").read_text())
+    for frag in meta_b["fragments"]:
+        new = frag["fragment_id"].replace("000001", "000000")
+        (b / frag["mesh_file"]).rename(b / f"meshes/{new}.ply")
+        frag["fragment_id"], frag["mesh_file"] = new, f"meshes/{new}.ply"
+    (b / "meta" / "000001.json").write_text(json.dumps(meta_b))
+    with pytest.warns(MergeCollisionWarning, match="fragment ids collided"):
+        merge_shards([a, b], tmp_path / "m")
+    fids = [f["fragment_id"] for f in read_meta(tmp_path / "m", "000001")["fragments"]]
+    assert fids == ["000000_o0_f00_m1", "000000_o0_f01_m1", "000000_o0_f02_m1"]
+    assert verify_dataset(tmp_path / "m") == []
+    # same filesystem: data files are hard links, not copies
+    assert (tmp_path / "m" / "images" / "000000.png").stat().st_nlink == 2
+
+
+def test_merge_missing_mesh_is_an_error(tmp_path: Path, make_dataset) -> None:
+    a = make_dataset(tmp_path / "a", [0], finalize=False)
+    (a / "meshes" / "000000_o0_f01.ply").unlink()
+    with pytest.raises(Exception, match=r"mesh missing in shard: .*000000_o0_f01.ply"):
+        merge_shards([a], tmp_path / "m")
+    assert not (tmp_path / "m").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]  # staging dir removed
