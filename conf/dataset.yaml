@@ -28,7 +28,6 @@ render:
   diffuse_bounces: 3
   transparent_max_bounces: 16
   caustics: false         # refractive caustics are noisy at low sample counts
-  view_transform: AgX
   purge_every: 1          # purge orphan data-blocks every N frames (bounded memory)
 
 objects:
@@ -101,11 +100,9 @@ camera:
   target_jitter: 0.03     # metres around the fragments' centre
 
 brightness:
-  # Average scene brightness: a cheap pre-pass measures mean luminance and the exposure is set
-  # to hit a target drawn from this range (null disables it).
+  # Average scene brightness: the exposure of each frame is solved so that its mean display
+  # brightness (0..1) equals a target drawn from this range (null keeps exposure 0).
   target_mean: [0.3, 0.55]
-  prepass_scale: 0.125
-  prepass_samples: 4
 
 placement:
   area: [0.3, 0.22]       # table area the fragments are scattered in, metres (x, y)

@@ -19,10 +19,19 @@ ckpt_path: null       # a checkpoint to resume from, or "last" (with hydra.run.d
 test_after_fit: true
 job_devices: null     # multirun with a parallel launcher: e.g. [0,1,2,3] -> job n sees GPU n % 4
 
-loss:
+loss:                 # `name` picks one; each loss keeps its own parameters (sweepable, no clashes)
   name: tversky
-  alpha: 0.7          # weight on false negatives (recall matters for thin transparent shards)
-  beta: 0.3           # weight on false positives
+  tversky:
+    alpha: 0.7        # weight on false negatives (recall matters for thin transparent shards)
+    beta: 0.3         # weight on false positives
+    smooth: 1.0
+  bce:
+    pos_weight: null
+  dice:
+    smooth: 1.0
+  bce_dice:
+    bce_weight: 1.0
+    dice_weight: 1.0
 
 optim:
   name: adam

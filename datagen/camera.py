@@ -35,9 +35,14 @@ def intrinsics(focal_mm: float, sensor_width_mm: float, width: int, height: int)
 
 
 def sample_camera(cfg: Mapping[str, Any], target: np.ndarray, width: int, height: int,
-                  rng: np.random.Generator) -> dict:
+                  rng: np.random.Generator, fit_radius: float = 0.0) -> dict:
+    """Sample a camera aimed at ``target``; it backs off until a sphere of ``fit_radius`` is in view."""
     mode = weighted_choice(rng, cfg["mode_weights"])
     distance = uniform(rng, cfg["distance"])
+    focal = uniform(rng, cfg["focal_mm"])
+    # half field of view across the shorter image side, with 10% margin
+    half_fov = np.arctan(0.5 * float(cfg["sensor_width_mm"]) * min(width, height) / width / focal)
+    distance = max(distance, 1.1 * fit_radius / np.sin(half_fov))
     azimuth = rng.uniform(0, 2 * np.pi)
     if mode == "overhead":
         elevation = np.pi / 2 - np.deg2rad(uniform(rng, cfg["overhead_tilt_deg"]))
@@ -50,7 +55,6 @@ def sample_camera(cfg: Mapping[str, Any], target: np.ndarray, width: int, height
     roll = rng.uniform(0, 2 * np.pi)
     up = np.array([np.cos(roll), np.sin(roll), 0.0]) if mode == "overhead" else None
     cam_to_world = look_at(eye, target, up=up)
-    focal = uniform(rng, cfg["focal_mm"])
     k = intrinsics(focal, float(cfg["sensor_width_mm"]), width, height)
     return {"mode": mode, "focal_mm": focal, "sensor_width_mm": float(cfg["sensor_width_mm"]),
             "K": k.tolist(), "cam_to_world": cam_to_world.tolist(),

@@ -123,13 +123,14 @@ def run(cfg: Mapping[str, Any], progress: bool = True) -> dict:
     if todo:
         from datagen.blender import render as blender_render  # bpy only when there is work
 
+        (root / "logs").mkdir(exist_ok=True)
         blender_render.reset_blender()
         render_setup = blender_render.configure(cfg["render"], *cfg["resolution"])
         bar = tqdm(todo, desc=f"rendering {root.name}", unit="img", disable=not progress)
         for index in bar:
             start = time.perf_counter()
             spec, seed, attempt = _sample_with_retries(cfg, index, lib)
-            result = blender_render.render(spec, cfg["render"], cfg["brightness"])
+            result = blender_render.render(spec, cfg["render"], log_path=root / "logs" / "blender.log")
             info = {**render_setup, **result.info, "render_seconds": result.render_seconds}
             _write_meshes(root, spec)
             meta = _image_meta(spec, index, seed, int(cfg["seed"]), attempt, info)

@@ -145,7 +145,8 @@ def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.
         background: dict[str, Any] = {"source": "user", "file": str(tex.path), "sha256": tex.sha256}
     else:
         background = {"source": "procedural", **procedural_texture(int(rng.integers(bg_cfg["procedural_count"])))}
-    background["affine"] = {"scale": uniform(rng, bg_cfg["scale"]), "rotation_deg": uniform(rng, bg_cfg["rotation_deg"]),
+    background["affine"] = {"scale": uniform(rng, bg_cfg["scale"]),
+                            "rotation_deg": uniform(rng, bg_cfg["rotation_deg"]),
                             "shear": uniform(rng, bg_cfg["shear"]),
                             "offset": [uniform(rng, bg_cfg["offset"]), uniform(rng, bg_cfg["offset"])]}
     background["displacement"] = uniform(rng, bg_cfg["displacement"])
@@ -171,7 +172,10 @@ def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.
                        "power": uniform(rng, light_cfg["power"]),
                        "color_temperature_k": float(rng.uniform(3000, 7500))})
 
-    camera = sample_camera(cfg["camera"], centre, width, height, rng)
+    # every vertex of every fragment, to frame them all
+    points = np.concatenate([trimesh.transform_points(f.mesh.vertices, f.pose_world) for f in fragments])
+    fit_radius = float(np.linalg.norm(points - centre, axis=1).max()) + float(cfg["camera"]["target_jitter"])
+    camera = sample_camera(cfg["camera"], centre, width, height, rng, fit_radius=fit_radius)
     target = cfg["brightness"]["target_mean"]
     return SceneSpec(stem=stem, width=width, height=height, fragments=fragments, background=background,
                      environment=environment, lights=lights, camera=camera,

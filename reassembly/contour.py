@@ -132,7 +132,7 @@ def _window_mean(values: np.ndarray, weight: np.ndarray, half: int) -> np.ndarra
         return np.where(den > 0, num / den, np.nan)
 
 
-def _profile_samples(p: TactileProfile, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def profile_edge_samples(p: TactileProfile, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Edge pixels (x, y) of a profile with the window-averaged height and gradient there.
 
     Height is averaged over contact pixels only (the fragment side of the edge), so it reports the
@@ -200,7 +200,7 @@ def fuse_contour(visual_mask: np.ndarray, mm_per_px: float, profiles: Sequence[T
         if prof.pose is None:
             alignments.append(ProfileAlignment(k, np.eye(3), np.nan, 0, False, "profile has no pose"))
             continue
-        px, h, g = _profile_samples(prof, cfg.sample_window_px)
+        px, h, g = profile_edge_samples(prof, cfg.sample_window_px)
         if len(px) < cfg.min_edge_points:
             alignments.append(ProfileAlignment(k, np.eye(3), np.nan, len(px), False, "too few edge pixels"))
             continue

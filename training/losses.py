@@ -79,9 +79,13 @@ _LOSSES: dict[str, type[nn.Module]] = {
 
 
 def build_loss(cfg: Mapping[str, Any]) -> nn.Module:
-    """Build a loss from ``{"name": ..., **kwargs}``."""
-    kwargs = dict(cfg)
-    name = kwargs.pop("name", None)
+    """Build a loss from ``{"name": n, n: {kwargs}, other_loss: {...}}`` (or flat ``{"name", **kwargs}``)."""
+    cfg = dict(cfg)
+    name = cfg.get("name")
     if name not in _LOSSES:
         raise ValueError(f"loss.name={name!r} is not one of {sorted(_LOSSES)}")
+    if any(k in _LOSSES for k in cfg):
+        kwargs = dict(cfg.get(name) or {})
+    else:
+        kwargs = {k: v for k, v in cfg.items() if k != "name"}
     return _LOSSES[name](**kwargs)

@@ -8,3 +8,4 @@ log_every_n_steps: 10
 check_val_every_n_epoch: 1
 deterministic: false
 benchmark: false
+fast_dev_run: false   # true (or N batches) for a wiring check

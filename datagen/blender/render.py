@@ -1,12 +1,15 @@
 """Cycles rendering of one SceneSpec: RGB, object-ID pass (instance map) and depth.
 
-Headless, the compositor's Viewer image is never filled, so the ID and depth passes go through a
-File Output node into a 32-bit float multilayer EXR that we read back with OpenEXR; the RGB comes
-from the colour-managed PNG Blender writes, as a camera would see it.
+Headless, the compositor's Viewer image is never filled, so the passes (linear RGB, object ID,
+depth) go through a File Output node into a 32-bit float multilayer EXR that we read back with
+OpenEXR. The display transform and the exposure for the target brightness are applied in numpy
+(datagen.tonemap), so no second render is needed to meet a brightness target.
 """
 from __future__ import annotations
 
-import math
+import contextlib
+import os
+import sys
 import tempfile
 import time
 from collections.abc import Mapping
@@ -15,12 +18,12 @@ from pathlib import Path
 from typing import Any
 
 import bpy
-import cv2
 import numpy as np
 import OpenEXR
 
 from datagen.blender.scene import build_scene
 from datagen.scene import SceneSpec
+from datagen.tonemap import exposure_for_mean, to_display
 
 GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI")
 
@@ -96,11 +99,8 @@ def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:
     c.volume_bounces = 2
     c.caustics_refractive = c.caustics_reflective = bool(render_cfg["caustics"])
     c.seed = 0
-    scene.view_settings.view_transform = str(render_cfg["view_transform"])
-    scene.view_settings.look = "None"
-    scene.render.image_settings.file_format = "PNG"
-    scene.render.image_settings.color_mode = "RGB"
-    scene.render.image_settings.color_depth = "8"
+    # the EXR we read is scene-linear; Standard keeps Blender's own preview consistent with ours
+    scene.view_settings.view_transform = "Standard"
     scene.render.film_transparent = False
 
     layer = scene.view_layers[0]
@@ -116,7 +116,7 @@ def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:
     out.format.color_depth = "32"
     out.format.exr_codec = "ZIP"
     out.file_slots.clear()
-    for name in ("IndexOB", "Depth"):
+    for name in ("Image", "IndexOB", "Depth"):
         out.file_slots.new(name)
         tree.links.new(layers.outputs[name], out.inputs[name])
     composite = tree.nodes.new("CompositorNodeComposite")
@@ -125,72 +125,69 @@ def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:
             "adaptive_threshold": c.adaptive_threshold, "denoiser": denoiser,
             "bounces": {"max": c.max_bounces, "transmission": c.transmission_bounces,
                         "glossy": c.glossy_bounces, "transparent": c.transparent_max_bounces},
-            "view_transform": scene.view_settings.view_transform, "blender": bpy.app.version_string}
+            "blender": bpy.app.version_string}
 
 
-def read_passes(path: Path, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+def read_passes(path: Path, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linear RGB, instance ids and depth from the multilayer EXR of the File Output node."""
     with OpenEXR.File(str(path)) as exr:
         channels = {name: ch.pixels for part in exr.parts for name, ch in part.channels.items()}
-    index = next(v for k, v in channels.items() if k.startswith("IndexOB"))
-    depth = next(v for k, v in channels.items() if k.startswith("Depth"))
+    try:
+        index = next(v for k, v in channels.items() if k.startswith("IndexOB"))
+        depth = next(v for k, v in channels.items() if k.startswith("Depth"))
+        linear = next(v for k, v in channels.items() if k.startswith("Image"))
+    except StopIteration:
+        raise RuntimeError(f"{path}: missing pass (have {', '.join(sorted(channels))})") from None
     if index.shape != (height, width):
         raise RuntimeError(f"{path}: pass has shape {index.shape}, expected {(height, width)}")
     instances = np.rint(index).astype(np.uint16)
     depth = depth.astype(np.float32)
     depth[(depth > 1e3) | ~np.isfinite(depth)] = 0.0  # world background: no surface
-    return instances, depth
+    return linear[..., :3].astype(np.float32), instances, depth
 
 
-def _render_to(directory: Path, prefix: str, compositing: bool) -> float:
+@contextlib.contextmanager
+def _blender_output_to(log_path: Path | None):
+    """Send Blender's per-tile C-level chatter on fd 1 to a log file instead of the progress bar."""
+    if log_path is None:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(log_path, "ab") as log:
+        os.dup2(log.fileno(), 1)
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _render_to(directory: Path, log_path: Path | None) -> float:
     scene = bpy.context.scene
-    scene.render.filepath = str(directory / f"{prefix}.png")
-    scene.render.use_compositing = compositing
-    scene.node_tree.nodes["passes"].base_path = str(directory / f"{prefix}_passes")
-    start = time.perf_counter()
-    bpy.ops.render.render(write_still=True)
-    return time.perf_counter() - start
+    scene.node_tree.nodes["passes"].base_path = str(directory / "frame_passes")
+    with _blender_output_to(log_path):
+        start = time.perf_counter()
+        bpy.ops.render.render(write_still=False)
+        return time.perf_counter() - start
 
 
-def _measure_brightness(directory: Path, prepass_scale: float, prepass_samples: int) -> float:
-    """Mean display brightness (0..1) of a tiny, noisy pre-render: cheap and good enough for exposure."""
-    scene = bpy.context.scene
-    saved = (scene.render.resolution_percentage, scene.cycles.samples, scene.cycles.use_denoising)
-    scene.render.resolution_percentage = max(1, int(round(100 * prepass_scale)))
-    scene.cycles.samples, scene.cycles.use_denoising = int(prepass_samples), False
-    try:
-        _render_to(directory, "prepass", compositing=False)
-    finally:
-        scene.render.resolution_percentage, scene.cycles.samples, scene.cycles.use_denoising = saved
-    img = cv2.imread(str(directory / "prepass.png"), cv2.IMREAD_COLOR)
-    return float(img.mean() / 255.0)
-
-
-def render(spec: SceneSpec, render_cfg: Mapping[str, Any], brightness_cfg: Mapping[str, Any]) -> RenderResult:
-    """Build, render and read back one scene, then clear it."""
-    scene = bpy.context.scene
+def render(spec: SceneSpec, render_cfg: Mapping[str, Any], log_path: Path | None = None) -> RenderResult:
+    """Build, render and read back one scene, then clear it. Blender's log goes to ``log_path``."""
     clear_scene()
     build_scene(spec)
-    info: dict[str, Any] = {"exposure": 0.0}
-    scene.view_settings.exposure = 0.0
     with tempfile.TemporaryDirectory(prefix="transfrag_render_") as tmp:
-        tmp_dir = Path(tmp)
-        if spec.brightness_target is not None:
-            measured = _measure_brightness(tmp_dir, float(brightness_cfg["prepass_scale"]),
-                                           int(brightness_cfg["prepass_samples"]))
-            # display values are roughly linear**(1/2.2): a ratio r in display is r**2.2 in light
-            ratio = spec.brightness_target / max(measured, 1e-3)
-            scene.view_settings.exposure = float(np.clip(2.2 * math.log2(ratio), -4.0, 4.0))
-            info.update(measured_brightness_prepass=measured, brightness_target=spec.brightness_target,
-                        exposure=scene.view_settings.exposure)
-        seconds = _render_to(tmp_dir, "frame", compositing=True)
-        bgr = cv2.imread(str(tmp_dir / "frame.png"), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise RuntimeError(f"image {spec.stem}: Blender wrote no readable RGB frame")
-        exr = sorted(tmp_dir.glob("frame_passes*.exr"))
+        seconds = _render_to(Path(tmp), log_path)
+        exr = sorted(Path(tmp).glob("frame_passes*.exr"))
         if not exr:
-            raise RuntimeError(f"image {spec.stem}: Blender wrote no ID/depth pass EXR")
-        instances, depth = read_passes(exr[0], spec.width, spec.height)
-    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            raise RuntimeError(f"image {spec.stem}: Blender wrote no pass EXR")
+        linear, instances, depth = read_passes(exr[0], spec.width, spec.height)
+    info: dict[str, Any] = {"exposure": 0.0, "view_transform": "sRGB (numpy, clipped)"}
+    if spec.brightness_target is not None:
+        info["exposure"] = exposure_for_mean(linear, spec.brightness_target)
+        info["brightness_target"] = spec.brightness_target
+    rgb = to_display(linear, info["exposure"])
     info["mean_brightness"] = float(rgb.mean() / 255.0)
     clear_scene()
     return RenderResult(rgb=rgb, instances=instances, depth=depth, render_seconds=seconds, info=info)

@@ -40,6 +40,7 @@ SHAPE_CLASSES: tuple[str, ...] = (PLANAR, CURVED, IRREGULAR)
 DEFAULT_CURVED_RMSE = 0.0005  # metres, see module docstring
 _MAX_CURVED_RADIUS = 1.0  # metres; flatter than this is treated as a plane
 _MAX_AXIS_ANGLE_DEG = 20.0
+_MAX_FIT_POINTS = 400
 
 
 def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
@@ -168,7 +169,12 @@ def _sheet_points(mesh: trimesh.Trimesh, faces: np.ndarray) -> tuple[np.ndarray,
     mids = [tri.mean(axis=1), 0.5 * (tri[:, 0] + tri[:, 1]), 0.5 * (tri[:, 1] + tri[:, 2]),
             0.5 * (tri[:, 2] + tri[:, 0])]
     pts = np.vstack(mids)
-    return pts, np.vstack([nrm] * 4), np.concatenate([area] * 4)
+    nrm4, area4 = np.vstack([nrm] * 4), np.concatenate([area] * 4)
+    if len(pts) > _MAX_FIT_POINTS:
+        # Even stride keeps the spread over the sheet and the fits fast.
+        keep = np.linspace(0, len(pts) - 1, _MAX_FIT_POINTS).astype(np.int64)
+        pts, nrm4, area4 = pts[keep], nrm4[keep], area4[keep]
+    return pts, nrm4, area4
 
 
 @dataclass

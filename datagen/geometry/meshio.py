@@ -20,8 +20,8 @@ def to_manifold(mesh: trimesh.Trimesh) -> manifold3d.Manifold:
 def to_manifold_arrays(vertices: np.ndarray, faces: np.ndarray) -> manifold3d.Manifold:
     """Build a manifold solid from vertex/face arrays; raise if manifold3d rejects them."""
     m = manifold3d.Mesh64(
-        vert_properties=np.ascontiguousarray(vertices, dtype=np.float64),
-        tri_verts=np.ascontiguousarray(faces, dtype=np.uint64),
+        vert_properties=np.array(vertices, dtype=np.float64, order="C"),  # plain ndarray, not TrackedArray
+        tri_verts=np.array(faces, dtype=np.uint64, order="C"),
     )
     solid = manifold3d.Manifold(m)
     if solid.status() != manifold3d.Error.NoError:

@@ -38,10 +38,14 @@ def sensor_axes(direction: np.ndarray, rotation_rad: float) -> np.ndarray:
     return np.stack([ex, ey, ez])
 
 
-def fracture_patches(mesh: trimesh.Trimesh, fractured_faces: np.ndarray | None) -> list[np.ndarray]:
-    """Face-index groups, one per fracture "edge" (connected patch of fracture faces).
+def fracture_patches(
+    mesh: trimesh.Trimesh, fractured_faces: np.ndarray | None, max_bend_deg: float = 25.0
+) -> list[np.ndarray]:
+    """Face-index groups, one per fracture "edge": connected, nearly flat patches of fracture faces.
 
-    Without labels, coplanar facets stand in (a Voronoi cell's cut faces are planar).
+    Adjacent fracture faces bending by more than ``max_bend_deg`` start a new patch, so the
+    differently oriented cut faces of one Voronoi cell stay apart.  Without labels, coplanar
+    facets stand in (a Voronoi cell's cut faces are planar).
     """
     if fractured_faces is None:
         return [np.asarray(f) for f in mesh.facets] or [np.arange(len(mesh.faces))]
@@ -53,6 +57,7 @@ def fracture_patches(mesh: trimesh.Trimesh, fractured_faces: np.ndarray | None) 
         raise ValueError("fractured_faces: no face is marked as fractured")
     adj = mesh.face_adjacency
     keep = fractured_faces[adj[:, 0]] & fractured_faces[adj[:, 1]]
+    keep &= mesh.face_adjacency_angles < np.deg2rad(max_bend_deg)
     return [np.asarray(c) for c in trimesh.graph.connected_components(adj[keep], nodes=idx, min_len=1)]
 
 

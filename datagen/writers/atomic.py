@@ -132,7 +132,7 @@ def encode_png(array: np.ndarray, *, what: str = "array", compression: int = 3) 
         elif arr.ndim == 3 and arr.shape[2] == 4:
             arr = cv2.cvtColor(arr, cv2.COLOR_RGBA2BGRA)
         elif arr.ndim != 2:
-            raise ValueError(f"{what}: uint8 PNG must be (H, W), (H, W, 3) or (H, W, 4), got shape {array.shape}")
+            raise ValueError(f"{what}: uint8 PNG must be (H, W), (H, W, 3) or (H, W, 4), got {array.shape}")
     elif arr.dtype == np.uint16:
         if arr.ndim != 2:
             raise ValueError(f"{what}: uint16 PNG must be single-channel (H, W), got shape {array.shape}")
@@ -148,7 +148,8 @@ def encode_png(array: np.ndarray, *, what: str = "array", compression: int = 3) 
 
 def atomic_save_png(path: str | Path, array: np.ndarray, *, compression: int = 3) -> Path:
     """Save a uint8 gray/RGB(A) or uint16 gray PNG atomically. RGB arrays are given in RGB order."""
-    return atomic_write_bytes(path, encode_png(array, what=f"atomic_save_png({path})", compression=compression))
+    data = encode_png(array, what=f"atomic_save_png({path})", compression=compression)
+    return atomic_write_bytes(path, data)
 
 
 def atomic_save_npy(path: str | Path, array: np.ndarray) -> Path:
@@ -171,6 +172,10 @@ def atomic_link_or_copy(src: str | Path, dst: str | Path) -> bool:
     src, dst = Path(src), Path(dst)
     if not src.is_file():
         raise DatasetFileError(f"atomic_link_or_copy: source file missing: {src}")
+    if dst.exists() and os.path.samefile(src, dst):
+        # Already a link to src; renaming another link onto it would be a silent no-op (POSIX
+        # rename() with the same inode) and leave the temp name behind.
+        return True
     tmp = temp_path_for(dst)
     os.unlink(tmp)  # os.link refuses to overwrite; we only wanted the unique name
     try:

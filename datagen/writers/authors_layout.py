@@ -64,7 +64,8 @@ def read_authors_layout(directory: str | Path) -> Iterator[tuple[str, np.ndarray
     for d in (rgb_dir, mask_dir):
         if not d.is_dir():
             raise DatasetFileError(f"read_authors_layout: missing directory {d}")
-    rgbs = {p.stem: p for p in rgb_dir.iterdir() if p.suffix.lower() in _RGB_EXTS and not p.name.startswith(".")}
+    # Hidden names are temp files of an interrupted export.
+    rgbs = {p.stem: p for p in rgb_dir.iterdir() if p.suffix.lower() in _RGB_EXTS and p.name[0] != "."}
     masks = {p.stem: p for p in mask_dir.iterdir() if p.suffix == ".npy" and not p.name.startswith(".")}
     no_mask, no_rgb = sorted(set(rgbs) - set(masks)), sorted(set(masks) - set(rgbs))
     if no_mask or no_rgb:

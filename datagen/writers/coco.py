@@ -73,7 +73,7 @@ def build_coco(root: str | Path) -> dict[str, Any]:
         inst = read_instances(root, stem)
         h, w = int(meta["height"]), int(meta["width"])
         if inst.shape != (h, w):
-            raise DatasetFileError(f"build_coco: instances/{stem}.png has shape {inst.shape}, meta says {(h, w)}")
+            raise DatasetFileError(f"build_coco: instances/{stem}.png has shape {inst.shape}, meta: {(h, w)}")
         image_id = int(meta["image_id"])
         if image_id in seen_ids:
             raise DatasetFileError(f"build_coco: image_id {image_id} of stem {stem!r} is used by two samples")
@@ -86,7 +86,7 @@ def build_coco(root: str | Path) -> dict[str, Any]:
         frags = {int(f["instance_id"]): f for f in meta["fragments"]}
         undeclared = sorted(set(stats) - set(frags))
         if undeclared:
-            raise DatasetFileError(f"build_coco: instances/{stem}.png has ids {undeclared} not declared in meta")
+            raise DatasetFileError(f"build_coco: instances/{stem}.png has undeclared ids {undeclared}")
         for iid in sorted(stats):
             frag = frags[iid]
             count, bbox = stats[iid]

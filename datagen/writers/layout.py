@@ -19,6 +19,9 @@ DATASET_JSON = "dataset.json"
 COCO_JSON = f"{ANNOTATIONS_DIR}/coco_instances.json"
 MANIFEST_JSON = "manifest.json"
 PREVIEW_PNG = "preview.png"
+SHARDS_DIR = "shards"
+"""Optional ``<root>/shards/``: the shard datasets a merged root was built from. Each is a dataset of its
+own (own manifest), so the parent's manifest and verify skip this directory."""
 
 STEM_WIDTH = 6
 """Default zero padding of stems: 27,000 images need 5 digits; 6 leaves room for larger variants."""

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from datagen.writers.atomic import atomic_write_json
-from datagen.writers.layout import MANIFEST_JSON, DatasetFileError, is_temp_name
+from datagen.writers.layout import MANIFEST_JSON, SHARDS_DIR, DatasetFileError, is_temp_name
 from datagen.writers.readers import read_json
 
 MANIFEST_FORMAT = "transfrag-manifest"
@@ -35,11 +35,13 @@ def sha256_file(path: str | Path) -> str:
 
 
 def list_data_files(root: str | Path) -> list[str]:
-    """Dataset-relative POSIX paths of all files except manifest.json and writer temp files, sorted."""
+    """Dataset-relative POSIX paths of all files except manifest.json, writer temp files and the
+    ``shards/`` sub-datasets, sorted."""
     root = Path(root)
     rels: list[str] = []
     for dirpath, dirnames, filenames in os.walk(root):
-        dirnames.sort()
+        if Path(dirpath) == root and SHARDS_DIR in dirnames:
+            dirnames.remove(SHARDS_DIR)
         for name in filenames:
             if is_temp_name(name):
                 continue
@@ -78,7 +80,8 @@ def load_manifest(root: str | Path) -> dict[str, ManifestEntry]:
     """Read ``manifest.json`` into {relative path: entry}; raises DatasetFileError when absent/malformed."""
     path = Path(root) / MANIFEST_JSON
     doc = read_json(path)
-    if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT or not isinstance(doc.get("files"), dict):
+    files = doc.get("files") if isinstance(doc, dict) else None
+    if not isinstance(files, dict) or doc.get("format") != MANIFEST_FORMAT:
         raise DatasetFileError(f"{path}: not a {MANIFEST_FORMAT} file")
     if doc.get("version") != MANIFEST_VERSION:
         raise DatasetFileError(f"{path}: unsupported manifest version {doc.get('version')!r}")
@@ -105,7 +108,8 @@ def check_manifest(root: str | Path, *, checksums: bool = True, workers: int = 8
         if not p.is_file():
             problems.append(f"manifest: file missing: {rel}")
         elif p.stat().st_size != entry.size:
-            problems.append(f"manifest: size mismatch for {rel}: {p.stat().st_size} bytes, manifest says {entry.size}")
+            size = p.stat().st_size
+            problems.append(f"manifest: size mismatch for {rel}: {size} bytes, manifest says {entry.size}")
         else:
             present.append(rel)
     if checksums:

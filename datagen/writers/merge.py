@@ -7,6 +7,7 @@ object ids and mesh files that carry the stem as their prefix all change togethe
 from __future__ import annotations
 
 import copy
+import os
 import shutil
 import warnings
 from dataclasses import dataclass
@@ -15,10 +16,29 @@ from typing import Any
 
 from datagen.writers.atomic import atomic_link_or_copy, atomic_write_json
 from datagen.writers.coco import write_coco
-from datagen.writers.layout import DATASET_JSON, META_DIR, DatasetFileError, mesh_relpath, sample_paths
+from datagen.writers.layout import (
+    ANNOTATIONS_DIR,
+    DATASET_JSON,
+    DEPTH_DIR,
+    IMAGES_DIR,
+    INSTANCES_DIR,
+    MANIFEST_JSON,
+    MASKS_DIR,
+    MESHES_DIR,
+    META_DIR,
+    PREVIEW_PNG,
+    DatasetFileError,
+    mesh_relpath,
+    sample_paths,
+)
 from datagen.writers.manifest import write_manifest
 from datagen.writers.readers import read_json
 from datagen.writers.sample import list_complete_stems, read_meta
+
+_LAYOUT_NAMES = frozenset({
+    IMAGES_DIR, MASKS_DIR, INSTANCES_DIR, DEPTH_DIR, META_DIR, MESHES_DIR, ANNOTATIONS_DIR, DATASET_JSON,
+    MANIFEST_JSON, PREVIEW_PNG,
+})
 
 
 class MergeCollisionWarning(UserWarning):
@@ -43,7 +63,7 @@ def _rekey_id(value: str, old_stem: str, new_stem: str) -> str:
 def _plan(shards: list[Path]) -> list[_Item]:
     per_shard = [list_complete_stems(s) for s in shards]
     for shard, stems in zip(shards, per_shard, strict=True):
-        metas = sorted(p.stem for p in (shard / META_DIR).glob("*.json")) if (shard / META_DIR).is_dir() else []
+        metas = list((shard / META_DIR).glob("*.json")) if (shard / META_DIR).is_dir() else []
         skipped = len(metas) - len(stems)
         if skipped:
             warnings.warn(f"merge_shards: {shard}: skipping {skipped} incomplete samples", stacklevel=4)
@@ -95,7 +115,9 @@ def _merge_into(shards: list[Path], staging: Path) -> None:
         meta = copy.deepcopy(read_meta(item.shard, item.old_stem))
         new = item.new_stem
         meta["stem"], meta["image_id"], meta["index"] = new, int(new), int(new)
-        meta["merged_from"] = {"shard": item.shard.name, "shard_index": item.shard_index, "stem": item.old_stem}
+        meta["merged_from"] = {
+            "shard": item.shard.name, "shard_index": item.shard_index, "stem": item.old_stem,
+        }
         for frag in meta.get("fragments", []):
             src_mesh = item.shard / frag["mesh_file"]
             fid = _rekey_id(frag["fragment_id"], item.old_stem, new)
@@ -127,11 +149,46 @@ def _merge_into(shards: list[Path], staging: Path) -> None:
     write_manifest(staging)
 
 
-def merge_shards(shard_roots: list[Path], out_root: Path) -> Path:
-    """Merge shard datasets into ``out_root`` (must not exist or be empty), then write COCO + manifest.
+def _blocking_entries(out_root: Path, shards: list[Path]) -> list[str]:
+    """Entries of an existing ``out_root`` that a merge would clobber.
 
-    Files are hard-linked when the filesystem allows, else copied. The merge is built in a hidden
-    sibling directory and renamed into place at the end, so ``out_root`` only ever appears complete.
+    Entries holding the shards themselves (the pipeline renders into ``<out>/shards/shard_NNN``) are
+    fine as long as they do not use a name of the dataset layout.
+    """
+    if not out_root.exists():
+        return []
+    if not out_root.is_dir():
+        return [out_root.name]
+    resolved = [s.resolve() for s in shards]
+    blocking = []
+    for entry in sorted(out_root.iterdir()):
+        e = entry.resolve()
+        holds_shard = any(e == s or e in s.parents for s in resolved)
+        if not holds_shard or entry.name in _LAYOUT_NAMES:
+            blocking.append(entry.name)
+    return blocking
+
+
+def _move_into(staging: Path, out_root: Path) -> None:
+    """Move the finished merge into place; the completion markers and the manifest go last."""
+    if not out_root.exists() or not any(out_root.iterdir()):
+        if out_root.exists():
+            out_root.rmdir()  # rename onto a directory is not portable
+        staging.rename(out_root)  # one atomic step
+        return
+    last = [META_DIR, DATASET_JSON, ANNOTATIONS_DIR, MANIFEST_JSON]
+    names = sorted(p.name for p in staging.iterdir())
+    for name in [n for n in names if n not in last] + [n for n in last if n in names]:
+        os.replace(staging / name, out_root / name)
+    staging.rmdir()
+
+
+def merge_shards(shard_roots: list[Path], out_root: Path) -> Path:
+    """Merge shard datasets into ``out_root``, then write COCO + manifest; returns ``out_root``.
+
+    ``out_root`` must not exist, be empty, or hold nothing but the shards themselves (e.g.
+    ``out_root/shards/shard_000``). Files are hard-linked when the filesystem allows, else copied.
+    The merge is built in a hidden sibling directory and moved into place at the end.
     """
     shards = [Path(s) for s in shard_roots]
     out_root = Path(out_root)
@@ -144,20 +201,21 @@ def merge_shards(shard_roots: list[Path], out_root: Path) -> Path:
             raise ValueError(f"merge_shards: out_root {out_root} must not be a shard or inside one ({s})")
     if len({s.resolve() for s in shards}) != len(shards):
         raise ValueError("merge_shards: the same shard is listed twice")
-    if out_root.exists() and (not out_root.is_dir() or any(out_root.iterdir())):
-        raise ValueError(f"merge_shards: out_root {out_root} exists and is not an empty directory")
+    blocking = _blocking_entries(out_root, shards)
+    if blocking:
+        raise ValueError(
+            f"merge_shards: out_root {out_root} already holds {blocking[:5]}; it must be empty or hold "
+            "only the shards"
+        )
 
     staging = out_root.parent / f".{out_root.name}.merge-partial"
     if staging.exists():  # left by a killed merge; nothing else uses this name
         shutil.rmtree(staging)
     staging.mkdir(parents=True)
-
     try:
         _merge_into(shards, staging)
+        _move_into(staging, out_root)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)  # never leave a half merge behind
         raise
-    if out_root.exists():
-        out_root.rmdir()  # empty (checked above); rename onto a directory is not portable
-    staging.rename(out_root)
     return out_root

@@ -111,7 +111,9 @@ def validate_meta(meta: Mapping[str, Any], *, where: str = "meta") -> None:
         if frag["shape_class"] not in SHAPE_CLASSES:
             raise MetaError(f"{fw}.shape_class must be one of {SHAPE_CLASSES}, got {frag['shape_class']!r}")
         if frag["fracture_mode"] not in FRACTURE_MODES:
-            raise MetaError(f"{fw}.fracture_mode must be one of {FRACTURE_MODES}, got {frag['fracture_mode']!r}")
+            raise MetaError(
+                f"{fw}.fracture_mode must be one of {FRACTURE_MODES}, got {frag['fracture_mode']!r}"
+            )
         if not isinstance(frag["is_body"], bool | np.bool_):
             raise MetaError(f"{fw}.is_body must be a bool, got {frag['is_body']!r}")
         for key in ("object_id", "object_kind", "mesh_file"):

@@ -95,7 +95,8 @@ def write_preview(
         meta = read_meta(root, stem)
         materials = sorted({f.get("material", "?") for f in meta.get("fragments", [])})
         label = f"{stem}  {', '.join(materials) if materials else 'no fragments'}"
-        cell = _cell(read_png(sample_paths(root, stem).image, color=True), read_instances(root, stem), label, tile)
+        rgb = read_png(sample_paths(root, stem).image, color=True)
+        cell = _cell(rgb, read_instances(root, stem), label, tile)
         r, c = divmod(k, cols)
         y = _GAP + r * (tile[1] + LABEL_HEIGHT + _GAP)
         x = _GAP + c * (2 * tile[0] + _GAP)

@@ -52,7 +52,9 @@ def _check_arrays(
         raise ValueError(f"write_sample: instances has shape {instances.shape}, expected {hw}")
     # Any integer dtype is fine as long as the ids fit the uint16 PNG; floats would hide EXR rounding bugs.
     if not np.issubdtype(instances.dtype, np.integer):
-        raise ValueError(f"write_sample: instances has dtype {instances.dtype}, expected an integer dtype (uint16)")
+        raise ValueError(
+            f"write_sample: instances has dtype {instances.dtype}, expected an integer dtype (uint16)"
+        )
     if instances.size and (int(instances.min()) < 0 or int(instances.max()) > MAX_INSTANCE_ID):
         raise ValueError(
             f"write_sample: instances values span {int(instances.min())}..{int(instances.max())}, "

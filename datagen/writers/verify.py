@@ -15,6 +15,7 @@ from datagen.writers.layout import (
     INSTANCES_DIR,
     MASKS_DIR,
     META_DIR,
+    SHARDS_DIR,
     DatasetFileError,
     check_stem,
     is_temp_name,
@@ -30,7 +31,9 @@ _PLY_MAGIC = b"ply"
 
 def _temp_files(root: Path) -> list[str]:
     out = []
-    for dirpath, _d, filenames in os.walk(root):
+    for dirpath, dirnames, filenames in os.walk(root):
+        if Path(dirpath) == root and SHARDS_DIR in dirnames:
+            dirnames.remove(SHARDS_DIR)  # shard datasets are verified on their own
         out += [(Path(dirpath) / n).relative_to(root).as_posix() for n in filenames if is_temp_name(n)]
     return sorted(out)
 
@@ -49,13 +52,14 @@ def _check_sample(root: Path, sample: Sample, problems: list[str]) -> dict[int, 
         problems.append(f"{stem}: instance ids {undeclared} in instances/{stem}.png are not declared in meta")
     for iid, frag in sorted(frags.items()):
         count, bbox = stats.get(iid, (0, [0, 0, 0, 0]))
+        fid = frag["fragment_id"]
         if "pixel_count" in frag and frag["pixel_count"] != count:
-            problems.append(f"{stem}: fragment {frag['fragment_id']} pixel_count {frag['pixel_count']} != {count}")
+            problems.append(f"{stem}: fragment {fid} pixel_count {frag['pixel_count']} != {count}")
         if "bbox" in frag and list(frag["bbox"]) != bbox:
-            problems.append(f"{stem}: fragment {frag['fragment_id']} bbox {frag['bbox']} != {bbox}")
+            problems.append(f"{stem}: fragment {fid} bbox {frag['bbox']} != {bbox}")
         mesh = frag["mesh_file"]
-        if mesh != mesh_relpath(frag["fragment_id"]):
-            problems.append(f"{stem}: fragment {frag['fragment_id']} mesh_file {mesh!r} != {mesh_relpath(frag['fragment_id'])!r}")
+        if mesh != mesh_relpath(fid):
+            problems.append(f"{stem}: fragment {fid} mesh_file {mesh!r} != {mesh_relpath(fid)!r}")
         mp = root / mesh
         if not mp.is_file():
             problems.append(f"{stem}: mesh file missing: {mesh}")
@@ -106,7 +110,9 @@ class _CocoIndex:
         for image_id in sorted(set(self.by_image) - set(self.images)):
             problems.append(f"{COCO_JSON}: annotations reference unknown image id {image_id}")
 
-    def check_sample(self, sample: Sample, stats: dict[int, tuple[int, list[int]]], problems: list[str]) -> None:
+    def check_sample(
+        self, sample: Sample, stats: dict[int, tuple[int, list[int]]], problems: list[str]
+    ) -> None:
         if not self.ok:
             return
         stem, meta, inst = sample.stem, sample.meta, sample.instances
@@ -116,14 +122,14 @@ class _CocoIndex:
             problems.append(f"{COCO_JSON}: sample {stem} (image id {image_id}) is missing")
             return
         if im.get("file_name") != f"{IMAGES_DIR}/{stem}.png":
-            problems.append(f"{COCO_JSON}: image {image_id} file_name {im.get('file_name')!r} != images/{stem}.png")
+            problems.append(f"{COCO_JSON}: image {image_id} file_name {im.get('file_name')!r} is wrong")
         if (im.get("width"), im.get("height")) != (meta["width"], meta["height"]):
             problems.append(f"{COCO_JSON}: image {image_id} size differs from meta")
         got = self.by_image.get(image_id, {})
         for iid in sorted(set(stats) - set(got)):
             problems.append(f"{COCO_JSON}: {stem} instance {iid} is visible but has no annotation")
         for iid in sorted(set(got) - set(stats)):
-            problems.append(f"{COCO_JSON}: {stem} annotation for instance {iid}, which is not in the instance map")
+            problems.append(f"{COCO_JSON}: {stem} annotation for instance {iid}, which is not in the map")
         frags = {int(f["instance_id"]): f for f in meta["fragments"]}
         for iid in sorted(set(got) & set(stats)):
             ann = got[iid]
@@ -139,7 +145,7 @@ class _CocoIndex:
             frag = frags.get(iid)
             if frag is not None:
                 if ann.get("category_id") != CATEGORY_IDS.get(frag["material"]):
-                    problems.append(f"{COCO_JSON}: {stem} instance {iid}: category differs from meta material")
+                    problems.append(f"{COCO_JSON}: {stem} instance {iid}: category differs from material")
                 if ann.get("attributes", {}).get("fragment_id") != frag["fragment_id"]:
                     problems.append(f"{COCO_JSON}: {stem} instance {iid}: fragment_id differs from meta")
 

@@ -25,7 +25,10 @@ def _pose(tx: float) -> list[list[float]]:
     return m.tolist()
 
 
-def synth_sample(index: int, n_frags: int = 3, hidden: int = 0) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]:
+Arrays = tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]
+
+
+def synth_sample(index: int, n_frags: int = 3, hidden: int = 0) -> Arrays:
     """Meta + arrays of one sample; the last ``hidden`` fragments are declared but not visible."""
     rng = np.random.default_rng(index)
     stem = str(index).zfill(6)
@@ -41,7 +44,8 @@ def synth_sample(index: int, n_frags: int = 3, hidden: int = 0) -> tuple[dict[st
         fid = f"{stem}_o0_f{k:02d}"
         frags.append({
             "instance_id": iid, "fragment_id": fid, "object_id": f"{stem}_o0", "object_kind": "cup",
-            "material": _MATS[(index + k) % 5], "material_params": {"ior": 1.5, "roughness": np.float32(0.1)},
+            "material": _MATS[(index + k) % 5],
+            "material_params": {"ior": 1.5, "roughness": np.float32(0.1)},
             "shape_class": _SHAPES[k % 3], "fracture_mode": "complete", "is_body": False,
             "pose_world": _pose(0.01 * k), "to_parent": np.eye(4), "mesh_file": f"meshes/{fid}.ply",
         })
@@ -85,5 +89,5 @@ def make_dataset() -> Callable[..., Path]:
 
 
 @pytest.fixture
-def synth() -> Callable[..., tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]]:
+def synth() -> Callable[..., Arrays]:
     return synth_sample

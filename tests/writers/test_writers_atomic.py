@@ -36,7 +36,7 @@ def test_replace_failure_leaves_old_file_and_no_temp(tmp_path: Path, monkeypatch
     assert _names(target.parent) == ["x.json"]
 
 
-def test_interrupt_mid_write_leaves_nothing_under_final_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_interrupt_mid_write_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     real_fsync = os.fsync
 
     def interrupted(fd: int) -> None:

@@ -16,6 +16,8 @@ def test_roundtrip(tmp_path: Path, make_dataset) -> None:
     out = export_authors_layout(root, tmp_path / "authors")
     raw = np.load(out / "anno_mask" / "000001.npy")
     assert raw.dtype == np.uint8 and set(np.unique(raw).tolist()) == {0, 1}
+    export_authors_layout(root, out)  # re-export over itself: no stray temp files
+    assert not [p for p in out.rglob(".*")]
     items = list(read_authors_layout(out))
     assert [s for s, _, _ in items] == ["000000", "000001", "000002"]
     for stem, rgb, mask in items:

@@ -21,11 +21,12 @@ def test_merge_with_collision(tmp_path: Path, make_dataset) -> None:
     rekeyed = read_meta(out, "000004")
     assert (rekeyed["image_id"], rekeyed["index"], rekeyed["stem"]) == (4, 4, "000004")
     assert rekeyed["merged_from"] == {"shard": "shard_b", "shard_index": 1, "stem": "000002"}
-    assert [f["fragment_id"] for f in rekeyed["fragments"]] == ["000004_o0_f00", "000004_o0_f01", "000004_o0_f02"]
+    assert [f["fragment_id"] for f in rekeyed["fragments"]] == [f"000004_o0_f0{k}" for k in range(3)]
     assert all(f["object_id"] == "000004_o0" for f in rekeyed["fragments"])
     assert (out / "meshes" / "000004_o0_f01.ply").is_file()
     kept = read_meta(out, "000002")
-    assert kept["merged_from"]["shard"] == "shard_a" and kept["fragments"][0]["fragment_id"] == "000002_o0_f00"
+    assert kept["merged_from"]["shard"] == "shard_a"
+    assert kept["fragments"][0]["fragment_id"] == "000002_o0_f00"
     coco = json.loads((out / "annotations" / "coco_instances.json").read_text())
     assert sorted(im["id"] for im in coco["images"]) == [0, 1, 2, 3, 4]
     fids = [an["attributes"]["fragment_id"] for an in coco["annotations"]]
@@ -56,7 +57,7 @@ def test_merge_bad_inputs(tmp_path: Path, make_dataset) -> None:
         merge_shards([a], a / "sub")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "x").write_text("x")
-    with pytest.raises(ValueError, match="not an empty directory"):
+    with pytest.raises(ValueError, match=r"already holds \[.x.\]"):
         merge_shards([a], tmp_path / "full")
 
 
@@ -86,3 +87,19 @@ def test_merge_missing_mesh_is_an_error(tmp_path: Path, make_dataset) -> None:
         merge_shards([a], tmp_path / "m")
     assert not (tmp_path / "m").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]  # staging dir removed
+
+
+def test_merge_into_parent_of_shards(tmp_path: Path, make_dataset) -> None:
+    # The pipeline renders shards to <out>/shards/shard_NNN and merges into <out> itself.
+    out = tmp_path / "out"
+    a = make_dataset(out / "shards" / "shard_000", [0, 1])
+    b = make_dataset(out / "shards" / "shard_001", [2, 3])
+    assert merge_shards([a, b], out) == out
+    assert list_complete_stems(out) == ["000000", "000001", "000002", "000003"]
+    assert verify_dataset(out) == []
+    manifest = json.loads((out / "manifest.json").read_text())["files"]
+    assert not any(p.startswith("shards/") for p in manifest)  # shards are datasets of their own
+    assert verify_dataset(a) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    # a second merge would clobber the first
+    with pytest.raises(ValueError, match="already holds"):
+        merge_shards([a, b], out)

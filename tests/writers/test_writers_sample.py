@@ -61,7 +61,7 @@ def test_crash_before_meta_leaves_incomplete_sample(tmp_path: Path, synth, monke
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [
-        ("instances", np.zeros((48 // 2, 64), np.uint16), r"instances has shape \(24, 64\), expected \(48, 64\)"),
+        ("instances", np.zeros((24, 64), np.uint16), r"instances has shape \(24, 64\), expected \(48, 64\)"),
         ("instances", np.zeros((48, 64), np.float32), "instances has dtype float32"),
         ("rgb", np.zeros((48, 64, 4), np.uint8), r"rgb has shape \(48, 64, 4\)"),
         ("rgb", np.zeros((48, 64, 3), np.float32), "rgb has dtype float32, expected uint8"),

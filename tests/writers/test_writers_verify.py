@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 
 from datagen.writers.atomic import atomic_save_png
-from datagen.writers.readers import read_png
 from datagen.writers.manifest import load_manifest, write_manifest
+from datagen.writers.readers import read_png
 from datagen.writers.verify import verify_dataset
 
 
@@ -61,7 +61,7 @@ def test_undeclared_instance_and_coco_mismatch(tmp_path: Path, make_dataset) -> 
     write_manifest(root)
     problems = "\n".join(verify_dataset(root))
     assert "instance ids [7]" in problems and "not declared in meta" in problems
-    assert "annotation for instance 2, which is not in the instance map" in problems
+    assert "annotation for instance 2, which is not in the map" in problems
 
 
 def test_coco_rle_tampered(tmp_path: Path, make_dataset) -> None:

@@ -1,0 +1,409 @@
+"""Voronoi cell fracture of a ParametricObject with manifold3d booleans (no Blender).
+
+Algorithm (complete mode)
+-------------------------
+Seeds are drawn on the object's surface (area weighted, so every cell hits material even for a
+thin shell) and jittered by ``seed_noise`` x object size. Cells are carved off one after another:
+with R the not-yet-assigned material, piece k is ``R ∩ H(k,j)`` over all later seeds j, where
+H(k, j) is the half-space on k's side of the (possibly jagged) k/j bisector, and R becomes
+``R − piece``. Because the very same cutting solid is used for the piece and for what remains,
+neighbouring fragments share identical cut surfaces and the pieces tile the object exactly
+(margin 0) even when the cuts are non-planar -- independent jagged bisectors per cell would leave
+gaps or overlaps at cell corners. With planar cuts this is exactly the Voronoi partition.
+Each cell's material is then split into connected parts (a cell can cross a cup's cavity and
+cut both walls); every part is a fragment.
+
+``margin`` > 0 shifts the bisector sheets by ±margin/2, leaving a gap of ``margin`` between
+neighbours. ``recursion`` re-fractures the largest ``recursion_fraction`` of the pieces.
+
+Partial mode cuts 1-2 box-like cells (jagged walls too) centred near the rim/edge from the
+body, which stays in one piece.
+
+Surface labels come from manifold3d's originalID bookkeeping: every output triangle remembers
+which input solid it came from, so a face is intact iff it came from the original object.
+
+Fragment filter (the paper's "larger than 2 cm in their smallest dimension" and "thickness less
+than 0.5 mm are excluded"): a glass shard's thinnest oriented-bounding-box extent *is* its wall
+thickness, so the 2 cm rule is applied to the smallest in-plane extent -- the second-smallest OBB
+extent must be >= ``min_dimension`` -- and the thickness rule to the smallest OBB extent
+(>= ``min_thickness``). For a curved shard the smallest OBB extent also contains the curvature's
+sagitta, so it over-estimates the glass thickness; the thickness rule is therefore lenient there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import manifold3d
+import numpy as np
+import trimesh
+
+from datagen.geometry.cutters import Bisector, halfspace, make_bisector
+from datagen.geometry.labels import classify_shape, obb_extents
+from datagen.geometry.meshio import to_manifold, to_trimesh_with_origin
+from datagen.geometry.objects import ParametricObject
+
+_MODES = ("complete", "partial")
+
+
+@dataclass
+class FractureConfig:
+    """Fracture parameters; lengths in metres. See the module docstring for the semantics."""
+
+    seed_count: tuple[int, int] = (6, 12)
+    seed_noise: float = 0.02
+    margin: float = 0.0
+    recursion: int = 0
+    recursion_fraction: float = 0.25
+    jagged_amplitude: float = 0.001
+    jagged_resolution: float = 0.003
+    mode: str = "complete"
+    partial_pieces: tuple[int, int] = (1, 2)
+    min_dimension: float = 0.02
+    min_thickness: float = 0.0005
+
+    def validate(self) -> None:
+        """Raise a one-line ValueError naming the first bad field."""
+        _check_int_range("fracture.seed_count", self.seed_count, 2)
+        _check_int_range("fracture.partial_pieces", self.partial_pieces, 1)
+        for name in ("seed_noise", "margin", "jagged_amplitude", "min_dimension", "min_thickness"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f"fracture.{name}: must be a finite number >= 0, got {value!r}")
+        if not (math.isfinite(self.jagged_resolution) and self.jagged_resolution > 0.0):
+            raise ValueError(f"fracture.jagged_resolution: must be > 0, got {self.jagged_resolution!r}")
+        if int(self.recursion) != self.recursion or self.recursion < 0:
+            raise ValueError(f"fracture.recursion: must be an integer >= 0, got {self.recursion!r}")
+        if not 0.0 < self.recursion_fraction <= 1.0:
+            raise ValueError(f"fracture.recursion_fraction: must be in (0, 1], got {self.recursion_fraction!r}")
+        if self.mode not in _MODES:
+            raise ValueError(f"fracture.mode: expected one of {_MODES}, got {self.mode!r}")
+
+
+def _check_int_range(where: str, value: tuple[int, int], minimum: int) -> None:
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: expected [min, max], got {value!r}") from None
+    if int(lo) != lo or int(hi) != hi:
+        raise ValueError(f"{where}: expected integers, got [{lo}, {hi}]")
+    if lo > hi:
+        raise ValueError(f"{where}: min {lo} > max {hi}")
+    if lo < minimum:
+        raise ValueError(f"{where}: min {lo} < {minimum}")
+
+
+@dataclass
+class Fragment:
+    """One piece, stored in a local frame (origin at its centroid, axes = principal axes)."""
+
+    index: int
+    mesh: trimesh.Trimesh
+    to_parent: np.ndarray  # 4x4 rigid transform, local -> intact object frame
+    fractured_faces: np.ndarray  # bool per face: True = created by fracture
+    shape_class: str
+    is_body: bool
+    volume: float
+    extents: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sorted OBB extents
+
+
+@dataclass
+class FractureResult:
+    fragments: list[Fragment]
+    dropped: list[tuple[int, str]]
+    mode: str
+    seed_count: int
+
+
+# --------------------------------------------------------------------------- sampling
+
+
+def sample_surface(mesh: trimesh.Trimesh, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Area-weighted uniform points on a mesh surface, drawn from the given generator."""
+    area = mesh.area_faces
+    faces = rng.choice(len(area), size=count, p=area / area.sum())
+    r1, r2 = rng.random(count), rng.random(count)
+    s = np.sqrt(r1)
+    tri = mesh.triangles[faces]
+    return (1.0 - s)[:, None] * tri[:, 0] + (s * (1.0 - r2))[:, None] * tri[:, 1] + (s * r2)[:, None] * tri[:, 2]
+
+
+def _size(mesh: trimesh.Trimesh) -> float:
+    return float(np.ptp(mesh.bounds, axis=0).max())
+
+
+def _draw_seeds(solid: manifold3d.Manifold, count: int, noise: float, rng: np.random.Generator) -> np.ndarray:
+    mesh, _ = to_trimesh_with_origin(solid)
+    pts = sample_surface(mesh, count, rng)
+    pts = pts + rng.normal(0.0, noise * _size(mesh), pts.shape)
+    # Coincident seeds have no bisector; nudging is deterministic and never needed in practice.
+    for i in range(1, len(pts)):
+        while np.min(np.linalg.norm(pts[:i] - pts[i], axis=1)) < 1e-6:
+            pts[i] = pts[i] + 1e-5
+    return pts
+
+
+# --------------------------------------------------------------------------- cutting
+
+
+def _bounds(solid: manifold3d.Manifold) -> tuple[np.ndarray, np.ndarray]:
+    b = np.asarray(solid.bounding_box(), dtype=np.float64)
+    return b[:3], b[3:]
+
+
+def _cell(walls: list[Bisector], lo: np.ndarray, hi: np.ndarray, offset: float) -> str | manifold3d.Manifold:
+    """Solid covering box [lo, hi] on the inner side of every wall (sheets moved by `offset`).
+
+    Returns "all" when no wall reaches into the box and "none" when one excludes all of it.
+    """
+    solids = []
+    for wall in walls:
+        hs = halfspace(wall, lo, hi, offset)
+        if isinstance(hs, str):
+            if hs == "none":
+                return "none"
+            continue
+        solids.append(hs)
+    if not solids:
+        return "all"
+    return manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Intersect)
+
+
+def _cell_bounds(
+    walls: list[Bisector], lo: np.ndarray, hi: np.ndarray, slack: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Bounding box of the planar cell (planes pushed out by `slack`) within box [lo, hi].
+
+    Each jagged sheet stays within its amplitude of its plane, so the jagged cell lies inside
+    this box; building the cutting prisms only over it keeps their triangle count small. The
+    planar cell is a convex polytope, cheap to clip with manifold's plane trims.
+    """
+    size = hi - lo
+    box = manifold3d.Manifold.cube(size.tolist(), False).translate(lo.tolist())
+    for wall in walls:
+        # Keep the side facing away from the normal: trim keeps the +normal side.
+        box = box.trim_by_plane((-wall.normal).tolist(), float(-(wall.point @ wall.normal) - slack))
+        if box.is_empty():
+            return None
+    b = np.asarray(box.bounding_box(), dtype=np.float64)
+    pad = 1e-6 + 1e-6 * float(size.max())
+    return np.maximum(b[:3] - pad, lo), np.minimum(b[3:] + pad, hi)
+
+
+def _carve(
+    remainder: manifold3d.Manifold, walls: list[Bisector], margin: float
+) -> tuple[manifold3d.Manifold, manifold3d.Manifold]:
+    """Split `remainder` into (cell piece, rest) along `walls`, leaving a `margin` gap.
+
+    The cell solid is built first and then both intersected with and subtracted from the
+    remainder. (Subtracting the piece itself instead would subtract surfaces coincident with the
+    remainder's own, which leaves zero-volume slivers.) The cell solid only has to be right
+    inside the remainder's bounds and the cell's own bounds; outside them it never meets material.
+    """
+    lo, hi = _bounds(remainder)
+    slack = max((w.amplitude for w in walls), default=0.0) + 0.5 * margin
+    box = _cell_bounds(walls, lo, hi, slack)
+    if box is None:
+        return manifold3d.Manifold(), remainder
+    lo, hi = box
+    inner = _cell(walls, lo, hi, -0.5 * margin)
+    outer = inner if margin <= 0.0 else _cell(walls, lo, hi, 0.5 * margin)
+    if isinstance(inner, str):
+        piece = remainder if inner == "all" else manifold3d.Manifold()
+    else:
+        piece = remainder ^ inner
+    if isinstance(outer, str):
+        rest = manifold3d.Manifold() if outer == "all" else remainder
+    else:
+        rest = remainder - outer
+    return piece, rest
+
+
+def _voronoi(
+    solid: manifold3d.Manifold, seeds: np.ndarray, cfg: FractureConfig, size: float, rng: np.random.Generator
+) -> list[manifold3d.Manifold]:
+    """Sequential Voronoi partition of `solid` (see module docstring); connected parts."""
+    pieces: list[manifold3d.Manifold] = []
+    remainder = solid
+    n = len(seeds)
+    for k in range(n - 1):
+        if remainder.is_empty():
+            break
+        walls = [
+            make_bisector(seeds[k], seeds[j], cfg.jagged_amplitude, cfg.jagged_resolution, size, rng)
+            for j in range(k + 1, n)
+        ]
+        piece, remainder = _carve(remainder, walls, cfg.margin)
+        pieces.extend(piece.decompose() if not piece.is_empty() else [])
+    if not remainder.is_empty():
+        pieces.extend(remainder.decompose())
+    return [p for p in pieces if p.volume() > 0.0]
+
+
+def _draw_count(bounds: tuple[int, int], rng: np.random.Generator) -> int:
+    return int(rng.integers(int(bounds[0]), int(bounds[1]) + 1))
+
+
+def _complete(
+    solid: manifold3d.Manifold, cfg: FractureConfig, size: float, rng: np.random.Generator
+) -> tuple[list[manifold3d.Manifold], int]:
+    count = _draw_count(cfg.seed_count, rng)
+    pieces = _voronoi(solid, _draw_seeds(solid, count, cfg.seed_noise, rng), cfg, size, rng)
+    for _ in range(int(cfg.recursion)):
+        order = sorted(range(len(pieces)), key=lambda i: -pieces[i].volume())
+        n_big = max(1, round(cfg.recursion_fraction * len(pieces)))
+        big = set(order[:n_big])
+        refined: list[manifold3d.Manifold] = []
+        for i, piece in enumerate(pieces):
+            if i not in big:
+                refined.append(piece)
+                continue
+            sub = _draw_count(cfg.seed_count, rng)
+            seeds = _draw_seeds(piece, sub, cfg.seed_noise, rng)
+            refined.extend(_voronoi(piece, seeds, cfg, size, rng))
+        pieces = refined
+    return pieces, count
+
+
+# --------------------------------------------------------------------------- partial mode
+
+
+def _edge_candidates(mesh: trimesh.Trimesh, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points in the rim/edge band and the inward direction to push a cell centre.
+
+    Tall objects (cups, bottles) break at the rim: the top 10 % of the height. Flat ones
+    (panes, dishes, lids) break at the outer edge: the outer 10 % of the radial extent.
+    """
+    pts = sample_surface(mesh, 2000, rng)
+    lo, hi = mesh.bounds
+    height = hi[2] - lo[2]
+    centre_xy = 0.5 * (lo[:2] + hi[:2])
+    radial = np.linalg.norm(pts[:, :2] - centre_xy, axis=1)
+    if height >= 0.5 * np.ptp(mesh.bounds[:, :2], axis=0).max():
+        band = pts[pts[:, 2] >= hi[2] - 0.1 * height]
+        inward = np.tile([0.0, 0.0, -1.0], (len(band), 1))
+    else:
+        band = pts[radial >= 0.9 * radial.max()]
+        d = np.column_stack([centre_xy - band[:, :2], np.zeros(len(band))])
+        inward = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    return band, inward
+
+
+def _partial(
+    solid: manifold3d.Manifold, cfg: FractureConfig, size: float, rng: np.random.Generator
+) -> tuple[list[manifold3d.Manifold], int]:
+    """Body first, then the detached pieces."""
+    mesh, _ = to_trimesh_with_origin(solid)
+    band, inward = _edge_candidates(mesh, rng)
+    count = _draw_count(cfg.partial_pieces, rng)
+    body = solid
+    detached: list[manifold3d.Manifold] = []
+    for _ in range(count):
+        best: tuple[manifold3d.Manifold, manifold3d.Manifold] | None = None
+        for _attempt in range(8):
+            k = int(rng.integers(len(band)))
+            cell = float(rng.uniform(0.3, 0.55)) * size
+            cell = max(cell, min(2.5 * cfg.min_dimension, size))
+            centre = band[k] + 0.25 * cell * inward[k]
+            rot = _random_rotation(rng)
+            neighbours = [
+                centre + s * float(rng.uniform(0.85, 1.15)) * cell * rot[:, a] for a in range(3) for s in (1, -1)
+            ]
+            walls = [
+                make_bisector(centre, nb, cfg.jagged_amplitude, cfg.jagged_resolution, size, rng)
+                for nb in neighbours
+            ]
+            piece, rest = _carve(body, walls, cfg.margin)
+            if piece.is_empty():
+                continue
+            best = (piece, rest)
+            # Accept only clean breaks: one detached piece and a body still in one part.
+            if len(piece.decompose()) == 1 and len(rest.decompose()) == 1:
+                break
+        if best is None:
+            continue
+        piece, rest = best
+        parts = sorted(rest.decompose(), key=lambda p: -p.volume())
+        body = parts[0]
+        detached.extend(parts[1:])
+        detached.extend(piece.decompose())
+    return [body, *detached], count
+
+
+def _random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q
+
+
+# --------------------------------------------------------------------------- fragments
+
+
+def _local_frame(mesh: trimesh.Trimesh) -> np.ndarray:
+    """4x4 local->parent transform: origin at the centroid, axes along principal inertia axes."""
+    c = np.asarray(mesh.center_mass, dtype=np.float64)
+    axes = np.array(mesh.principal_inertia_vectors, dtype=np.float64).T  # columns; copy (cached array is read-only)
+    if not np.all(np.isfinite(axes)) or abs(abs(np.linalg.det(axes)) - 1.0) > 1e-6:
+        axes = np.eye(3)
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] = -axes[:, 2]
+    tf = np.eye(4)
+    tf[:3, :3] = axes
+    tf[:3, 3] = c
+    return tf
+
+
+def _make_fragment(
+    index: int, solid: manifold3d.Manifold, object_id: int, is_body: bool
+) -> Fragment:
+    parent_mesh, origin = to_trimesh_with_origin(solid)
+    fractured = origin != object_id
+    to_parent = _local_frame(parent_mesh)
+    rot, t = to_parent[:3, :3], to_parent[:3, 3]
+    local = trimesh.Trimesh(vertices=(parent_mesh.vertices - t) @ rot, faces=parent_mesh.faces, process=False)
+    return Fragment(
+        index=index,
+        mesh=local,
+        to_parent=to_parent,
+        fractured_faces=fractured,
+        shape_class=classify_shape(local, ~fractured),
+        is_body=is_body,
+        volume=float(local.volume),
+        extents=obb_extents(local),
+    )
+
+
+def _reject_reason(frag: Fragment, cfg: FractureConfig) -> str | None:
+    thickness, in_plane = frag.extents[0], frag.extents[1]
+    if in_plane < cfg.min_dimension:
+        return f"smallest in-plane extent {in_plane * 1000:.1f} mm < min_dimension {cfg.min_dimension * 1000:.1f} mm"
+    if thickness < cfg.min_thickness:
+        return f"thickness {thickness * 1000:.2f} mm < min_thickness {cfg.min_thickness * 1000:.2f} mm"
+    return None
+
+
+def fracture_object(obj: ParametricObject, cfg: FractureConfig, rng: np.random.Generator) -> FractureResult:
+    """Break `obj` into fragments per `cfg` (see module docstring); all randomness from `rng`."""
+    cfg.validate()
+    solid = to_manifold(obj.mesh).as_original()
+    object_id = solid.original_id()
+    size = _size(obj.mesh)
+    if cfg.mode == "complete":
+        pieces, count = _complete(solid, cfg, size, rng)
+        body_index = -1
+    else:
+        pieces, count = _partial(solid, cfg, size, rng)
+        body_index = 0
+    fragments: list[Fragment] = []
+    dropped: list[tuple[int, str]] = []
+    for i, piece in enumerate(pieces):
+        frag = _make_fragment(i, piece, object_id, is_body=i == body_index)
+        reason = None if frag.is_body else _reject_reason(frag, cfg)
+        if reason is None:
+            fragments.append(frag)
+        else:
+            dropped.append((i, reason))
+    return FractureResult(fragments=fragments, dropped=dropped, mode=cfg.mode, seed_count=count)

@@ -1,0 +1,56 @@
+"""Configuration of pairwise contour matching (weights, sigmas, search parameters)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from reassembly import _validate as v
+
+
+@dataclass
+class MatchConfig:
+    """Weights and sigmas of the paper's score S(T) = w_e s_edge + w_g S_grad + w_h S_height, plus search knobs.
+
+    Lengths are in millimetres, angles in radians unless the name says deg.
+    """
+
+    # --- score (paper eqs. for s_edge, s_grad, S_height, S) ---
+    w_edge: float = 0.4
+    w_grad: float = 0.3
+    w_height: float = 0.3
+    edge_scale_mm: float = 1.0  # s_edge = exp(-mean NN distance / edge_scale_mm); 1 mm = the paper's form
+    sigma_phi: float = 0.5  # rad, dominant-angle term of s_grad
+    sigma_h: float = 0.5  # histogram L2 term of s_grad
+    n_bins: int = 16  # orientation histogram bins
+    window_mm: float = 1.5  # radius of the window around an edge point for its histogram
+    alpha: float = 0.5  # S_height = alpha / (1 + d / delta) + (1 - alpha) * rho
+    delta: float = 1.0  # mm
+    extrema_k: int = 3  # strongest local maxima / minima used per side
+    extrema_prominence: float = 0.2  # minimum prominence, as a fraction of the height range
+    complementary: bool = True  # mating fracture surfaces: peaks meet troughs, gradients oppose
+    # --- transform search ---
+    contact_tol_mm: float = 1.0  # an edge point within this of the other edge is "in contact"
+    window_len_mm: float = 10.0  # contour-segment length for correspondence hypotheses
+    window_stride_mm: float = 2.0
+    window_points: int = 20
+    max_window_rms_mm: float = 1.5  # segment pairs fitting worse than this give no hypothesis
+    angle_bin_deg: float = 4.0  # hypotheses closer than this (and translation_bin_mm) are merged
+    translation_bin_mm: float = 2.0
+    max_hypotheses: int = 60
+    refine_top: int = 8  # hypotheses refined with ICP and fully scored
+    icp_max_dist_mm: float = 1.5
+    icp_max_iter: int = 40
+    max_overlap: float = 0.05  # area overlap / smaller area allowed for a valid placement
+    overlap_raster_mm: float = 0.5
+    min_coverage: float = 0.1  # contact points / smaller edge set needed to accept a match
+    min_contact_mm: float = 5.0  # contact length needed to accept a match
+
+    def __post_init__(self) -> None:
+        v.weights_sum_to_one(self, "w_edge", "w_grad", "w_height")
+        v.positive(self, "edge_scale_mm", "sigma_phi", "sigma_h", "window_mm", "delta", "contact_tol_mm",
+                   "window_len_mm", "window_stride_mm", "max_window_rms_mm", "angle_bin_deg", "translation_bin_mm",
+                   "icp_max_dist_mm", "overlap_raster_mm")
+        v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage")
+        v.non_negative(self, "min_contact_mm")
+        v.positive_int(self, "n_bins", "extrema_k", "window_points", "max_hypotheses", "refine_top", "icp_max_iter")
+        if self.window_points < 3:
+            v.fail(self, "window_points", "must be >= 3", self.window_points)

@@ -1,0 +1,69 @@
+"""Edge point sets to be matched: ordered runs of boundary points with tactile samples."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reassembly.contour import FusedContour, profile_edge_samples
+from reassembly.types import TactileProfile
+
+
+@dataclass
+class EdgeSet:
+    """Points (n, 2) in mm, ordered within each run; ``runs`` index into ``points``.
+
+    ``outline`` is the closed fragment contour used to reject interpenetrating placements; None for
+    open edges such as a single tactile frame.
+    """
+
+    points: np.ndarray
+    height: np.ndarray
+    gradient: np.ndarray
+    runs: list[np.ndarray]
+    outline: np.ndarray | None = None
+
+
+def _circular_runs(sel: np.ndarray) -> list[np.ndarray]:
+    """Contiguous runs of True in a circular bool array, as ordered index arrays."""
+    idx = np.nonzero(sel)[0]
+    if len(idx) == 0:
+        return []
+    if len(idx) == len(sel):
+        return [idx]
+    breaks = np.nonzero(np.diff(idx) > 1)[0]
+    runs = np.split(idx, breaks + 1)
+    if sel[0] and sel[-1] and len(runs) > 1:  # the run through the index origin
+        runs = [np.concatenate([runs[-1], runs[0]])] + runs[1:-1]
+    return runs
+
+
+def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None) -> EdgeSet:
+    """The fracture part of a contour: ``use`` if given, else its touch points, else all points.
+
+    Touch points are the default because the robot samples fracture edges with touch; a
+    vision-only contour falls back to the whole outline.
+    """
+    if use is None:
+        use = contour.touch if contour.touch.any() else np.ones(len(contour.points_mm), dtype=bool)
+    use = np.asarray(use, dtype=bool)
+    runs = _circular_runs(use)
+    if not runs:
+        raise ValueError("edge_set_from_contour: the selection is empty")
+    order = np.concatenate(runs)
+    sizes = np.cumsum([0] + [len(r) for r in runs])
+    return EdgeSet(points=contour.points_mm[order], height=contour.height_mm[order],
+                   gradient=contour.gradient[order],
+                   runs=[np.arange(sizes[i], sizes[i + 1]) for i in range(len(runs))], outline=contour.points_mm)
+
+
+def edge_set_from_profile(profile: TactileProfile, window_px: int = 5) -> EdgeSet:
+    """Edge pixels of one tactile frame in sensor mm, ordered along their principal axis."""
+    px, h, g = profile_edge_samples(profile, window_px)
+    if len(px) < 3:
+        raise ValueError(f"edge_set_from_profile: only {len(px)} edge pixels")
+    pts = px * profile.mm_per_px
+    c = pts - pts.mean(axis=0)
+    axis = np.linalg.svd(c, full_matrices=False)[2][0]
+    order = np.argsort(c @ axis, kind="stable")
+    return EdgeSet(points=pts[order], height=h[order], gradient=g[order], runs=[np.arange(len(pts))])

@@ -1,0 +1,74 @@
+"""Local gradient score S_grad (paper): orientation histograms and dominant angles around edge points."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def orientation_histogram(gradients: np.ndarray, n_bins: int = 16) -> tuple[np.ndarray, float]:
+    """Magnitude-weighted histogram of gradient angles over [-pi, pi), normalised to sum 1,
+    and the dominant angle (centre of the fullest bin). All-zero input gives a zero histogram."""
+    g = np.asarray(gradients, dtype=float).reshape(-1, 2)
+    g = g[np.all(np.isfinite(g), axis=1)]
+    ang = np.arctan2(g[:, 1], g[:, 0])
+    mag = np.hypot(g[:, 0], g[:, 1])
+    idx = np.minimum(((ang + np.pi) / (2 * np.pi) * n_bins).astype(int), n_bins - 1)
+    h = np.bincount(idx, weights=mag, minlength=n_bins)
+    total = h.sum()
+    if total <= 0:
+        return np.zeros(n_bins), 0.0
+    h = h / total
+    k = int(np.argmax(h))
+    return h, float(-np.pi + (k + 0.5) * 2 * np.pi / n_bins)
+
+
+def angle_difference(a: float | np.ndarray, b: float | np.ndarray) -> float | np.ndarray:
+    """|a - b| on the circle, in [0, pi]."""
+    d = np.abs(np.mod(np.asarray(a) - np.asarray(b) + np.pi, 2 * np.pi) - np.pi)
+    return d if np.ndim(d) else float(d)
+
+
+def local_gradient_score(h1: np.ndarray, phi1: float, h2: np.ndarray, phi2: float, sigma_phi: float,
+                         sigma_h: float) -> float:
+    """s_grad(p, T(p)) = exp(-|phi1* - phi2*| / sigma_phi - ||h1 - h2||_2 / sigma_h)."""
+    return float(np.exp(-angle_difference(phi1, phi2) / sigma_phi - np.linalg.norm(h1 - h2) / sigma_h))
+
+
+def window_histograms(points: np.ndarray, gradients: np.ndarray, centres: np.ndarray, radius: float,
+                      n_bins: int = 16, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Histograms and dominant angles of the gradients of ``points`` within ``radius`` of each centre.
+
+    Returns (hists (m, n_bins), dominant angles (m,), valid (m,)); a window is valid when it holds
+    at least one finite, non-zero gradient.
+    """
+    tree = tree or cKDTree(points)
+    hists = np.zeros((len(centres), n_bins))
+    phis = np.zeros(len(centres))
+    valid = np.zeros(len(centres), dtype=bool)
+    for i, nb in enumerate(tree.query_ball_point(centres, r=radius)):
+        if not nb:
+            continue
+        h, phi = orientation_histogram(gradients[nb], n_bins)
+        if h.sum() > 0:
+            hists[i], phis[i], valid[i] = h, phi, True
+    return hists, phis, valid
+
+
+def gradient_score(P1: np.ndarray, G1: np.ndarray, P2: np.ndarray, G2: np.ndarray, pairs: np.ndarray,
+                   radius: float, sigma_phi: float, sigma_h: float, n_bins: int = 16) -> float | None:
+    """S_grad over corresponding edge points: mean of s_grad over ``pairs`` (k, 2) = (index in P1, index in P2).
+
+    P2/G2 must already be in P1's frame (points moved by T, gradients rotated by T). Returns None
+    when no pair has valid gradient windows on both sides (e.g. vision-only contours).
+    """
+    if len(pairs) == 0:
+        return None
+    h1, f1, v1 = window_histograms(P1, G1, P1[pairs[:, 0]], radius, n_bins)
+    h2, f2, v2 = window_histograms(P2, G2, P2[pairs[:, 1]], radius, n_bins)
+    ok = v1 & v2
+    if not ok.any():
+        return None
+    dphi = angle_difference(f1[ok], f2[ok])
+    dh = np.linalg.norm(h1[ok] - h2[ok], axis=1)
+    # Windows valid on one side only count as a mismatch (score 0), not as missing.
+    return float(np.sum(np.exp(-dphi / sigma_phi - dh / sigma_h)) / max((v1 | v2).sum(), 1))

@@ -1,0 +1,87 @@
+"""Safe checkpoint loading and model reconstruction.
+
+Checkpoints from elsewhere are untrusted: ``.safetensors`` cannot carry code, and ``.ckpt``/``.pt`` go
+through ``torch.load(weights_only=True)``, whose restricted unpickler refuses any global that is not a
+tensor/plain container. A refusal becomes one :class:`UnsafeCheckpointError` line.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from training.errors import TransFragInputError, UnsafeCheckpointError
+from training.models import build_model
+
+
+def sha256_file(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Return a checkpoint dict with at least ``state_dict`` and ``hyper_parameters``.
+
+    A ``.safetensors`` file is read with its ``metadata`` JSON (written by our export) providing the
+    hyper-parameters.
+    """
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise TransFragInputError(f"checkpoint={path}: no such file")
+    if path.suffix == ".safetensors":
+        from safetensors import safe_open
+        from safetensors.torch import load_file
+
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+        hp = json.loads(meta.get("hyper_parameters", "{}"))
+        return {"state_dict": load_file(str(path)), "hyper_parameters": hp, "prefixed": False}
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise UnsafeCheckpointError(
+            f"refusing to load {path}: it needs arbitrary pickled objects or code, which weights_only "
+            f"loading forbids ({first[:160]})"
+        ) from None
+    except (RuntimeError, EOFError) as e:
+        raise TransFragInputError(f"checkpoint={path}: not a readable torch checkpoint ({e})") from None
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise TransFragInputError(f"checkpoint={path}: no 'state_dict' entry (not a Lightning checkpoint)")
+    ckpt["prefixed"] = True
+    return ckpt
+
+
+def model_from_checkpoint(
+    path: str | Path, model_overrides: dict[str, Any] | None = None
+) -> tuple[nn.Module, dict[str, Any]]:
+    """Rebuild the network (eval mode, random-init backbone then checkpoint weights) and return it with
+    the checkpoint's hyper-parameters. ``model_overrides`` changes construction-only options such as
+    ``deform_impl`` (weights are identical)."""
+    ckpt = load_checkpoint(path)
+    hp = dict(ckpt.get("hyper_parameters") or {})
+    if "model" not in hp:
+        raise TransFragInputError(f"checkpoint={path}: hyper_parameters has no 'model' field")
+    model_cfg = dict(hp["model"])
+    model_cfg["weights"] = None  # the checkpoint already carries the trained backbone
+    model_cfg.update(model_overrides or {})
+    net = build_model(model_cfg)
+    sd = ckpt["state_dict"]
+    if ckpt.get("prefixed"):
+        sd = {k[len("net.") :]: v for k, v in sd.items() if k.startswith("net.")}
+    missing, unexpected = net.load_state_dict(sd, strict=False)
+    if missing or unexpected:
+        raise TransFragInputError(
+            f"checkpoint={path}: weights do not fit model {model_cfg.get('name')} "
+            f"(missing {missing[:3]}, unexpected {unexpected[:3]})"
+        )
+    hp["model"] = model_cfg
+    return net.eval(), hp

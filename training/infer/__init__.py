@@ -1,0 +1,1 @@
+"""Inference: test-time augmentation and a predictor producing masks, contours and points."""
