@@ -12,6 +12,7 @@ resolution: [640, 480]    # width, height
 shard:
   index: 0                # this job's shard
   count: 1                # >1 writes <output_dir>/shards/<index>; `datagen merge` joins them
+prefetch: 1               # scenes prepared ahead in a worker process while Cycles renders (0 = inline)
 finalize: true            # write COCO, manifest and preview once all images of this shard exist
 assets_manifest: assets_manifest.yaml
 
@@ -92,7 +93,7 @@ lights:
 
 camera:
   mode_weights: {overhead: 0.5, oblique: 0.5}
-  distance: [0.35, 0.6]
+  distance: [0.25, 0.45]
   oblique_elevation_deg: [35.0, 70.0]
   overhead_tilt_deg: [0.0, 8.0]
   focal_mm: [30.0, 40.0]
@@ -105,7 +106,7 @@ brightness:
   target_mean: [0.3, 0.55]
 
 placement:
-  area: [0.3, 0.22]       # table area the fragments are scattered in, metres (x, y)
+  area: [0.2, 0.15]       # table area the fragments are scattered in, metres (x, y)
   gap: 0.004              # minimum clearance between fragment footprints, metres
   max_tries: 200
 

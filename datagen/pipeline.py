@@ -6,12 +6,17 @@ the images that are missing and nothing else.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import itertools
 import json
 import logging
+import multiprocessing
 import resource
 import time
+from collections import deque
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +39,7 @@ log = logging.getLogger("datagen")
 FORMAT_VERSION = 1
 MAX_ATTEMPTS = 5
 # Keys that may change between runs into the same directory without changing any image.
-_RUN_ONLY_KEYS = ("num_images", "finalize", "shard", "render", "hydra")
+_RUN_ONLY_KEYS = ("num_images", "finalize", "shard", "render", "hydra", "prefetch", "output_dir")
 
 
 def shard_root(cfg: Mapping[str, Any]) -> Path:
@@ -121,29 +126,69 @@ def run(cfg: Mapping[str, Any], progress: bool = True) -> dict:
     summary: dict[str, Any] = {"root": str(root), "images": len(indices), "skipped": len(indices) - len(todo),
                                "rendered": 0, "render_seconds": 0.0, "wall_seconds": 0.0, "rss_mb": []}
     if todo:
-        from datagen.blender import render as blender_render  # bpy only when there is work
-
         (root / "logs").mkdir(exist_ok=True)
-        blender_render.reset_blender()
-        render_setup = blender_render.configure(cfg["render"], *cfg["resolution"])
-        bar = tqdm(todo, desc=f"rendering {root.name}", unit="img", disable=not progress)
-        for index in bar:
-            start = time.perf_counter()
-            spec, seed, attempt = _sample_with_retries(cfg, index, lib)
-            result = blender_render.render(spec, cfg["render"], log_path=root / "logs" / "blender.log")
-            info = {**render_setup, **result.info, "render_seconds": result.render_seconds}
-            _write_meshes(root, spec)
-            meta = _image_meta(spec, index, seed, int(cfg["seed"]), attempt, info)
-            meta["render"]["wall_seconds"] = time.perf_counter() - start
-            write_sample(root, meta, result.rgb, result.instances, result.depth)
-            summary["rendered"] += 1
-            summary["render_seconds"] += result.render_seconds
-            summary["wall_seconds"] += time.perf_counter() - start
-            summary["rss_mb"].append(rss_mb())
-            bar.set_postfix(render_s=f"{result.render_seconds:.1f}", rss_mb=f"{summary['rss_mb'][-1]:.0f}")
+        with _scene_source(cfg, lib, todo) as scenes:
+            from datagen.blender import render as blender_render  # bpy only when there is work
+
+            _render_all(cfg, root, todo, scenes, blender_render, summary, progress)
     if cfg["finalize"]:
         finalize(root, max_preview=24)
     return summary
+
+
+@contextlib.contextmanager
+def _scene_source(cfg: Mapping[str, Any], lib: AssetLibrary, todo: list[int]):
+    """Yield an iterator of (spec, seed, attempt) for ``todo``, prepared ahead in a worker process.
+
+    Fracturing and placing a scene takes 1-2 s of one core; preparing the next scene while Cycles
+    renders the current one hides most of it. Results are identical to inline sampling because each
+    scene depends only on its own seed.
+    """
+    ahead = int(cfg.get("prefetch", 0))
+    if ahead <= 0:
+        yield (_sample_with_retries(cfg, i, lib) for i in todo)
+        return
+    # spawn, not fork: the parent may already hold Blender's threads and GPU context
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        def generate():
+            pending: deque = deque()
+            queue = iter(todo)
+            for i in itertools.islice(queue, ahead + 1):
+                pending.append(pool.submit(_sample_with_retries, cfg, i, lib))
+            while pending:
+                result = pending.popleft().result()
+                nxt = next(queue, None)
+                if nxt is not None:
+                    pending.append(pool.submit(_sample_with_retries, cfg, nxt, lib))
+                yield result
+
+        yield generate()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _render_all(cfg: Mapping[str, Any], root: Path, todo: list[int], scenes, blender_render,
+                summary: dict, progress: bool) -> None:
+    blender_render.reset_blender()
+    render_setup = blender_render.configure(cfg["render"], *cfg["resolution"])
+    bar = tqdm(todo, desc=f"rendering {root.name}", unit="img", disable=not progress)
+    start = time.perf_counter()
+    for index, (spec, seed, attempt) in zip(bar, scenes, strict=True):
+        if spec.stem != f"{index:06d}":
+            raise RuntimeError(f"scene order mismatch: got {spec.stem} for index {index}")
+        result = blender_render.render(spec, cfg["render"], log_path=root / "logs" / "blender.log")
+        info = {**render_setup, **result.info, "render_seconds": result.render_seconds}
+        _write_meshes(root, spec)
+        meta = _image_meta(spec, index, seed, int(cfg["seed"]), attempt, info)
+        write_sample(root, meta, result.rgb, result.instances, result.depth)
+        now = time.perf_counter()
+        summary["rendered"] += 1
+        summary["render_seconds"] += result.render_seconds
+        summary["wall_seconds"] += now - start
+        start = now
+        summary["rss_mb"].append(rss_mb())
+        bar.set_postfix(render_s=f"{result.render_seconds:.1f}", rss_mb=f"{summary['rss_mb'][-1]:.0f}")
 
 
 def finalize(root: Path, max_preview: int = 24) -> None:

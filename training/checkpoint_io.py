@@ -72,7 +72,8 @@ def model_from_checkpoint(
         raise TransFragInputError(f"checkpoint={path}: hyper_parameters has no 'model' field")
     model_cfg = dict(hp["model"])
     model_cfg["weights"] = None  # the checkpoint already carries the trained backbone
-    model_cfg.update(model_overrides or {})
+    # Only construction options the model already has (e.g. deform_impl) can be overridden.
+    model_cfg.update({k: v for k, v in (model_overrides or {}).items() if k in model_cfg})
     net = build_model(model_cfg)
     sd = ckpt["state_dict"]
     if ckpt.get("prefixed"):

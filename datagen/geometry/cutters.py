@@ -86,15 +86,15 @@ def make_bisector(
     return Bisector(0.5 * (a + b), n, e1, e2, noise, float(resolution))
 
 
-def halfspace(bis: Bisector, lo: np.ndarray, hi: np.ndarray, offset: float = 0.0) -> str | manifold3d.Manifold:
-    """Solid for the side of `bis` facing away from its normal, covering the box [lo, hi].
+def halfspace(bis: Bisector, points: np.ndarray, offset: float = 0.0) -> str | manifold3d.Manifold:
+    """Solid for the side of `bis` facing away from its normal, covering the hull of `points`.
 
     The sheet is moved by `offset` along the normal (negative shrinks the solid; used for the
-    fracture margin). Returns "all" if the box lies wholly inside the half-space (nothing to
-    cut), "none" if wholly outside, else a closed manifold.
+    fracture margin). Returns "all" if the points lie wholly inside the half-space (nothing to
+    cut), "none" if wholly outside, else a closed manifold (a prism whose top is the sheet,
+    just large enough to cover the points' footprint, so booleans with it stay cheap).
     """
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    rel = corners - bis.point
+    rel = np.asarray(points, dtype=np.float64) - bis.point
     u, v, w = rel @ bis.e1, rel @ bis.e2, rel @ bis.normal
     reach = bis.amplitude + 1e-9
     if w.max() < offset - reach:

@@ -152,43 +152,35 @@ def _bounds(solid: manifold3d.Manifold) -> tuple[np.ndarray, np.ndarray]:
     return b[:3], b[3:]
 
 
-def _cell(walls: list[Bisector], lo: np.ndarray, hi: np.ndarray, offset: float) -> str | manifold3d.Manifold:
-    """Solid covering box [lo, hi] on the inner side of every wall (sheets moved by `offset`).
+def _polytope(walls: list[Bisector], lo: np.ndarray, hi: np.ndarray, slack: float) -> manifold3d.Manifold:
+    """Planar cell (every plane pushed outwards by `slack`) clipped to the box [lo, hi].
 
-    Returns "all" when no wall reaches into the box and "none" when one excludes all of it.
+    Each jagged sheet stays within its amplitude of its plane, so this convex polytope contains
+    the jagged cell. It is cheap (plane trims of a box) and tight, which keeps the jagged
+    booleans small.
     """
-    solids = []
+    box = manifold3d.Manifold.cube((hi - lo).tolist(), False).translate(lo.tolist())
     for wall in walls:
-        hs = halfspace(wall, lo, hi, offset)
-        if isinstance(hs, str):
-            if hs == "none":
-                return "none"
-            continue
-        solids.append(hs)
-    if not solids:
-        return "all"
-    return manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Intersect)
-
-
-def _cell_bounds(
-    walls: list[Bisector], lo: np.ndarray, hi: np.ndarray, slack: float
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Bounding box of the planar cell (planes pushed out by `slack`) within box [lo, hi].
-
-    Each jagged sheet stays within its amplitude of its plane, so the jagged cell lies inside
-    this box; building the cutting prisms only over it keeps their triangle count small. The
-    planar cell is a convex polytope, cheap to clip with manifold's plane trims.
-    """
-    size = hi - lo
-    box = manifold3d.Manifold.cube(size.tolist(), False).translate(lo.tolist())
-    for wall in walls:
-        # Keep the side facing away from the normal: trim keeps the +normal side.
+        # trim_by_plane keeps the +normal side; the cell is on the -normal side of each wall.
         box = box.trim_by_plane((-wall.normal).tolist(), float(-(wall.point @ wall.normal) - slack))
         if box.is_empty():
-            return None
-    b = np.asarray(box.bounding_box(), dtype=np.float64)
-    pad = 1e-6 + 1e-6 * float(size.max())
-    return np.maximum(b[:3] - pad, lo), np.minimum(b[3:] + pad, hi)
+            break
+    return box
+
+
+def _cell(walls: list[Bisector], hull: manifold3d.Manifold, offset: float) -> manifold3d.Manifold:
+    """Jagged cell within `hull`: the hull cut by every wall's sheet (moved by `offset`)."""
+    cell = hull
+    for wall in walls:
+        if cell.is_empty():
+            break
+        hs = halfspace(wall, cell.to_mesh64().vert_properties[:, :3], offset)
+        if isinstance(hs, str):
+            if hs == "none":
+                return manifold3d.Manifold()
+            continue
+        cell = cell ^ hs
+    return cell
 
 
 def _carve(
@@ -198,26 +190,18 @@ def _carve(
 
     The cell solid is built first and then both intersected with and subtracted from the
     remainder. (Subtracting the piece itself instead would subtract surfaces coincident with the
-    remainder's own, which leaves zero-volume slivers.) The cell solid only has to be right
-    inside the remainder's bounds and the cell's own bounds; outside them it never meets material.
+    remainder's own, which leaves zero-volume slivers.) The cell only has to be right inside the
+    remainder's (padded) bounds: outside them it never meets material.
     """
     lo, hi = _bounds(remainder)
-    slack = max((w.amplitude for w in walls), default=0.0) + 0.5 * margin
-    box = _cell_bounds(walls, lo, hi, slack)
-    if box is None:
+    pad = 1e-3 * float((hi - lo).max()) + 1e-5  # keep box faces off the material's own faces
+    slack = 1.01 * max((w.amplitude for w in walls), default=0.0) + 0.5 * margin + 1e-6
+    hull = _polytope(walls, lo - pad, hi + pad, slack)
+    if hull.is_empty():
         return manifold3d.Manifold(), remainder
-    lo, hi = box
-    inner = _cell(walls, lo, hi, -0.5 * margin)
-    outer = inner if margin <= 0.0 else _cell(walls, lo, hi, 0.5 * margin)
-    if isinstance(inner, str):
-        piece = remainder if inner == "all" else manifold3d.Manifold()
-    else:
-        piece = remainder ^ inner
-    if isinstance(outer, str):
-        rest = manifold3d.Manifold() if outer == "all" else remainder
-    else:
-        rest = remainder - outer
-    return piece, rest
+    inner = _cell(walls, hull, -0.5 * margin)
+    outer = inner if margin <= 0.0 else _cell(walls, hull, 0.5 * margin)
+    return remainder ^ inner, remainder - outer
 
 
 def _voronoi(

@@ -40,7 +40,7 @@ SHAPE_CLASSES: tuple[str, ...] = (PLANAR, CURVED, IRREGULAR)
 DEFAULT_CURVED_RMSE = 0.0005  # metres, see module docstring
 _MAX_CURVED_RADIUS = 1.0  # metres; flatter than this is treated as a plane
 _MAX_AXIS_ANGLE_DEG = 20.0
-_MAX_FIT_POINTS = 400
+_MAX_FIT_POINTS = 300
 
 
 def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
@@ -74,7 +74,12 @@ def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
     def resid(x: np.ndarray) -> np.ndarray:
         return np.linalg.norm(pts - x[:3], axis=1) - x[3]
 
-    res = least_squares(resid, np.append(c0, r0), method="lm")
+    def jac(x: np.ndarray) -> np.ndarray:
+        d = pts - x[:3]
+        dist = np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        return np.hstack([-d / dist, -np.ones((len(pts), 1))])
+
+    res = least_squares(resid, np.append(c0, r0), jac=jac, method="lm", max_nfev=100)
     rmse = float(np.sqrt(np.mean(res.fun**2)))
     return res.x[:3], float(abs(res.x[3])), rmse
 
@@ -127,7 +132,8 @@ def fit_cylinder(
         radial = d - np.outer(d @ axis, axis)
         return np.linalg.norm(radial, axis=1) - x[4]
 
-    res = least_squares(resid, np.array([0.0, 0.0, 0.0, 0.0, max(r0, 1e-6)]), method="lm")
+    x0 = np.array([0.0, 0.0, 0.0, 0.0, max(r0, 1e-6)])
+    res = least_squares(resid, x0, method="lm", max_nfev=200)
     c, axis = unpack(res.x)
     rmse = float(np.sqrt(np.mean(res.fun**2)))
     return c, axis, float(abs(res.x[4])), rmse
@@ -192,6 +198,9 @@ def fit_sheet(mesh: trimesh.Trimesh, faces: np.ndarray, curved_rmse: float) -> S
     pts, nrm, w = _sheet_points(mesh, faces)
     area = float(mesh.area_faces[faces].sum())
     _, _, plane_rmse = fit_plane(pts)
+    if plane_rmse <= 0.1 * curved_rmse:
+        # Flat to well within the tolerance: no curved model can be "clearly better".
+        return SheetFit("flat", area, plane_rmse)
     best = SheetFit("free", area, np.inf)
     if len(faces) >= 3:
         try:

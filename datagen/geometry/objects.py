@@ -253,9 +253,14 @@ def _dish(p: dict[str, float]) -> manifold3d.Manifold:
 def _bowl(p: dict[str, float]) -> manifold3d.Manifold:
     r, h = p["radius"], p["height"]
     rb = p["base_frac"] * r
-    th = _quarter()
-    # Quarter ellipse: horizontal where it leaves the base, vertical at the rim.
-    wall = np.column_stack([rb + (r - rb) * np.sin(th), h * (1.0 - np.cos(th))])
+    # Spherical zone through the base edge (rb, 0) and the rim (r, h): the circle's centre sits
+    # on the axis at zc, so the wall is a true sphere (real bowls are close to one).
+    zc = (r * r + h * h - rb * rb) / (2.0 * h)
+    rho = float(np.hypot(rb, zc))
+    a0, a1 = np.arctan2(-zc, rb), np.arctan2(h - zc, r)
+    ang = np.linspace(a0, a1, _CURVE_SEGMENTS + 1)
+    wall = np.column_stack([rho * np.cos(ang), zc + rho * np.sin(ang)])
+    wall[0], wall[-1] = (rb, 0.0), (r, h)
     outer = np.vstack([[[0.0, 0.0]], wall])
     return _vessel(outer, p["wall"], p["wall"])
 

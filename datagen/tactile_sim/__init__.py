@@ -2,6 +2,7 @@
 
 numpy / scipy / trimesh only (no Blender).  See docs/tactile.md for the model and conventions.
 """
+
 from datagen.tactile_sim.contact import Contact, fracture_patches, sample_edge_contacts, sensor_axes
 from datagen.tactile_sim.depth import penetration_from_mesh, rasterize_depth
 from datagen.tactile_sim.gel import contact_mask, gel_height, height_gradient, normals_from_gradient

@@ -1,4 +1,5 @@
 """Where and how the finger presses: contacts on fracture edges and the sensor frame they define."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -4,6 +4,7 @@ Triangles are rasterised in numpy, grouped by their pixel bounding-box size so t
 triangles (most of a fine mesh) go through one broadcast per group and only the few large ones
 are looped over.  This keeps a 320 x 240 frame well under 0.1 s without embree.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -34,7 +35,9 @@ def rasterize_depth(vertices_mm: np.ndarray, faces: np.ndarray, sensor: SensorSp
     r0 = np.clip(np.ceil(row.min(1)), 0, h).astype(np.int64)
     r1 = np.clip(np.floor(row.max(1)), -1, h - 1).astype(np.int64)
     # Screen-space edge functions; orthographic projection makes z affine in (col, row).
-    area = (col[:, 1] - col[:, 0]) * (row[:, 2] - row[:, 0]) - (col[:, 2] - col[:, 0]) * (row[:, 1] - row[:, 0])
+    area = (col[:, 1] - col[:, 0]) * (row[:, 2] - row[:, 0]) - (col[:, 2] - col[:, 0]) * (
+        row[:, 1] - row[:, 0]
+    )
     live = (c1 >= c0) & (r1 >= r0) & (np.abs(area) > 1e-12)
     size = np.maximum(c1 - c0, r1 - r0) + 1
     lo = 0
@@ -42,11 +45,23 @@ def rasterize_depth(vertices_mm: np.ndarray, faces: np.ndarray, sensor: SensorSp
         sel = np.flatnonzero(live & (size > lo) & ((size <= k) if k is not None else True))
         if k is None:
             for t in sel:  # large triangles: one full bbox each
-                _raster_group(depth, col[t : t + 1], row[t : t + 1], z[t : t + 1], area[t : t + 1],
-                              c0[t : t + 1], r0[t : t + 1], c1[t : t + 1], r1[t : t + 1],
-                              int(size[t]), w)
+                _raster_group(
+                    depth,
+                    col[t : t + 1],
+                    row[t : t + 1],
+                    z[t : t + 1],
+                    area[t : t + 1],
+                    c0[t : t + 1],
+                    r0[t : t + 1],
+                    c1[t : t + 1],
+                    r1[t : t + 1],
+                    int(size[t]),
+                    w,
+                )
         elif sel.size:
-            _raster_group(depth, col[sel], row[sel], z[sel], area[sel], c0[sel], r0[sel], c1[sel], r1[sel], k, w)
+            _raster_group(
+                depth, col[sel], row[sel], z[sel], area[sel], c0[sel], r0[sel], c1[sel], r1[sel], k, w
+            )
         if k is not None:
             lo = k
     return depth.reshape(h, w)
@@ -72,8 +87,9 @@ def _raster_group(
     inside_box = (pc <= c1[:, None, None]) & (pr <= r1[:, None, None])
 
     def edge(a: int, b: int) -> np.ndarray:
-        return ((col[:, b] - col[:, a])[:, None, None] * (pr - row[:, a, None, None])
-                - (row[:, b] - row[:, a])[:, None, None] * (pc - col[:, a, None, None]))
+        return (col[:, b] - col[:, a])[:, None, None] * (pr - row[:, a, None, None]) - (
+            row[:, b] - row[:, a]
+        )[:, None, None] * (pc - col[:, a, None, None])
 
     inv = 1.0 / area[:, None, None]
     l0 = edge(1, 2) * inv
@@ -99,7 +115,9 @@ def penetration_from_mesh(
     depth = rasterize_depth(verts, np.asarray(mesh.faces), sensor)
     finite = np.isfinite(depth)
     if not finite.any():
-        raise ValueError("penetration_from_mesh: the mesh does not cover the sensor's field of view at this contact")
+        raise ValueError(
+            "penetration_from_mesh: the mesh does not cover the sensor's field of view at this contact"
+        )
     first = depth[finite].min()
     pen = np.where(finite, np.clip(contact.depth_mm - (depth - first), 0.0, contact.depth_mm), 0.0)
     return pen, depth

@@ -6,6 +6,7 @@ thick, skin tens of micrometres), so the visible surface is the penetration map 
 filtered at ~0.1-0.2 mm.  A Gaussian is the simplest kernel with that width; it also spreads a
 small skirt outside the touched area, as real frames show.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,7 +16,9 @@ DEFAULT_GEL_SIGMA_MM = 0.12
 CONTACT_THRESHOLD_MM = 0.01  # below ~10 um the Mini's shading change is lost in sensor noise
 
 
-def gel_height(penetration_mm: np.ndarray, mm_per_px: float, sigma_mm: float = DEFAULT_GEL_SIGMA_MM) -> np.ndarray:
+def gel_height(
+    penetration_mm: np.ndarray, mm_per_px: float, sigma_mm: float = DEFAULT_GEL_SIGMA_MM
+) -> np.ndarray:
     """Visible gel indentation (mm, positive into the gel): penetration smoothed by the elastic kernel."""
     pen = np.asarray(penetration_mm, dtype=np.float64)
     if sigma_mm <= 0:

@@ -5,6 +5,7 @@ region (the object drags the gel it holds) and the lateral bulge of a nearly inc
 elastomer, which pushes material away from an indentation, i.e. along -grad(H) of a smoothed
 height map, scaled by a length of the order of the gel thickness.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -48,8 +49,12 @@ def displaced_markers(
     smooth_h = gaussian_filter(height_mm, spec.bulge_sigma_mm / s, mode="nearest")
     gy, gx = np.gradient(smooth_h, s)
     hold = gaussian_filter(contact.astype(np.float64), spec.bulge_sigma_mm / s, mode="nearest")
-    col = np.clip(np.round(centres_mm[:, 0] / s + (sensor.width_px - 1) / 2).astype(int), 0, sensor.width_px - 1)
-    row = np.clip(np.round(centres_mm[:, 1] / s + (sensor.height_px - 1) / 2).astype(int), 0, sensor.height_px - 1)
+    col = np.clip(
+        np.round(centres_mm[:, 0] / s + (sensor.width_px - 1) / 2).astype(int), 0, sensor.width_px - 1
+    )
+    row = np.clip(
+        np.round(centres_mm[:, 1] / s + (sensor.height_px - 1) / 2).astype(int), 0, sensor.height_px - 1
+    )
     disp = -spec.bulge_mm * np.stack([gx[row, col], gy[row, col]], axis=1)
     disp += hold[row, col, None] * np.asarray(shear_mm)[None, :]
     return centres_mm + disp

@@ -16,6 +16,7 @@ crosstalk X between LED spectra and camera filters.  Dividing by the flat-gel ba
 cancels v_k when X is diagonal, leaving I/B - 1 = S (n - e_z) with a constant 3 x 3 matrix S:
 that is what ``reassembly.tactile`` calibrates and inverts.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -45,7 +46,11 @@ class LambertianParams:
     intensity: tuple[float, float, float] = (0.55, 0.45, 0.57)
     ambient: tuple[float, float, float] = (0.35, 0.35, 0.35)
     # Rows: camera R, G, B; columns: red, green, blue LED.  Mild crosstalk, as with real filters.
-    crosstalk: tuple[tuple[float, float, float], ...] = ((1.0, 0.08, 0.04), (0.06, 1.0, 0.08), (0.04, 0.10, 1.0))
+    crosstalk: tuple[tuple[float, float, float], ...] = (
+        (1.0, 0.08, 0.04),
+        (0.06, 1.0, 0.08),
+        (0.04, 0.10, 1.0),
+    )
     side_falloff: float = 0.25  # relative brightness change across the frame towards each LED
     vignetting: float = 0.30  # radial darkening at the frame corners
     vignetting_centre: tuple[float, float] = (0.0, 0.0)  # offset of the optical centre, fraction of W/H

@@ -1,4 +1,5 @@
 """GelSight Mini sensor geometry (processed output resolution)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,7 +13,10 @@ MINI_MM_PER_PX = 0.0634  # processed 320x240 frame over the Mini's ~20 x 15 mm s
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """Image size (W x H) and scale; pixel (row, col) centres sit at ((i - (H-1)/2), (j - (W-1)/2)) * scale."""
+    """Image size (W x H) and scale.
+
+    Pixel (row i, col j) centres sit at ((i - (H-1)/2), (j - (W-1)/2)) * scale mm from the centre.
+    """
 
     width_px: int = MINI_WIDTH_PX
     height_px: int = MINI_HEIGHT_PX

@@ -1,4 +1,5 @@
 """Press a fragment into a simulated GelSight Mini: gel height, RGB frame and ground truth."""
+
 from __future__ import annotations
 
 import time
@@ -86,7 +87,9 @@ def simulate_from_penetration(
     sensor = config.sensor
     pen = np.asarray(penetration_mm, dtype=np.float64)
     if pen.shape != sensor.shape:
-        raise ValueError(f"simulate_from_penetration.penetration_mm: shape {pen.shape} != sensor {sensor.shape}")
+        raise ValueError(
+            f"simulate_from_penetration.penetration_mm: shape {pen.shape} != sensor {sensor.shape}"
+        )
     t0 = time.perf_counter()
     sigma = _draw(rng, config.gel_sigma_mm)
     height = gel_height(pen, sensor.mm_per_px, sigma)

@@ -11,6 +11,7 @@ slope magnitude arctan|grad| in [0, pi/2], direction atan2 in [-pi, pi], feature
 Deviation: the flat-gel table entry is subtracted so an undeformed gel renders exactly the
 background frame (the ratio normalisation downstream relies on that).
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -43,13 +44,17 @@ class TaximTableOptics:
     def __post_init__(self) -> None:
         folder = Path(self.calib_dir) if self.calib_dir is not None else find_taxim_calibration()
         if folder is None or not (folder / "polycalib.npz").is_file():
-            raise FileNotFoundError("TaximTableOptics.calib_dir: no taxim calibration found (pip install taxim)")
+            raise FileNotFoundError(
+                "TaximTableOptics.calib_dir: no taxim calibration found (pip install taxim)"
+            )
         poly = np.load(folder / "polycalib.npz")
         self._tables = np.stack([poly["grad_b"], poly["grad_g"], poly["grad_r"]]) / 255.0  # (3, B, B, 6)
         self._bins = int(poly["bins"])
         f0 = np.load(folder / "dataPack.npz")["f0"]  # BGR uint8 at native size
         h, w = self.sensor.shape
-        self._background = cv2.resize(f0[..., ::-1], (w, h), interpolation=cv2.INTER_AREA).astype(np.float64) / 255
+        self._background = (
+            cv2.resize(f0[..., ::-1], (w, h), interpolation=cv2.INTER_AREA).astype(np.float64) / 255
+        )
         nh, nw = self.native_size
         yy, xx = np.meshgrid(np.linspace(0, nh, h + 1)[:-1], np.linspace(0, nw, w + 1)[:-1], indexing="ij")
         self._features = np.stack([xx * xx, yy * yy, xx * yy, xx, yy, np.ones_like(xx)], axis=-1)
@@ -61,7 +66,9 @@ class TaximTableOptics:
         # taxim bins the gradient of the negated height, row derivative first.
         direction = np.arctan2(-gy, -gx)
         i_mag = np.clip((mag / (0.5 * np.pi / (self._bins - 1))).astype(np.int64), 0, self._bins - 1)
-        i_dir = np.clip(((direction + np.pi) / (2 * np.pi / (self._bins - 1))).astype(np.int64), 0, self._bins - 1)
+        i_dir = np.clip(
+            ((direction + np.pi) / (2 * np.pi / (self._bins - 1))).astype(np.int64), 0, self._bins - 1
+        )
         coeff = self._tables[:, i_mag, i_dir]  # (3, H, W, 6)
         return np.einsum("chwf,hwf->hwc", coeff, self._features)
 
@@ -69,4 +76,6 @@ class TaximTableOptics:
         return self._background.copy()
 
     def render(self, gradient: np.ndarray) -> np.ndarray:
-        return np.clip(self._background + self._lookup(np.asarray(gradient, dtype=np.float64)) - self._flat, 0, 1)
+        return np.clip(
+            self._background + self._lookup(np.asarray(gradient, dtype=np.float64)) - self._flat, 0, 1
+        )

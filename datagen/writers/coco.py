@@ -51,7 +51,7 @@ def _info(root: Path) -> dict[str, Any]:
     if ds_path.is_file():
         ds = read_json(ds_path)
         if isinstance(ds, dict):
-            for key in ("version", "global_seed"):
+            for key in ("version", "format_version", "global_seed", "content_hash"):
                 if key in ds:
                     info[key] = ds[key]
     return info

@@ -28,7 +28,7 @@ class MatchConfig:
     extrema_prominence: float = 0.2  # minimum prominence, as a fraction of the height range
     complementary: bool = True  # mating fracture surfaces: peaks meet troughs, gradients oppose
     # --- transform search ---
-    contact_tol_mm: float = 1.0  # an edge point within this of the other edge is "in contact"
+    contact_tol_mm: float = 0.6  # an edge point within this of the other edge is "in contact"
     window_len_mm: float = 10.0  # contour-segment length for correspondence hypotheses
     window_stride_mm: float = 2.0
     window_points: int = 20
@@ -36,8 +36,8 @@ class MatchConfig:
     angle_bin_deg: float = 4.0  # hypotheses closer than this (and translation_bin_mm) are merged
     translation_bin_mm: float = 2.0
     max_hypotheses: int = 60
-    refine_top: int = 8  # hypotheses refined with ICP and fully scored
-    icp_max_dist_mm: float = 1.5
+    refine_top: int = 10  # hypotheses refined with ICP and fully scored
+    icp_max_dist_mm: float = 1.0
     icp_max_iter: int = 40
     max_overlap: float = 0.05  # area overlap / smaller area allowed for a valid placement
     overlap_raster_mm: float = 0.5

@@ -58,12 +58,25 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None) 
 
 
 def edge_set_from_profile(profile: TactileProfile, window_px: int = 5) -> EdgeSet:
-    """Edge pixels of one tactile frame in sensor mm, ordered along their principal axis."""
+    """Edge pixels of one tactile frame in sensor mm, thinned to a polyline along their principal axis.
+
+    The edge mask is a band a few pixels wide; averaging it in one-pixel bins along the principal
+    axis gives an ordered centre line (fine for the nearly straight edge one frame sees).
+    """
     px, h, g = profile_edge_samples(profile, window_px)
     if len(px) < 3:
         raise ValueError(f"edge_set_from_profile: only {len(px)} edge pixels")
     pts = px * profile.mm_per_px
     c = pts - pts.mean(axis=0)
     axis = np.linalg.svd(c, full_matrices=False)[2][0]
-    order = np.argsort(c @ axis, kind="stable")
-    return EdgeSet(points=pts[order], height=h[order], gradient=g[order], runs=[np.arange(len(pts))])
+    t = c @ axis
+    b = np.floor((t - t.min()) / profile.mm_per_px).astype(int)
+    used, inv = np.unique(b, return_inverse=True)
+    cnt = np.bincount(inv)
+
+    def mean(x: np.ndarray) -> np.ndarray:
+        return np.bincount(inv, weights=np.nan_to_num(x), minlength=len(used)) / cnt
+
+    P = np.column_stack([mean(pts[:, 0]), mean(pts[:, 1])])
+    G = np.column_stack([mean(g[:, 0]), mean(g[:, 1])])
+    return EdgeSet(points=P, height=mean(h), gradient=G, runs=[np.arange(len(P))])

@@ -4,22 +4,36 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from reassembly.geometry import wrap_angle
+
 
 def orientation_histogram(gradients: np.ndarray, n_bins: int = 16) -> tuple[np.ndarray, float]:
-    """Magnitude-weighted histogram of gradient angles over [-pi, pi), normalised to sum 1,
-    and the dominant angle (centre of the fullest bin). All-zero input gives a zero histogram."""
+    """Magnitude-weighted histogram of gradient angles over [-pi, pi), normalised to sum 1, and the
+    dominant angle. All-zero input gives a zero histogram.
+
+    Votes are split linearly between the two nearest bin centres and the dominant angle is the
+    parabolic peak of the fullest bin: with hard bins a field rotated by a few degrees can jump a
+    whole bin (22.5 deg for 16 bins) and the score would be dominated by binning, not by the data.
+    """
     g = np.asarray(gradients, dtype=float).reshape(-1, 2)
     g = g[np.all(np.isfinite(g), axis=1)]
     ang = np.arctan2(g[:, 1], g[:, 0])
     mag = np.hypot(g[:, 0], g[:, 1])
-    idx = np.minimum(((ang + np.pi) / (2 * np.pi) * n_bins).astype(int), n_bins - 1)
-    h = np.bincount(idx, weights=mag, minlength=n_bins)
+    width = 2 * np.pi / n_bins
+    pos = (ang + np.pi) / width - 0.5  # in bin-centre units
+    lo = np.floor(pos).astype(int)
+    frac = pos - lo
+    h = np.bincount(lo % n_bins, weights=mag * (1 - frac), minlength=n_bins)
+    h += np.bincount((lo + 1) % n_bins, weights=mag * frac, minlength=n_bins)
     total = h.sum()
     if total <= 0:
         return np.zeros(n_bins), 0.0
     h = h / total
     k = int(np.argmax(h))
-    return h, float(-np.pi + (k + 0.5) * 2 * np.pi / n_bins)
+    left, mid, right = h[(k - 1) % n_bins], h[k], h[(k + 1) % n_bins]
+    denom = left - 2 * mid + right
+    offset = 0.5 * (left - right) / denom if denom < 0 else 0.0
+    return h, float(wrap_angle(-np.pi + (k + 0.5 + offset) * width))
 
 
 def angle_difference(a: float | np.ndarray, b: float | np.ndarray) -> float | np.ndarray:

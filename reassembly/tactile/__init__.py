@@ -3,6 +3,7 @@
 numpy / scipy / OpenCV only.  Conventions: x along columns, y along rows, H positive into the
 gel, normal n ~ (-dH/dx, -dH/dy, 1); see docs/tactile.md.
 """
+
 from reassembly.tactile.calibration import (
     Calibration,
     calibrate_from_ball_presses,

@@ -1,4 +1,9 @@
-"""CLI: ``python -m reassembly.tactile.calibrate --frames DIR --background FILE --radius-mm R --mm-per-px P --out c.json``."""
+"""CLI: fit a calibration from ball presses.
+
+``python -m reassembly.tactile.calibrate --frames DIR --background FILE --radius-mm R --mm-per-px P
+--out calib.json``
+"""
+
 from __future__ import annotations
 
 import argparse
@@ -34,13 +39,18 @@ def main(argv: list[str] | None = None) -> int:
             if img.shape != background.shape:
                 raise TactileInputError(f"{p}: size {img.shape} does not match background {background.shape}")
             frames.append(img)
-        cal = calibrate_from_ball_presses(frames, background, args.radius_mm, args.mm_per_px, fit_gain=args.fit_gain)
+        cal = calibrate_from_ball_presses(
+            frames, background, args.radius_mm, args.mm_per_px, fit_gain=args.fit_gain
+        )
     except TactileInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     cal.meta["frame_files"] = [p.name for p in paths]
     cal.save(args.out)
-    print(f"{args.out}: {len(frames)} frames, {cal.meta['pixels']} pixels, fit residual RMS {cal.residual:.4f} (I/B - 1)")
+    print(
+        f"{args.out}: {len(frames)} frames, {cal.meta['pixels']} pixels, "
+        f"fit residual RMS {cal.residual:.4f} (I/B - 1)"
+    )
     return 0
 
 

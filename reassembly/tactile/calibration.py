@@ -6,6 +6,7 @@ equations in the nine entries of S; their least-squares solution is the calibrat
 optional quadratic per-channel gain g_c(x, y) absorbs illumination non-uniformity the
 background ratio does not cancel (e.g. colour crosstalk between LEDs with different fall-off).
 """
+
 from __future__ import annotations
 
 import json
@@ -36,7 +37,9 @@ class Calibration:
     def __post_init__(self) -> None:
         self.light_matrix = np.asarray(self.light_matrix, dtype=np.float64)
         if self.light_matrix.shape != (3, 3) or not np.isfinite(self.light_matrix).all():
-            raise TactileInputError(f"Calibration.light_matrix: expected finite (3, 3), got {self.light_matrix.shape}")
+            raise TactileInputError(
+                f"Calibration.light_matrix: expected finite (3, 3), got {self.light_matrix.shape}"
+            )
         if not self.mm_per_px > 0:
             raise TactileInputError(f"Calibration.mm_per_px: must be > 0, got {self.mm_per_px}")
         if self.gain_poly is not None:
@@ -125,7 +128,7 @@ def fit_circle(mask: np.ndarray) -> tuple[float, float, float]:
     if rows.size < 8:
         raise TactileInputError("ball press: contact region too small to fit a circle")
     a = np.stack([cols, rows, np.ones_like(cols)], axis=1).astype(np.float64)
-    b = (cols.astype(np.float64) ** 2 + rows.astype(np.float64) ** 2)
+    b = cols.astype(np.float64) ** 2 + rows.astype(np.float64) ** 2
     (p, q, c), *_ = np.linalg.lstsq(a, b, rcond=None)
     cx, cy = p / 2, q / 2
     return float(cx), float(cy), float(np.sqrt(max(c + cx * cx + cy * cy, 0.0)))
@@ -141,8 +144,9 @@ def detect_contact_circle(diff: np.ndarray, threshold: float | None = None) -> t
     return fit_circle(labels == 1 + int(np.argmax(sizes)))
 
 
-def ball_normals(shape: tuple[int, int], circle: tuple[float, float, float], radius_mm: float,
-                 mm_per_px: float) -> tuple[np.ndarray, np.ndarray]:
+def ball_normals(
+    shape: tuple[int, int], circle: tuple[float, float, float], radius_mm: float, mm_per_px: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Normals (H, W, 3) of a ball of ``radius_mm`` centred on ``circle`` and where they are valid."""
     cx, cy, _ = circle
     h, w = shape

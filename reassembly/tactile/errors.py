@@ -1,4 +1,5 @@
 """One exception type for bad tactile input, so CLIs can print a single line and exit."""
+
 from __future__ import annotations
 
 

@@ -1,4 +1,5 @@
 """Figure-9-style panel: RGB frame | edge mask | gradient field | height map, side by side."""
+
 from __future__ import annotations
 
 from pathlib import Path

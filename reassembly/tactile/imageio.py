@@ -1,4 +1,5 @@
 """Reading frames and checking shapes, with one-line errors that name the file or field."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,5 @@
 """Contact and edge masks from the background-normalised difference image."""
+
 from __future__ import annotations
 
 import cv2

@@ -5,6 +5,7 @@ rows, heights H are positive into the gel, and the gel normal is n ~ (-dH/dx, -d
 Hence G = (dH/dx, dH/dy) = (-nx/nz, -ny/nz), as in the paper.  The light matrix S holds one row
 per camera channel (R, G, B): the channel's response to the normal.
 """
+
 from __future__ import annotations
 
 import numpy as np

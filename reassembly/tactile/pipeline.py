@@ -1,4 +1,5 @@
 """Frame + reference frame -> TactileProfile: contact mask, edge mask, gradient, height."""
+
 from __future__ import annotations
 
 import time

@@ -11,6 +11,7 @@ forward differences of any height map are integrated back to that map to machine
 Using indices ``1 .. N`` instead (as some public GelSight SDKs do) shifts every eigenvalue up,
 which over-damps low frequencies and makes dents visibly too shallow; the tests check this.
 """
+
 from __future__ import annotations
 
 from typing import Literal
@@ -72,7 +73,9 @@ def poisson_dct(
     gx = np.asarray(gx, dtype=np.float64)
     gy = np.asarray(gy, dtype=np.float64)
     if gx.ndim != 2 or gx.shape != gy.shape:
-        raise TactileInputError(f"poisson_dct.gx/gy: expected two equal (H, W) arrays, got {gx.shape}, {gy.shape}")
+        raise TactileInputError(
+            f"poisson_dct.gx/gy: expected two equal (H, W) arrays, got {gx.shape}, {gy.shape}"
+        )
     if min(gx.shape) < 2:
         raise TactileInputError(f"poisson_dct.gx: need at least 2x2 pixels, got {gx.shape}")
     if not spacing > 0:

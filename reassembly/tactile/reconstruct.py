@@ -1,4 +1,8 @@
-"""CLI: ``python -m reassembly.tactile.reconstruct FRAME.png --background BG.png [--calib c.json] --out DIR``."""
+"""CLI: reconstruct one frame into a figure PNG and an .npz.
+
+``python -m reassembly.tactile.reconstruct FRAME.png --background BG.png [--calib c.json] --out DIR``
+"""
+
 from __future__ import annotations
 
 import argparse
@@ -25,7 +29,9 @@ def main(argv: list[str] | None = None) -> int:
         frame = read_rgb(args.frame)
         background = read_rgb(args.background)
         if frame.shape != background.shape:
-            raise TactileInputError(f"{args.background}: size {background.shape} does not match {args.frame} {frame.shape}")
+            raise TactileInputError(
+                f"{args.background}: size {background.shape} does not match {args.frame} {frame.shape}"
+            )
         cal = Calibration.load(args.calib) if args.calib else default_calibration()
         mask = read_mask(args.mask) if args.mask else None
         profile = reconstruct(frame, background, cal, contact_mask=mask, suppress_markers=args.markers)
@@ -35,7 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     stem = args.frame.stem
     png = write_profile_figure(profile, args.out / f"{stem}_profile.png")
     npz = save_profile_npz(profile, args.out / f"{stem}_profile.npz")
-    print(f"{png}\n{npz}\ncontact {int(profile.contact_mask.sum())} px, max height {profile.height_mm.max():.3f} mm")
+    print(
+        f"{png}\n{npz}\ncontact {int(profile.contact_mask.sum())} px, "
+        f"max height {profile.height_mm.max():.3f} mm"
+    )
     return 0
 
 

@@ -1,11 +1,17 @@
 """Shared simulated ball presses (built once per session: the simulator is the slow part)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from datagen.tactile_sim import LambertianOptics, SimConfig, sample_lambertian_params, simulate_from_penetration
-from datagen.tactile_sim import shapes
+from datagen.tactile_sim import (
+    LambertianOptics,
+    SimConfig,
+    sample_lambertian_params,
+    shapes,
+    simulate_from_penetration,
+)
 
 BALL_RADIUS_MM = 3.0
 

@@ -1,4 +1,5 @@
 """Calibration from ball presses, JSON round trip, the shipped default and the CLI."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,18 +7,24 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import BALL_RADIUS_MM
 
 from datagen.tactile_sim import MINI, LambertianParams, ratio_light_matrix
-from reassembly.tactile import Calibration, TactileInputError, calibrate_from_ball_presses, default_calibration
+from reassembly.tactile import (
+    Calibration,
+    TactileInputError,
+    calibrate_from_ball_presses,
+    default_calibration,
+)
 from reassembly.tactile.calibrate import main as calibrate_main
+
+BALL_RADIUS_MM = 3.0  # as in conftest.ball_presses
 
 
 def test_recovers_light_matrix(ball_presses) -> None:
     frames, bg, truth = ball_presses
     cal = calibrate_from_ball_presses(frames, bg, BALL_RADIUS_MM, MINI.mm_per_px)
     assert np.abs(cal.light_matrix - truth).max() < 0.03
-    assert cal.residual < 0.01
+    assert cal.residual < 0.02  # mostly sensor noise: ~1.5 DN on a ~140 DN background
     assert cal.meta["frames"] == 6
 
 
@@ -50,9 +57,20 @@ def test_cli_reports_residual(tmp_path: Path, ball_presses, capsys) -> None:
     for i, f in enumerate(frames[:3]):
         cv2.imwrite(str(tmp_path / "frames" / f"ball_{i}.png"), f[..., ::-1])
     cv2.imwrite(str(tmp_path / "bg.png"), bg[..., ::-1])
-    rc = calibrate_main(["--frames", str(tmp_path / "frames"), "--background", str(tmp_path / "bg.png"),
-                         "--radius-mm", str(BALL_RADIUS_MM), "--mm-per-px", str(MINI.mm_per_px),
-                         "--out", str(tmp_path / "calib.json")])
+    rc = calibrate_main(
+        [
+            "--frames",
+            str(tmp_path / "frames"),
+            "--background",
+            str(tmp_path / "bg.png"),
+            "--radius-mm",
+            str(BALL_RADIUS_MM),
+            "--mm-per-px",
+            str(MINI.mm_per_px),
+            "--out",
+            str(tmp_path / "calib.json"),
+        ]
+    )
     assert rc == 0
     assert "residual" in capsys.readouterr().out
     assert Calibration.load(tmp_path / "calib.json").meta["frames"] == 3
@@ -72,8 +90,20 @@ def test_bad_inputs(tmp_path: Path, ball_presses, capsys) -> None:
     (tmp_path / "short.json").write_text('{"light_matrix": [[1, 0], [0, 1]], "mm_per_px": 0.06}')
     with pytest.raises(TactileInputError, match="short.json: Calibration.light_matrix"):
         Calibration.load(tmp_path / "short.json")
-    rc = calibrate_main(["--frames", str(tmp_path / "nowhere"), "--background", "x.png", "--radius-mm", "3",
-                         "--mm-per-px", "0.06", "--out", str(tmp_path / "o.json")])
+    rc = calibrate_main(
+        [
+            "--frames",
+            str(tmp_path / "nowhere"),
+            "--background",
+            "x.png",
+            "--radius-mm",
+            "3",
+            "--mm-per-px",
+            "0.06",
+            "--out",
+            str(tmp_path / "o.json"),
+        ]
+    )
     assert rc == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "nowhere" in err

@@ -1,4 +1,5 @@
 """Photometric stereo against a known light matrix, in both input conventions."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -31,8 +32,11 @@ def test_sign_convention_matches_simulator() -> None:
     # A ramp rising along +x (dH/dx > 0) must come back with a positive x gradient.
     from datagen.tactile_sim import LambertianOptics
 
-    optics = LambertianOptics(LambertianParams(texture=0.0, vignetting=0.0, side_falloff=0.0,
-                                               crosstalk=((1, 0, 0), (0, 1, 0), (0, 0, 1))))
+    optics = LambertianOptics(
+        LambertianParams(
+            texture=0.0, vignetting=0.0, side_falloff=0.0, crosstalk=((1, 0, 0), (0, 1, 0), (0, 0, 1))
+        )
+    )
     grad = np.zeros((240, 320, 2))
     grad[..., 0] = 0.3
     grad[..., 1] = -0.1

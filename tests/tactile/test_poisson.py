@@ -1,4 +1,5 @@
 """DCT Poisson solver: exactness on discrete surfaces and the 1..N frequency-index trap."""
+
 from __future__ import annotations
 
 import time

@@ -1,0 +1,202 @@
+"""Global assembly planning from pairwise matches (paper section IV.E, experiments 5-6).
+
+Per parent object: a maximum spanning tree over accepted pairwise matches (weight = S(T) x
+coverage), grown from the best-connected fragment (Prim), which gives both the composition of
+pairwise transforms and the placement order (each fragment is placed against one already
+placed). Non-tree matches are loop closures: their measured transform is compared with the one
+the tree implies; consistent ones then refine the poses by a few rounds of weighted pose
+averaging (a tiny pose-graph relaxation), inconsistent ones are reported. Fragments in no
+accepted match are reported as unplaced.
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from reassembly import _validate as v
+from reassembly.contour import FusedContour
+from reassembly.geometry import invert_transform, make_transform, transform_error
+from reassembly.matching.config import MatchConfig
+from reassembly.matching.pairwise import PairMatch, match_pair
+
+
+@dataclass
+class AssemblyConfig:
+    min_total: float = 0.5  # pairwise S(T) below this is not trusted
+    loop_rot_tol_deg: float = 3.0
+    loop_trans_tol_mm: float = 2.0
+    relax_iterations: int = 10
+    match: MatchConfig = field(default_factory=MatchConfig)
+
+    def __post_init__(self) -> None:
+        v.unit_interval(self, "min_total")
+        v.positive(self, "loop_rot_tol_deg", "loop_trans_tol_mm")
+        v.non_negative(self, "relax_iterations")
+
+
+@dataclass
+class Placement:
+    id: str
+    transform: np.ndarray  # fragment frame -> assembly (anchor) frame
+    order: int  # 0 = anchor
+    attached_to: str | None  # the placed fragment it was matched against
+    score: float  # S(T) of that match (1.0 for the anchor)
+
+
+@dataclass
+class LoopCheck:
+    a: str
+    b: str
+    rot_err_deg: float
+    trans_err_mm: float
+    consistent: bool
+
+
+@dataclass
+class Assembly:
+    parent_object: str | None
+    anchor: str
+    placements: list[Placement]  # in placement order
+    loops: list[LoopCheck]
+
+
+@dataclass
+class AssemblyPlan:
+    assemblies: list[Assembly]
+    unplaced: dict[str, str]  # id -> reason
+    pair_scores: dict[tuple[str, str], dict]
+
+    def to_json(self) -> dict:
+        return {
+            "assemblies": [{
+                "parent_object": a.parent_object, "anchor": a.anchor,
+                "placements": [{"id": p.id, "order": p.order, "attached_to": p.attached_to, "score": p.score,
+                                "transform": np.round(p.transform, 6).tolist()} for p in a.placements],
+                "loop_closures": [vars(lc) for lc in a.loops],
+            } for a in self.assemblies],
+            "unplaced": [{"id": k, "reason": r} for k, r in sorted(self.unplaced.items())],
+            "pairs": [{"a": a, "b": b, **s} for (a, b), s in sorted(self.pair_scores.items())],
+        }
+
+    def write_json(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_json(), indent=2, default=float))
+
+    def poses(self) -> dict[str, np.ndarray]:
+        return {p.id: p.transform for a in self.assemblies for p in a.placements}
+
+
+def compute_pair_matches(fragments: Mapping[str, FusedContour], parents: Mapping[str, str | None] | None = None,
+                         config: MatchConfig | None = None,
+                         fracture: Mapping[str, np.ndarray] | None = None) -> dict[tuple[str, str], PairMatch]:
+    """All pairwise matches (a < b) within each parent object. The transform maps b into a."""
+    cfg = config or MatchConfig()
+    ids = sorted(fragments)
+    out = {}
+    for i, a in enumerate(ids):
+        for b in ids[i + 1:]:
+            if parents is not None and parents.get(a) != parents.get(b):
+                continue
+            out[(a, b)] = match_pair(fragments[a], fragments[b], cfg,
+                                     None if fracture is None else fracture.get(a),
+                                     None if fracture is None else fracture.get(b))
+    return out
+
+
+def _average_pose(Ts: Sequence[np.ndarray], w: Sequence[float]) -> np.ndarray:
+    w = np.asarray(w, dtype=float) / np.sum(w)
+    ang = np.array([np.arctan2(T[1, 0], T[0, 0]) for T in Ts])
+    theta = np.arctan2(np.sum(w * np.sin(ang)), np.sum(w * np.cos(ang)))
+    t = np.sum(w[:, None] * np.array([T[:2, 2] for T in Ts]), axis=0)
+    return make_transform(theta, *t)
+
+
+def _edge(pairs: Mapping[tuple[str, str], PairMatch], u: str, w: str) -> np.ndarray:
+    """Measured transform w -> u from the stored (a, b) match, inverting when needed."""
+    if (u, w) in pairs:
+        return pairs[(u, w)].transform
+    return invert_transform(pairs[(w, u)].transform)
+
+
+def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[str, str], PairMatch] | None = None,
+                  parents: Mapping[str, str | None] | None = None, config: AssemblyConfig | None = None,
+                  fracture: Mapping[str, np.ndarray] | None = None) -> AssemblyPlan:
+    """Build the global assembly; pairwise matches are computed unless given."""
+    cfg = config or AssemblyConfig()
+    if pairs is None:
+        pairs = compute_pair_matches(fragments, parents, cfg.match, fracture)
+    good = {k: m for k, m in pairs.items() if m.accepted and m.scores.total >= cfg.min_total}
+    adj: dict[str, dict[str, float]] = {i: {} for i in fragments}
+    for (a, b), m in good.items():
+        adj[a][b] = adj[b][a] = m.confidence
+
+    groups: dict[str | None, list[str]] = {}
+    for i in sorted(fragments):
+        groups.setdefault(None if parents is None else parents.get(i), []).append(i)
+
+    assemblies, unplaced = [], {}
+    for parent, members in groups.items():
+        remaining = set(members)
+        while remaining:
+            # Anchor: the best-connected fragment left; Prim grows its component.
+            anchor = max(sorted(remaining), key=lambda i: (sum(adj[i].values()), -len(i)))
+            if not adj[anchor] or not (set(adj[anchor]) & remaining):
+                for i in sorted(remaining):
+                    unplaced[i] = "no accepted pairwise match" if not adj[i] else "no match within its group"
+                break
+            poses = {anchor: np.eye(3)}
+            placements = [Placement(anchor, np.eye(3), 0, None, 1.0)]
+            tree_edges = set()
+            while True:
+                best = None
+                for u in poses:
+                    for w, wt in adj[u].items():
+                        if w in remaining and w not in poses and (best is None or wt > best[0]):
+                            best = (wt, u, w)
+                if best is None:
+                    break
+                _, u, w = best
+                poses[w] = poses[u] @ _edge(good, u, w)
+                tree_edges.add(frozenset((u, w)))
+                key = (u, w) if (u, w) in good else (w, u)
+                placements.append(Placement(w, poses[w], len(placements), u, good[key].scores.total))
+            placed = set(poses)
+            loops, consistent = [], []
+            for (a, b), _m in good.items():
+                if a in placed and b in placed and frozenset((a, b)) not in tree_edges:
+                    pred = invert_transform(poses[a]) @ poses[b]
+                    r, t = transform_error(_edge(good, a, b), pred)
+                    ok = r <= cfg.loop_rot_tol_deg and t <= cfg.loop_trans_tol_mm
+                    loops.append(LoopCheck(a, b, r, t, ok))
+                    if ok:
+                        consistent.append((a, b))
+            # Relaxation over tree + consistent loop edges; the anchor stays fixed.
+            edges = [tuple(e) for e in tree_edges] + consistent
+            if consistent:
+                for _ in range(cfg.relax_iterations):
+                    for p in placements[1:]:
+                        preds, wts = [], []
+                        for a, b in edges:
+                            if p.id in (a, b):
+                                other = b if p.id == a else a
+                                preds.append(poses[other] @ _edge(good, other, p.id))
+                                wts.append(adj[p.id][other])
+                        poses[p.id] = _average_pose(preds, wts)
+                for p in placements:
+                    p.transform = poses[p.id]
+            assemblies.append(Assembly(parent, anchor, placements, loops))
+            remaining -= placed
+    pair_scores = {k: {**m.scores.as_dict(), "accepted": m.accepted and m.scores.total >= cfg.min_total,
+                       "reason": m.reason} for k, m in pairs.items()}
+    return AssemblyPlan(assemblies, unplaced, pair_scores)
+
+
+def assembly_errors(assembly: Assembly, gt_poses: Mapping[str, np.ndarray]) -> dict[str, tuple[float, float]]:
+    """(rotation deg, translation mm) error per placed fragment against ground-truth poses
+    (fragment frame -> world); the assembly frame is tied to the world through the anchor."""
+    world_from_anchor = gt_poses[assembly.anchor]
+    return {p.id: transform_error(world_from_anchor @ p.transform, gt_poses[p.id])
+            for p in assembly.placements if p.id in gt_poses}

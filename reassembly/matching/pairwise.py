@@ -1,0 +1,188 @@
+"""Pairwise contour matching: search, refine and score the transform that mates two fragments.
+
+For a complete fracture the two fragments' fracture edges are complementary boundaries. The
+search takes the hypotheses of ``candidates.hypotheses``, refines the best few by trimmed ICP of
+edge B onto edge A, rejects placements whose outlines interpenetrate, and scores each with the
+paper's S(T) over the edge points in contact. The winner maximises S(T) x coverage: a perfect
+fit over a few millimetres must not beat a good fit over the whole shared edge.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from reassembly.contour import FusedContour
+from reassembly.geometry import apply_transform, polygon_area, rasterize, rotation_part
+from reassembly.icp import icp_2d
+from reassembly.matching.candidates import hypotheses
+from reassembly.matching.config import MatchConfig
+from reassembly.matching.edge import edge_score_from_distances
+from reassembly.matching.edgeset import EdgeSet, edge_set_from_contour, edge_set_from_profile
+from reassembly.matching.flip import complement_gradients, flip_profile
+from reassembly.matching.gradient import gradient_score
+from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
+from reassembly.types import TactileProfile
+
+
+@dataclass
+class ScoreBreakdown:
+    edge: float
+    grad: float | None  # None: no tactile gradients on the contact
+    height: float | None  # None: no tactile heights on the contact
+    total: float  # weighted sum over the available terms (weights renormalised if one is missing)
+    coverage: float  # contact points / size of the smaller edge set
+    contact_mm: float  # length of edge A in contact
+    overlap: float  # outline overlap area / smaller outline area (0 if outlines are unknown)
+    n_contact: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class PairMatch:
+    transform: np.ndarray  # 3x3: fragment B frame -> fragment A frame
+    scores: ScoreBreakdown
+    accepted: bool
+    reason: str
+    n_hypotheses: int
+
+    @property
+    def confidence(self) -> float:
+        """Ranking weight for assembly: S(T) scaled by how much edge the match explains."""
+        return self.scores.total * self.scores.coverage
+
+
+def _run_extrema(es: EdgeSet, sel: np.ndarray, cfg: MatchConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Extrema of the height profile along each run, restricted to the selected (contact) points."""
+    mx, mn = [], []
+    for run in es.runs:
+        r = run[sel[run]]
+        if len(r) < 3:
+            continue
+        imax, imin = profile_extrema(es.height[r], cfg.extrema_k, cfg.extrema_prominence)
+        mx.append(r[imax])
+        mn.append(r[imin])
+    cat = (lambda xs: np.concatenate(xs) if xs else np.zeros(0, int))
+    return cat(mx), cat(mn)
+
+
+def _overlap(A: EdgeSet, B: EdgeSet, T: np.ndarray, raster_mm: float) -> float:
+    if A.outline is None or B.outline is None:
+        return 0.0
+    a, b = A.outline, apply_transform(T, B.outline)
+    lo = np.minimum(a.min(axis=0), b.min(axis=0)) - raster_mm
+    hi = np.maximum(a.max(axis=0), b.max(axis=0)) + raster_mm
+    shape = tuple(int(np.ceil(x)) + 1 for x in ((hi - lo) / raster_mm)[::-1])
+    # Erode by one pixel first: touching outlines share a rasterised boundary band that is contact,
+    # not interpenetration.
+    k = np.ones((3, 3), np.uint8)
+    ra = cv2.erode(rasterize(a, shape, lo, raster_mm).astype(np.uint8), k)
+    rb = cv2.erode(rasterize(b, shape, lo, raster_mm).astype(np.uint8), k)
+    inter = int(np.count_nonzero(ra & rb))
+    return float(inter * raster_mm**2 / min(polygon_area(a), polygon_area(b)))
+
+
+def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> ScoreBreakdown:
+    """The paper's S(T) for edge set B moved by T onto edge set A, over the points in contact."""
+    Bp = apply_transform(T, B.points)
+    Bg = B.gradient @ rotation_part(T).T
+    d, j = cKDTree(Bp).query(A.points, k=1)
+    contact = d < cfg.contact_tol_mm
+    n_contact = int(contact.sum())
+    overlap = _overlap(A, B, T, cfg.overlap_raster_mm)
+    if n_contact == 0:
+        return ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, overlap, 0)
+    edge = edge_score_from_distances(d[contact], cfg.edge_scale_mm)
+    pairs = np.column_stack([np.nonzero(contact)[0], j[contact]])
+    grad = gradient_score(A.points, A.gradient, Bp, Bg, pairs, cfg.window_mm, cfg.sigma_phi, cfg.sigma_h,
+                          cfg.n_bins)
+    # Height: extrema along A's contact part and along B's matched part.
+    height = None
+    b_sel = np.zeros(len(B.points), dtype=bool)
+    b_sel[j[contact]] = True
+    hA, hB = A.height[contact], B.height[b_sel]
+    if np.isfinite(hA).sum() >= 3 and np.isfinite(hB).sum() >= 3:
+        amax, amin = _run_extrema(A, contact, cfg)
+        bmax, bmin = _run_extrema(B, b_sel, cfg)
+        if cfg.complementary:
+            dist = complementary_distance(A.points[amax], A.points[amin], Bp[bmax], Bp[bmin])
+        else:  # like-for-like surfaces: peaks meet peaks
+            dist = complementary_distance(A.points[amax], A.points[amin], Bp[bmin], Bp[bmax])
+        height = height_score(dist, height_range_ratio(hA, hB), cfg.alpha, cfg.delta)
+    terms = [(cfg.w_edge, edge), (cfg.w_grad, grad), (cfg.w_height, height)]
+    wsum = sum(w for w, s in terms if s is not None)
+    total = sum(w * s for w, s in terms if s is not None) / wsum if wsum > 0 else edge
+    # Contact length: arc length of A's contact points, run by run.
+    contact_mm = 0.0
+    for run in A.runs:
+        r = run[contact[run]]
+        if len(r) > 1:
+            seg = np.linalg.norm(np.diff(A.points[r], axis=0), axis=1)
+            contact_mm += float(seg[seg < 3 * cfg.contact_tol_mm].sum())
+    coverage = n_contact / min(len(A.points), len(B.points))
+    return ScoreBreakdown(edge, grad, height, float(total), float(min(coverage, 1.0)), contact_mm, overlap, n_contact)
+
+
+def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -> PairMatch:
+    """Search the transform taking edge set B onto A; returns the best, with its score breakdown."""
+    cfg = config or MatchConfig()
+    H = hypotheses(A, B, cfg)
+    if len(H) == 0:
+        return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 0.0, 0), False,
+                         "no segment correspondence hypotheses", 0)
+    tree = cKDTree(A.points)
+    best: tuple[float, np.ndarray, ScoreBreakdown] | None = None
+    rejected_overlap = 0
+    for T0 in H[: cfg.refine_top]:
+        res = icp_2d(B.points, A.points, init=T0, max_iter=cfg.icp_max_iter, max_dist=cfg.icp_max_dist_mm,
+                     target_tree=tree)
+        T = res.transform if res.n_inliers >= 3 else T0
+        sb = score_transform(A, B, T, cfg)
+        if sb.overlap > cfg.max_overlap:
+            rejected_overlap += 1
+            continue
+        key = sb.total * sb.coverage
+        if best is None or key > best[0]:
+            best = (key, T, sb)
+    if best is None:
+        return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 1.0, 0), False,
+                         f"all {rejected_overlap} refined hypotheses interpenetrate", len(H))
+    _, T, sb = best
+    reasons = []
+    if sb.coverage < cfg.min_coverage:
+        reasons.append(f"coverage {sb.coverage:.2f} < {cfg.min_coverage}")
+    if sb.contact_mm < cfg.min_contact_mm:
+        reasons.append(f"contact {sb.contact_mm:.1f} mm < {cfg.min_contact_mm} mm")
+    return PairMatch(T, sb, not reasons, "; ".join(reasons), len(H))
+
+
+def match_pair(a: FusedContour, b: FusedContour, config: MatchConfig | None = None,
+               a_use: np.ndarray | None = None, b_use: np.ndarray | None = None) -> PairMatch:
+    """Match two fragments' fracture contours; the transform maps b's frame into a's.
+
+    ``a_use``/``b_use`` select the fracture points (default: touch points, else all). With
+    ``config.complementary`` the first contour's gradients are negated (the fragment-frame form of
+    the paper's midline flip) so mating surfaces compare like with like.
+    """
+    cfg = config or MatchConfig()
+    if cfg.complementary:
+        a = complement_gradients(a)
+    return match_edge_sets(edge_set_from_contour(a, a_use), edge_set_from_contour(b, b_use), cfg)
+
+
+def match_profiles(p1: TactileProfile, p2: TactileProfile, config: MatchConfig | None = None,
+                   flip_axis: str = "vertical") -> PairMatch:
+    """Match two tactile frames in sensor space, the paper's way: flip the first along its midline,
+    then search the rigid transform (sensor-2 mm -> flipped sensor-1 mm) with the same scores."""
+    cfg = config or MatchConfig()
+    A = edge_set_from_profile(flip_profile(p1, flip_axis))
+    B = edge_set_from_profile(p2)
+    return match_edge_sets(A, B, cfg)
+
+
+__all__ = ["PairMatch", "ScoreBreakdown", "match_edge_sets", "match_pair", "match_profiles",
+           "score_transform"]

@@ -1,0 +1,96 @@
+"""Scene sampling without Blender: determinism, stable non-overlapping placement, camera framing, assets."""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from datagen.assets import AssetError, load_assets
+from datagen.scene import sample_scene
+
+
+def _spec(cfg: dict, index: int, seed: int):
+    lib = load_assets(cfg["assets_manifest"])
+    return sample_scene(cfg, index, lib, np.random.default_rng(seed))
+
+
+def _fingerprint(spec) -> str:
+    meshes = [hashlib.sha256(f.mesh.vertices.tobytes()).hexdigest() for f in spec.fragments]
+    frags = [f.meta() for f in spec.fragments]
+    return json.dumps([meshes, frags, spec.meta(), spec.camera], sort_keys=True, default=str)
+
+
+def test_same_seed_same_scene(make_cfg):
+    cfg = make_cfg("fragments.per_image=[2,4]")
+    assert _fingerprint(_spec(cfg, 3, 11)) == _fingerprint(_spec(cfg, 3, 11))
+    assert _fingerprint(_spec(cfg, 3, 11)) != _fingerprint(_spec(cfg, 3, 12))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fragments_rest_on_the_plane_without_overlap_and_are_in_view(make_cfg, seed):
+    cfg = make_cfg("fragments.per_image=[3,5]", "objects.per_scene=[2,2]")
+    spec = _spec(cfg, seed, seed)
+    assert 1 <= len(spec.fragments) <= 5
+    assert [f.instance_id for f in spec.fragments] == list(range(1, len(spec.fragments) + 1))
+    k = np.asarray(spec.camera["K"])
+    w2c = np.asarray(spec.camera["world_to_cam"])
+    footprints = []
+    for frag in spec.fragments:
+        world = trimesh.transform_points(frag.mesh.vertices, frag.pose_world)
+        # resting on z = 0, a hair above it, never below
+        assert world[:, 2].min() == pytest.approx(1e-4, abs=1e-6)
+        # rigid pose
+        r = frag.pose_world[:3, :3]
+        assert np.allclose(r @ r.T, np.eye(3), atol=1e-9) and np.linalg.det(r) == pytest.approx(1.0)
+        cam = trimesh.transform_points(world, w2c)
+        assert cam[:, 2].min() > 0, "fragment behind the camera"
+        uv = (k @ (cam / cam[:, 2:3]).T).T[:, :2]
+        assert uv[:, 0].min() >= 0 and uv[:, 0].max() <= spec.width
+        assert uv[:, 1].min() >= 0 and uv[:, 1].max() <= spec.height
+        footprints.append(world[:, :2])
+    # convex footprints of different fragments do not intersect (separating-axis test on hulls)
+    from scipy.spatial import ConvexHull
+
+    hulls = [fp[ConvexHull(fp).vertices] for fp in footprints]
+    for i in range(len(hulls)):
+        for j in range(i + 1, len(hulls)):
+            assert _separated(hulls[i], hulls[j]), f"fragments {i + 1} and {j + 1} overlap"
+
+
+def _separated(a: np.ndarray, b: np.ndarray) -> bool:
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for nx, ny in np.stack([-edges[:, 1], edges[:, 0]], axis=1):
+            pa, pb = a @ (nx, ny), b @ (nx, ny)
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return True
+    return False
+
+
+def test_scene_meta_is_json_ready(make_cfg):
+    spec = _spec(make_cfg(), 0, 0)
+    json.dumps(spec.meta())
+    json.dumps([f.meta() for f in spec.fragments])
+    materials = {f.material["class"] for f in spec.fragments}
+    assert materials <= {"glass", "acrylic", "colored_crystal", "colorless_crystal", "plastic"}
+
+
+def test_assets_manifest_errors_name_the_file(tmp_path: Path):
+    tex = tmp_path / "oak.png"
+    tex.write_bytes(b"not really a png")
+    good = hashlib.sha256(tex.read_bytes()).hexdigest()
+    manifest = tmp_path / "assets.yaml"
+    manifest.write_text(f"user:\n  textures:\n    - {{path: oak.png, sha256: {good}}}\n")
+    assert load_assets(manifest).textures[0].path == tex.resolve()
+    manifest.write_text(f"user:\n  textures:\n    - {{path: oak.png, sha256: {'0' * 64}}}\n")
+    with pytest.raises(AssetError, match="oak.png has sha256"):
+        load_assets(manifest)
+    manifest.write_text(f"user:\n  environments:\n    - {{path: sky.exr, sha256: {good}}}\n")
+    with pytest.raises(AssetError, match="sky.exr not found"):
+        load_assets(manifest)
+    with pytest.raises(AssetError, match="asset manifest not found"):
+        load_assets(tmp_path / "nope.yaml")

@@ -1,0 +1,39 @@
+"""Fixtures for training tests: tiny on-the-fly datasets and the real Hydra configs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("timm")
+pytest.importorskip("lightning")
+
+from hydra import compose, initialize_config_dir  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from training.datamodules.toy import make_toy_dataset  # noqa: E402
+
+CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+
+# A 1-block Swin keeps every training test to seconds on 2 CPU cores.
+TINY_SWIN = [
+    "model.backbone_kwargs={embed_dim:16,depths:[1,1,1,1],num_heads:[1,1,1,1]}",
+]
+
+
+@pytest.fixture(scope="session")
+def ours_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_toy_dataset(tmp_path_factory.mktemp("ours"), "ours", n=8, size=(64, 64), seed=3)
+
+
+@pytest.fixture(scope="session")
+def k27_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    # Not square and not a multiple of the input size: exercises the resize path.
+    return make_toy_dataset(tmp_path_factory.mktemp("k27"), "transfrag27k", n=6, size=(60, 80), seed=4)
+
+
+def compose_train(overrides: list[str], out_dir: Path) -> DictConfig:
+    """The real conf/train.yaml composed with ``overrides`` (as the CLI would)."""
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose(config_name="train", overrides=[*overrides, f"paths.output_dir={out_dir}"])

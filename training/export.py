@@ -1,0 +1,143 @@
+"""``python -m training.export checkpoint=CKPT``: ONNX (fixed input size, dynamic batch), safetensors
+weights and metadata (ONNX metadata_props + sidecar JSON), followed by a PyTorch-vs-ONNX-Runtime parity
+check. The export fails (exit 1) if parity fails.
+
+Exporter: torch's dynamo exporter (the default in current torch; needs onnxscript). The legacy
+TorchScript exporter has no symbolic for torchvision::deform_conv2d; the dynamo one maps it to the
+ONNX DeformConv op (opset 19), which ONNX Runtime's CPU provider implements. For runtimes without
+DeformConv, ``deform_impl=grid_sample`` exports the same weights through GridSample instead.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from training.errors import TransFragInputError
+
+
+def export(
+    checkpoint: str | Path,
+    out_dir: str | Path | None = None,
+    opset: int = 19,
+    deform_impl: str = "torchvision",
+    threshold: float | None = None,
+    postprocess: dict[str, Any] | None = None,
+    parity: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Export a checkpoint; returns the metadata dict (also written as ``<stem>.json``)."""
+    import onnx
+    import torch
+    from safetensors.torch import save_file
+
+    from training.checkpoint_io import model_from_checkpoint, sha256_file
+    from training.datamodules.transforms import IMAGENET_MEAN, IMAGENET_STD
+    from training.postprocess import PostprocessParams
+
+    ckpt = Path(checkpoint).expanduser()
+    net, hp = model_from_checkpoint(ckpt, {"deform_impl": deform_impl})
+    dm = hp.get("data_meta") or {}
+    size = int(dm.get("img_size", hp["model"].get("img_size", 224)))
+    pp = {**(hp.get("postprocess") or {}), **(postprocess or {})}
+    if threshold is not None:
+        pp["threshold"] = float(threshold)
+    params = PostprocessParams.from_dict(pp)
+    out = Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem
+    out.mkdir(parents=True, exist_ok=True)
+    onnx_path, st_path, meta_path = out / "model.onnx", out / "model.safetensors", out / "model.json"
+
+    meta: dict[str, Any] = {
+        "format": "transfrag-segmentation/1",
+        "model": hp["model"],
+        "input_name": "image",
+        "output_name": "logits",
+        "input_shape": ["batch", 3, size, size],
+        "input_size_hw": [size, size],
+        "channel_order": dm.get("channel_order", "RGB"),
+        "input_scale": "uint8/255 then (x-mean)/std",
+        "mean": list(dm.get("mean", IMAGENET_MEAN)),
+        "std": list(dm.get("std", IMAGENET_STD)),
+        "output": "logits (N,1,H,W); probability = sigmoid(logits)",
+        "threshold": params.threshold,
+        "postprocess": params.to_dict(),
+        "source_checkpoint": str(ckpt),
+        "source_checkpoint_sha256": sha256_file(ckpt),
+        "seed": hp.get("seed"),
+        "opset": opset,
+    }
+
+    x = torch.zeros(1, 3, size, size)
+    batch = torch.export.Dim("batch", min=1, max=1024)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prog = torch.onnx.export(
+            net, (x,), dynamo=True, opset_version=opset, input_names=["image"], output_names=["logits"],
+            dynamic_shapes={"x": {0: batch}}, external_data=False, verbose=False,
+        )
+    prog.save(str(onnx_path))
+    model = onnx.load(str(onnx_path))
+    del model.metadata_props[:]
+    for k, v in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = k, v if isinstance(v, str) else json.dumps(v)
+    onnx.save(model, str(onnx_path))
+
+    hp_json = json.dumps({k: hp.get(k) for k in ("model", "postprocess", "data_meta", "seed", "threshold")})
+    save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(st_path),
+              metadata={"hyper_parameters": hp_json, "source_checkpoint_sha256": meta["source_checkpoint_sha256"]})
+
+    meta["parity"] = parity_check(net, onnx_path, size, **(parity or {}))
+    meta["files"] = {"onnx": onnx_path.name, "safetensors": st_path.name}
+    meta_path.write_text(json.dumps(meta, indent=2))
+    return meta
+
+
+def parity_check(
+    net: Any, onnx_path: Path, size: int, batch: int = 2, seed: int = 0, atol: float = 1e-3,
+    max_mask_disagreement: float = 1e-3,
+) -> dict[str, Any]:
+    """Compare PyTorch and ONNX Runtime (CPU) probabilities on a seeded random batch."""
+    import onnxruntime as ort
+    import torch
+
+    x = np.random.default_rng(seed).normal(0, 1, (batch, 3, size, size)).astype(np.float32)
+    with torch.no_grad():
+        ref = torch.sigmoid(net(torch.from_numpy(x))).numpy()
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    got = 1.0 / (1.0 + np.exp(-sess.run(None, {"image": x})[0]))
+    diff = float(np.abs(ref - got).max())
+    disagree = float(np.mean((ref >= 0.5) != (got >= 0.5)))
+    ok = diff <= atol and disagree <= max_mask_disagreement
+    return {"batch": batch, "seed": seed, "max_abs_prob_diff": diff, "mask_disagreement": disagree,
+            "atol": atol, "passed": bool(ok)}
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="export")
+def main(cfg: DictConfig) -> None:
+    for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):  # per-initializer INFO lines drown the result
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    try:
+        meta = export(
+            cfg.checkpoint, cfg.out_dir, int(cfg.opset), str(cfg.deform_impl), cfg.threshold,
+            OmegaConf.to_container(cfg.postprocess) if cfg.postprocess else None,
+            OmegaConf.to_container(cfg.parity),
+        )
+    except TransFragInputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+    par = meta["parity"]
+    print(f"exported {meta['files']} (parity max |dp| {par['max_abs_prob_diff']:.2e}, passed={par['passed']})")
+    if not par["passed"]:
+        print("error: ONNX Runtime output differs from PyTorch beyond tolerance", file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
