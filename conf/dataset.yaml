@@ -114,7 +114,7 @@ hydra:
   run:
     dir: ${output_dir}/logs/hydra
   sweep:
-    dir: ${output_dir}/logs/multirun
+    dir: ${output_dir}/shards/_hydra
     subdir: shard_${shard.index}
   job:
     chdir: false

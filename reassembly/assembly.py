@@ -26,7 +26,7 @@ from reassembly.matching.pairwise import PairMatch, match_pair
 
 @dataclass
 class AssemblyConfig:
-    min_total: float = 0.5  # pairwise S(T) below this is not trusted
+    min_total: float = 0.65  # pairwise S(T) below this is not trusted (true mates score ~0.8-0.9)
     loop_rot_tol_deg: float = 3.0
     loop_trans_tol_mm: float = 2.0
     relax_iterations: int = 10
@@ -168,7 +168,7 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
             for (a, b), _m in good.items():
                 if a in placed and b in placed and frozenset((a, b)) not in tree_edges:
                     pred = invert_transform(poses[a]) @ poses[b]
-                    r, t = transform_error(_edge(good, a, b), pred)
+                    r, t = transform_error(_edge(good, a, b), pred, at=fragments[b].points_mm.mean(axis=0))
                     ok = r <= cfg.loop_rot_tol_deg and t <= cfg.loop_trans_tol_mm
                     loops.append(LoopCheck(a, b, r, t, ok))
                     if ok:
@@ -194,9 +194,12 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
     return AssemblyPlan(assemblies, unplaced, pair_scores)
 
 
-def assembly_errors(assembly: Assembly, gt_poses: Mapping[str, np.ndarray]) -> dict[str, tuple[float, float]]:
-    """(rotation deg, translation mm) error per placed fragment against ground-truth poses
-    (fragment frame -> world); the assembly frame is tied to the world through the anchor."""
+def assembly_errors(assembly: Assembly, gt_poses: Mapping[str, np.ndarray],
+                    fragments: Mapping[str, FusedContour]) -> dict[str, tuple[float, float]]:
+    """(rotation deg, translation mm at the fragment centroid) error per placed fragment against
+    ground-truth poses (fragment frame -> world); the assembly frame is tied to the world through
+    the anchor."""
     world_from_anchor = gt_poses[assembly.anchor]
-    return {p.id: transform_error(world_from_anchor @ p.transform, gt_poses[p.id])
+    return {p.id: transform_error(world_from_anchor @ p.transform, gt_poses[p.id],
+                                  at=fragments[p.id].points_mm.mean(axis=0))
             for p in assembly.placements if p.id in gt_poses}

@@ -57,11 +57,17 @@ def rotation_part(T: np.ndarray) -> np.ndarray:
     return U @ Vt
 
 
-def transform_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
-    """(rotation error in degrees, translation error) between two rigid transforms."""
+def transform_error(T_est: np.ndarray, T_true: np.ndarray, at: np.ndarray | None = None) -> tuple[float, float]:
+    """(rotation error in degrees, translation error) between two rigid transforms.
+
+    The translation error is the displacement of the point ``at`` (default: the frame origin).
+    Pass the object's centroid: measured at a far-away origin, a tiny rotation error would show up
+    as a large translation error.
+    """
     D = invert_transform(T_true) @ T_est
     rot = abs(np.degrees(np.arctan2(D[1, 0], D[0, 0])))
-    return float(rot), float(np.linalg.norm(T_est[:2, 2] - T_true[:2, 2]))
+    p = np.zeros(2) if at is None else np.asarray(at, dtype=float)
+    return float(rot), float(np.linalg.norm(apply_transform(T_est, p[None]) - apply_transform(T_true, p[None])))
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:

@@ -54,6 +54,33 @@ def rigid_fit_batch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.nd
     return T, rms
 
 
+def point_normals(points: np.ndarray, tree: cKDTree, k: int = 5) -> np.ndarray:
+    """Unit normals of a sampled curve from the covariance of each point's k nearest neighbours."""
+    k = min(k, len(points))
+    _, idx = tree.query(points, k=k)
+    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    sxx = np.sum(nb[..., 0] ** 2, axis=1)
+    syy = np.sum(nb[..., 1] ** 2, axis=1)
+    sxy = np.sum(nb[..., 0] * nb[..., 1], axis=1)
+    # Principal direction angle of the 2x2 covariance; the normal is perpendicular to it.
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    return np.column_stack([-np.sin(theta), np.cos(theta)])
+
+
+def _point_to_line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Linearised (small-angle) least-squares step minimising sum(((R p + t - q) . n)^2)."""
+    c = src[:, 0] * normals[:, 1] - src[:, 1] * normals[:, 0]
+    J = np.column_stack([c, normals])
+    r = np.sum((dst - src) * normals, axis=1)
+    # A tiny ridge keeps the step defined on straight edges, where sliding along them is free.
+    x = np.linalg.solve(J.T @ J + 1e-9 * np.eye(3), J.T @ r)
+    T = np.eye(3)
+    cth, sth = np.cos(x[0]), np.sin(x[0])
+    T[:2, :2] = [[cth, -sth], [sth, cth]]
+    T[:2, 2] = x[1:]
+    return T
+
+
 @dataclass
 class IcpResult:
     transform: np.ndarray  # 3x3, maps source points onto the target
@@ -65,17 +92,24 @@ class IcpResult:
 
 def icp_2d(source: np.ndarray, target: np.ndarray, init: np.ndarray | None = None, max_iter: int = 50,
            tol: float = 1e-7, max_dist: float | None = None, trim_fraction: float = 0.0,
-           target_tree: cKDTree | None = None) -> IcpResult:
+           target_tree: cKDTree | None = None, metric: str = "point_to_line") -> IcpResult:
     """Point-to-point ICP of ``source`` onto ``target``.
 
     Two robustness knobs, both needed when only part of one set overlaps the other (a fracture
     edge shared with one neighbour, a tactile patch on a long visual contour):
     ``max_dist`` drops correspondences farther than that, ``trim_fraction`` drops the worst
     fraction of the remaining pairs each iteration (trimmed ICP).
+
+    ``metric="point_to_line"`` (default) minimises distances along the target's local normals, so
+    a source sampled differently from the target can slide along it to the exact pose;
+    point-to-point ICP stalls about half a sample spacing away on sampled curves.
     """
+    if metric not in ("point_to_line", "point_to_point"):
+        raise ValueError(f"icp_2d: metric must be 'point_to_line' or 'point_to_point', got {metric!r}")
     src = np.asarray(source, dtype=float)
     tree = target_tree if target_tree is not None else cKDTree(np.asarray(target, dtype=float))
     tgt = tree.data
+    normals = point_normals(tgt, tree) if metric == "point_to_line" else None
     T = np.eye(3) if init is None else np.asarray(init, dtype=float).copy()
     prev = np.inf
     rmse, n_in, it, converged = np.inf, 0, 0, False
@@ -89,10 +123,13 @@ def icp_2d(source: np.ndarray, target: np.ndarray, init: np.ndarray | None = Non
         n_in = int(keep.sum())
         if n_in < 3:
             break
-        step = rigid_fit(moved[keep], tgt[idx[keep]])
+        if normals is None:
+            step = rigid_fit(moved[keep], tgt[idx[keep]])
+        else:
+            step = _point_to_line_step(moved[keep], tgt[idx[keep]], normals[idx[keep]])
         T = step @ T
         rmse = float(np.sqrt(np.mean(d[keep] ** 2)))
-        if abs(prev - rmse) < tol:
+        if abs(prev - rmse) < tol and np.abs(step[:2, 2]).max() < 1e-6 and abs(step[1, 0]) < 1e-7:
             converged = True
             break
         prev = rmse

@@ -152,6 +152,13 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -
         return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 1.0, 0), False,
                          f"all {rejected_overlap} refined hypotheses interpenetrate", len(H))
     _, T, sb = best
+    # Final polish with a tight correspondence gate: only the points really in contact steer it.
+    res = icp_2d(B.points, A.points, init=T, max_iter=cfg.icp_max_iter, max_dist=0.5 * cfg.contact_tol_mm,
+                 target_tree=tree)
+    if res.n_inliers >= 3:
+        sb2 = score_transform(A, B, res.transform, cfg)
+        if sb2.overlap <= cfg.max_overlap and sb2.total * sb2.coverage >= 0.98 * sb.total * sb.coverage:
+            T, sb = res.transform, sb2
     reasons = []
     if sb.coverage < cfg.min_coverage:
         reasons.append(f"coverage {sb.coverage:.2f} < {cfg.min_coverage}")

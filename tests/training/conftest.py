@@ -37,3 +37,22 @@ def compose_train(overrides: list[str], out_dir: Path) -> DictConfig:
     """The real conf/train.yaml composed with ``overrides`` (as the CLI would)."""
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         return compose(config_name="train", overrides=[*overrides, f"paths.output_dir={out_dir}"])
+
+
+@pytest.fixture
+def train_cfg(tmp_path: Path):  # noqa: ANN201 - returns a factory
+    """Factory: ``train_cfg(data_root, *overrides)`` -> the composed smoke config writing to tmp_path."""
+
+    def make(data_root: Path, *overrides: str, layout_group: str = "transfrag") -> DictConfig:
+        base = [
+            "experiment=smoke",
+            f"data={layout_group}",
+            f"data.root={data_root}",
+            "img_size=32",
+            "data.batch_size=2",
+            "logger=csv",
+            *TINY_SWIN,
+        ]
+        return compose_train([*base, *overrides], tmp_path / "run")
+
+    return make

@@ -68,7 +68,7 @@ def test_backbone_weights_from_local_file(tmp_path) -> None:
     save_file({k: v.contiguous() for k, v in src.state_dict().items()}, str(path))
     net = build_model({"name": "transfragnet", "img_size": 64, "weights": str(path), "fpn_dim": 16,
                        "decoder_dims": [8, 8], "backbone_kwargs": kw})
-    loaded = dict(net.encoder.body.named_parameters())["patch_embed_proj.weight"]
+    loaded = dict(net.encoder.body.named_parameters())["patch_embed.proj.weight"]
     assert torch.equal(loaded, src.patch_embed.proj.weight)
 
 

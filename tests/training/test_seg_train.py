@@ -1,0 +1,97 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from training.errors import TransFragInputError
+from training.train import run
+
+
+def test_real_configs_compose(train_cfg, ours_root: Path) -> None:  # noqa: ANN001
+    cfg = train_cfg(ours_root)
+    assert cfg.loss.name == "tversky" and cfg.loss.tversky.alpha == 0.7 and cfg.loss.tversky.beta == 0.3
+    assert cfg.optim.name == "adam" and cfg.optim.lr == 1e-4
+    assert cfg.model.img_size == cfg.data.img_size == 32
+    conf = str(Path(__file__).resolve().parents[2] / "conf")
+    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+        paper = compose(config_name="train", overrides=["paths.output_dir=x"])  # the default experiment
+        ref = compose(config_name="train", overrides=["experiment=paper_reference", "paths.output_dir=x"])
+    assert paper.model.name == "transfragnet" and paper.model.backbone.startswith("swin_tiny")
+    assert paper.loss.name == "tversky" and paper.optim.lr == 1e-4 and paper.data.batch_size == 16
+    assert paper.trainer.max_epochs == 100 and paper.img_size == paper.model.img_size == 224
+    assert paper.data.augment.rotation_deg > 0 and paper.data.augment.hue > 0 and paper.data.augment.blur_p > 0
+    assert ref.model.name == "reference_fpn" and ref.loss.name == "bce" and ref.trainer.max_epochs == 100
+
+
+@pytest.mark.train
+@pytest.mark.parametrize("layout", ["ours", "transfrag27k"])
+def test_fast_dev_run_both_layouts(train_cfg, ours_root: Path, k27_root: Path, layout: str) -> None:  # noqa: ANN001
+    root, group = (ours_root, "transfrag") if layout == "ours" else (k27_root, "transfrag27k")
+    cfg = train_cfg(root, "trainer.fast_dev_run=true", layout_group=group)
+    metrics = run(cfg)
+    assert "val/iou" in metrics and 0.0 <= metrics["val/iou"] <= 1.0
+    meta = json.loads((Path(cfg.paths.output_dir) / "run_meta.json").read_text())
+    assert meta["seed"] == cfg.seed and meta["data"]["layout"] == layout
+
+
+@pytest.mark.train
+@pytest.mark.slow
+def test_baselines_fast_dev_run(train_cfg, ours_root: Path) -> None:  # noqa: ANN001
+    for exp in ("paper_mobilenet", "paper_reference"):
+        extra = ["model.backbone_kwargs=null"] if exp == "paper_mobilenet" else []
+        cfg = train_cfg(ours_root, f"experiment={exp}", "trainer=cpu", "trainer.fast_dev_run=true",
+                        "data.num_workers=0", *extra)
+        assert "val/iou" in run(cfg)
+
+
+@pytest.mark.train
+@pytest.mark.slow
+def test_checkpoint_by_val_iou_and_resume(train_cfg, ours_root: Path) -> None:  # noqa: ANN001
+    cfg = train_cfg(ours_root, "trainer.max_epochs=1", "callbacks.learning_rate_monitor=null")
+    run(cfg)
+    ckpt_dir = Path(cfg.paths.output_dir) / "checkpoints"
+    names = sorted(p.name for p in ckpt_dir.glob("*.ckpt"))
+    assert "last.ckpt" in names and any(n.startswith("epoch000-iou") for n in names)
+    ck = torch.load(ckpt_dir / "last.ckpt", weights_only=True)  # plain types only: safe to load
+    assert ck["epoch"] == 0 and ck["hyper_parameters"]["seed"] == cfg.seed  # Lightning stores 0-based
+    resumed = train_cfg(ours_root, "trainer.max_epochs=2", "ckpt_path=last", "callbacks.learning_rate_monitor=null")
+    run(resumed)
+    after = torch.load(ckpt_dir / "last.ckpt", weights_only=True)
+    assert after["epoch"] == 1 and after["global_step"] > ck["global_step"]  # continued, not restarted
+
+
+def test_missing_data_dir_fails_early(train_cfg, tmp_path: Path) -> None:  # noqa: ANN001
+    with pytest.raises(TransFragInputError, match="data.root=.*does not exist"):
+        run(train_cfg(tmp_path / "nothing"))
+
+
+@pytest.mark.slow
+def test_cli_prints_one_line_error(tmp_path: Path) -> None:
+    cmd = [sys.executable, "-m", "training.train", "experiment=smoke", f"data.root={tmp_path / 'x'}",
+           f"hydra.run.dir={tmp_path / 'run'}"]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    assert out.returncode == 2
+    err = [line for line in out.stderr.splitlines() if line.startswith("error:")]
+    assert len(err) == 1 and "data.root=" in err[0] and "Traceback" not in out.stderr
+
+
+@pytest.mark.train
+@pytest.mark.slow
+def test_optuna_sweep_gives_each_job_its_own_dir(ours_root: Path, tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    cmd = [
+        sys.executable, "-m", "training.train", "-m", "hparams_search=transfragnet_optuna", "experiment=smoke",
+        f"data.root={ours_root}", "img_size=32", "trainer.fast_dev_run=true", "logger=csv",
+        "model.backbone_kwargs={embed_dim:16,depths:[1,1,1,1],num_heads:[1,1,1,1]}",
+        "hydra.sweeper.n_trials=2", "hydra.sweeper.sampler.n_startup_trials=2", f"hydra.sweep.dir={sweep}",
+    ]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (sweep / "0" / "run_meta.json").is_file() and (sweep / "1" / "run_meta.json").is_file()
+    assert "best_value" in (sweep / "optimization_results.yaml").read_text()
