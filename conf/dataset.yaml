@@ -23,8 +23,8 @@ render:
   denoiser: OPENIMAGEDENOISE   # OPENIMAGEDENOISE | OPTIX | NONE
   threads: 0              # 0 = all cores
   # Glass renders black with Blender's default bounce limits: keep these high.
-  max_bounces: 24
-  transmission_bounces: 24
+  max_bounces: 16
+  transmission_bounces: 16
   glossy_bounces: 8
   diffuse_bounces: 3
   transparent_max_bounces: 16

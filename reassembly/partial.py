@@ -82,13 +82,12 @@ def find_gaps(body_mask: np.ndarray, config: GapConfig | None = None, expected_o
     """Gap masks (largest first) of a nearly intact body, from its mask alone by default."""
     cfg = config or GapConfig()
     body = np.asarray(body_mask) > 0
-    if segmenter is not None:
-        raw = np.asarray(segmenter(image, body)) > 0
+    if segmenter is not None:  # trust the segmenter's mask as is
+        raw = (np.asarray(segmenter(image, body)) > 0).astype(np.uint8)
     else:
         outline = expected_outline > 0 if expected_outline is not None else _expected_outline(body, cfg)
-        raw = outline & ~body
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (cfg.open_px,) * 2)
-    raw = cv2.morphologyEx(raw.astype(np.uint8), cv2.MORPH_OPEN, k)
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (cfg.open_px,) * 2)
+        raw = cv2.morphologyEx((outline & ~body).astype(np.uint8), cv2.MORPH_OPEN, k)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(raw, connectivity=8)
     comps = [(stats[i, cv2.CC_STAT_AREA], i) for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= cfg.min_gap_area_px]
     comps.sort(reverse=True)

@@ -34,10 +34,13 @@ class RetrievalConfig:
     area_tol: float = 0.3  # prefilter: relative area window
     hu1_tol: float = 0.2  # prefilter: window on log10 Hu1
     max_candidates: int = 300  # prefilter survivors kept (closest descriptors first)
-    refine_candidates: int = 15  # survivors of the coarse IoU sweep that get the full alignment
+    refine_candidates: int = 8  # survivors of the coarse IoU sweep that get the full alignment
     ambiguity_margin: float = 0.05  # relative Top-1 vs Top-2/3 gap that triggers the fallback
     min_iou: float = 0.70  # best IoU below this triggers the fallback
-    reject_score: float = 0.55  # best combined score below this: not in the database
+    # Rejection: with clean masks a true match scores ~0.85-0.95 and a different shape of the same
+    # size ~0.6-0.7 (IoU alone is ~0.9 for both: the Chamfer term discriminates). Recalibrate on
+    # real masks, e.g. by re-querying stored fragments with perturbed masks.
+    reject_score: float = 0.75  # best combined score below this: not in the database
     reject_iou: float = 0.5  # best IoU below this: not in the database
 
     def __post_init__(self) -> None:

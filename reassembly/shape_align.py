@@ -39,7 +39,7 @@ class AlignConfig:
     n_points: int = 160  # contour resampling for Chamfer / ICP
     w_iou: float = 0.6
     w_chamfer: float = 0.4
-    chamfer_scale: float = 1.0  # in shape units (mm for retrieval); score term = exp(-chamfer / scale)
+    chamfer_scale: float = 0.5  # in shape units (mm for retrieval); score term = exp(-chamfer / scale)
 
     def __post_init__(self) -> None:
         v.positive(self, "angle_step_deg", "fine_step_deg", "grid_margin", "chamfer_scale")
@@ -132,15 +132,16 @@ class RotationSweep:
             return np.zeros(0)
         C = np.stack([self._target_raster(t).ravel() for t in targets], axis=1).astype(np.float32)
         inter = self.Q @ C
-        areas = np.array([t.area for t in targets]) / self.px**2
+        areas = np.maximum(np.array([t.area for t in targets]) / self.px**2, C.sum(axis=0))
         ious = inter / np.maximum(self.q_area[:, None] + areas[None, :] - inter, 1e-9)
         return ious.max(axis=0)
 
     def align(self, target: ShapeTemplate) -> Alignment:
         cfg = self.cfg
         t_raster = self._target_raster(target)
-        # True target area in grid pixels: a target larger than the grid is penalised, not clipped.
-        t_area_px = target.area / self.px**2
+        # A target larger than the grid is penalised, not clipped: its true area enters the union.
+        # (max: when it fits, the raster count is the consistent figure, boundary pixels included.)
+        t_area_px = max(target.area / self.px**2, float(t_raster.sum()))
         inter = self.Q @ t_raster.ravel().astype(np.float32)
         ious = inter / np.maximum(self.q_area + t_area_px - inter, 1e-9)
         na = len(self.angles)
@@ -153,11 +154,12 @@ class RotationSweep:
             for k in peaks:
                 a0 = self.angles[k]
                 fine = a0 + np.radians(np.arange(-cfg.angle_step_deg, cfg.angle_step_deg + 1e-9, cfg.fine_step_deg))
-                for a in fine:
-                    T = make_transform(a, mirror=mirror)
-                    s, i, ch = self._evaluate(T, target, t_raster, t_area_px)
-                    if best is None or s > best[0]:
-                        best = (s, i, ch, T)
+                # Fine angles by IoU alone (one raster each); Chamfer only at the best of them.
+                fine_iou = [self._iou_at(make_transform(a, mirror=mirror), t_raster, t_area_px) for a in fine]
+                T = make_transform(fine[int(np.argmax(fine_iou))], mirror=mirror)
+                s, i, ch = self._evaluate(T, target, t_raster, t_area_px)
+                if best is None or s > best[0]:
+                    best = (s, i, ch, T)
         assert best is not None
         s, i, ch, T = best
         if cfg.icp_refine:

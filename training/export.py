@@ -73,7 +73,7 @@ def export(
         "opset": opset,
     }
 
-    x = torch.zeros(1, 3, size, size)
+    x = torch.zeros(2, 3, size, size)  # batch 1 would be specialised away by torch.export (0/1 rule)
     batch = torch.export.Dim("batch", min=1, max=1024)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

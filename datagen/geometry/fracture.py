@@ -45,6 +45,7 @@ from datagen.geometry.meshio import to_manifold, to_trimesh_with_origin
 from datagen.geometry.objects import ParametricObject
 
 _MODES = ("complete", "partial")
+_SLIVER_VOLUME = 1e-9  # fraction of (object size)^3 below which a piece is numerical debris
 
 
 @dataclass
@@ -110,6 +111,10 @@ class Fragment:
 
 @dataclass
 class FractureResult:
+    """Kept fragments (partial mode: body first), dropped (pre-filter index, reason), the mode,
+    and the drawn seed count (partial mode: the number of pieces asked to detach). `recursion`
+    applies to complete mode only."""
+
     fragments: list[Fragment]
     dropped: list[tuple[int, str]]
     mode: str
@@ -383,7 +388,12 @@ def fracture_object(obj: ParametricObject, cfg: FractureConfig, rng: np.random.G
         body_index = 0
     fragments: list[Fragment] = []
     dropped: list[tuple[int, str]] = []
+    sliver = _SLIVER_VOLUME * size**3
     for i, piece in enumerate(pieces):
+        if i != body_index and piece.volume() < sliver:
+            # Numerical crumbs where cells graze a corner: nothing a gripper or camera sees.
+            dropped.append((i, f"degenerate sliver (volume {piece.volume():.3g} m^3)"))
+            continue
         frag = _make_fragment(i, piece, object_id, is_body=i == body_index)
         reason = None if frag.is_body else _reject_reason(frag, cfg)
         if reason is None:

@@ -44,9 +44,19 @@ _MAX_FIT_POINTS = 300
 
 
 def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
-    """Extents of the minimum-volume oriented bounding box, sorted ascending (metres)."""
-    _, extents = trimesh.bounds.oriented_bounds(mesh)
-    return np.sort(np.asarray(extents, dtype=np.float64))
+    """Extents of the minimum-volume oriented bounding box, sorted ascending (metres).
+
+    Falls back to the principal-axes box when trimesh's exact search fails (it can on
+    near-degenerate hulls of slivers).
+    """
+    try:
+        _, extents = trimesh.bounds.oriented_bounds(mesh)
+        return np.sort(np.asarray(extents, dtype=np.float64))
+    except (TypeError, ValueError, IndexError, np.linalg.LinAlgError):
+        pts = np.asarray(mesh.vertices, dtype=np.float64)
+        centred = pts - pts.mean(axis=0)
+        _, _, vt = np.linalg.svd(centred, full_matrices=False)
+        return np.sort(np.ptp(centred @ vt.T, axis=0))
 
 
 # --------------------------------------------------------------------------- primitive fits

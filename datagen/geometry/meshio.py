@@ -48,7 +48,8 @@ def to_trimesh_with_origin(solid: manifold3d.Manifold) -> tuple[trimesh.Trimesh,
     m = solid.to_mesh64()
     vertices = np.asarray(m.vert_properties, dtype=np.float64)[:, :3]
     faces = np.asarray(m.tri_verts, dtype=np.int64).reshape(-1, 3)
-    run_index = np.asarray(m.run_index, dtype=np.int64)
+    # run_index counts triangle *vertices* (3 per triangle), not triangles.
+    run_index = np.asarray(m.run_index, dtype=np.int64) // 3
     run_ids = np.asarray(m.run_original_id, dtype=np.int64)
     origin = np.full(len(faces), -1, dtype=np.int64)
     for k, oid in enumerate(run_ids):

@@ -63,7 +63,8 @@ DEFAULT_RANGES: dict[str, dict[str, tuple[float, float]]] = {
         "shoulder_frac": (0.1, 0.2),
     },
     "test_tube": {
-        "radius": (0.008, 0.015),
+        # Narrower tubes exist, but their shards never pass the paper's 2 cm in-plane filter.
+        "radius": (0.011, 0.016),
         "height": (0.1, 0.16),
         "wall": (0.0008, 0.0015),
     },

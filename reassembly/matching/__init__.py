@@ -5,7 +5,14 @@ from reassembly.matching.edgeset import EdgeSet, edge_set_from_contour, edge_set
 from reassembly.matching.flip import complement_gradients, flip_profile
 from reassembly.matching.gradient import gradient_score, local_gradient_score, orientation_histogram
 from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
-from reassembly.matching.pairwise import PairMatch, ScoreBreakdown, match_edge_sets, match_pair, match_profiles, score_transform
+from reassembly.matching.pairwise import (
+    PairMatch,
+    ScoreBreakdown,
+    match_edge_sets,
+    match_pair,
+    match_profiles,
+    score_transform,
+)
 
 __all__ = [
     "EdgeSet", "MatchConfig", "PairMatch", "ScoreBreakdown", "complement_gradients", "complementary_distance",

@@ -38,7 +38,9 @@ def segment_windows(es: EdgeSet, length_mm: float, stride_mm: float, n_points: i
 def hypotheses(A: EdgeSet, B: EdgeSet, cfg: MatchConfig) -> np.ndarray:
     """Candidate transforms (m, 3, 3) taking B's frame into A's, best first."""
     wa = segment_windows(A, cfg.window_len_mm, cfg.window_stride_mm, cfg.window_points)
-    wb = segment_windows(B, cfg.window_len_mm, cfg.window_stride_mm, cfg.window_points)[:, ::-1]
+    wb = segment_windows(B, cfg.window_len_mm, cfg.window_stride_mm, cfg.window_points)
+    # Open edges (a single tactile frame) have no orientation convention: try both directions.
+    wb = np.concatenate([wb[:, ::-1], wb]) if A.outline is None or B.outline is None else wb[:, ::-1]
     if len(wa) == 0 or len(wb) == 0:
         return np.zeros((0, 3, 3))
     na, nb = len(wa), len(wb)

@@ -66,8 +66,8 @@ def _run_extrema(es: EdgeSet, sel: np.ndarray, cfg: MatchConfig) -> tuple[np.nda
         imax, imin = profile_extrema(es.height[r], cfg.extrema_k, cfg.extrema_prominence)
         mx.append(r[imax])
         mn.append(r[imin])
-    cat = (lambda xs: np.concatenate(xs) if xs else np.zeros(0, int))
-    return cat(mx), cat(mn)
+    empty = np.zeros(0, int)
+    return (np.concatenate(mx) if mx else empty), (np.concatenate(mn) if mn else empty)
 
 
 def _overlap(A: EdgeSet, B: EdgeSet, T: np.ndarray, raster_mm: float) -> float:

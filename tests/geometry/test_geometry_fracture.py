@@ -93,30 +93,38 @@ def test_to_parent_puts_pieces_back(amplitude: float) -> None:
 
 
 def test_jagged_cut_faces_are_not_planar_and_planar_ones_are() -> None:
-    for amplitude, flat in [(0.0, True), (0.0015, False)]:
-        res = _frac("pane", amplitude)
-        deviations = []
-        for f in res.fragments:
-            for sheet in smooth_sheets(f.mesh, f.fractured_faces, max_angle_deg=89.0):
-                pts = f.mesh.triangles[sheet].reshape(-1, 3)
-                c, n, _ = fit_plane(pts)
-                deviations.append(np.abs((pts - c) @ n).max())
-        if flat:
-            assert max(deviations) < 1e-9
-        else:
-            assert max(deviations) > 0.3 * amplitude
+    planar = _frac("pane", 0.0)
+    for f in planar.fragments:
+        # Faces meeting at any visible angle start a new sheet: each sheet is one exact plane.
+        sheets = smooth_sheets(f.mesh, f.fractured_faces, max_angle_deg=0.01)
+        assert len(sheets) <= 8
+        for sheet in sheets:
+            _, _, rmse = fit_plane(f.mesh.triangles[sheet].reshape(-1, 3))
+            assert rmse < 1e-9
+    amplitude = 0.0015
+    jagged = _frac("pane", amplitude)
+    for f in jagged.fragments:
+        normals = np.round(f.mesh.face_normals[f.fractured_faces], 3)
+        assert len(np.unique(normals, axis=0)) > 50  # a refined, bent surface, not a few planes
+    # The cut surface between two pieces bulges away from its best plane by about the amplitude.
+    f = max(jagged.fragments, key=lambda g: g.mesh.area_faces[g.fractured_faces].sum())
+    biggest = smooth_sheets(f.mesh, f.fractured_faces, max_angle_deg=35.0)[0]
+    pts = f.mesh.triangles[biggest].reshape(-1, 3)
+    c, n, _ = fit_plane(pts)
+    assert np.abs((pts - c) @ n).max() > 0.3 * amplitude
 
 
-def test_neighbours_share_identical_jagged_surface() -> None:
-    # Pieces touch along their cut faces: the fractured area is covered twice, once per side.
-    res = _frac("pane", 0.0015)
-    cut_area = [f.mesh.area_faces[f.fractured_faces].sum() for f in res.fragments]
-    obj = _obj("pane").mesh
+@pytest.mark.parametrize("kind", ["pane", "cup"])
+def test_neighbours_share_identical_jagged_surface(kind: str) -> None:
+    # Every cut face has a neighbouring piece lying exactly against it (same displaced sheet).
+    res = _frac(kind, 0.0015)
     placed = [_in_parent(f) for f in res.fragments]
-    # Surface of the union is the original surface: all cut faces pair up and vanish.
-    union = manifold3d.Manifold.batch_boolean([to_manifold(m) for m in placed], manifold3d.OpType.Add)
-    assert union.surface_area() == pytest.approx(obj.area, rel=1e-6)
-    assert sum(cut_area) > 0.0
+    for i, f in enumerate(res.fragments):
+        others = trimesh.util.concatenate([m for j, m in enumerate(placed) if j != i])
+        centres = placed[i].triangles_center[f.fractured_faces]
+        centres = centres[:: max(1, len(centres) // 150)]
+        _, dist, _ = trimesh.proximity.closest_point(others, centres)
+        assert dist.max() < 1e-8
 
 
 def test_margin_leaves_a_gap() -> None:
@@ -148,9 +156,11 @@ def test_box_cut_in_two_has_exact_labels() -> None:
     pts = first.triangles[res.fragments[0].fractured_faces].reshape(-1, 3)
     c, n, rmse = fit_plane(pts)
     assert rmse < 1e-12
-    section = box.section(plane_origin=c, plane_normal=n)
-    planar, _ = section.to_planar()
-    assert planar.area == pytest.approx(cut[0], rel=1e-6)
+    # Rotate the cut normal onto +z and slice the box there (manifold3d slices along z).
+    align = trimesh.geometry.align_vectors(n, [0.0, 0.0, 1.0])
+    rotated = box.copy().apply_transform(align)
+    height = float((align[:3, :3] @ c)[2])
+    assert to_manifold(rotated).slice(height).area() == pytest.approx(cut[0], rel=1e-6)
     # Intact faces of each piece lie on the box's faces (axis-aligned normals).
     for f in res.fragments:
         normals = _in_parent(f).face_normals[~f.fractured_faces]

@@ -27,7 +27,7 @@ def test_every_kind_is_a_closed_metre_scale_solid(kind: str, seed: int) -> None:
     assert abs(lo[2]) < 1e-9, "base must rest on z=0"
     np.testing.assert_allclose(lo[:2], -hi[:2], atol=1e-9)  # centred on the z axis
     extent = hi - lo
-    assert 0.003 <= extent.min() and extent.max() <= 0.5, extent
+    assert extent.min() >= 0.003 and extent.max() <= 0.5, extent
     assert len(mesh.faces) < 8000
     assert len(mesh.split(only_watertight=False)) == 1
     assert set(obj.params) == set(DEFAULT_RANGES[kind])

@@ -8,12 +8,12 @@ from reassembly.geometry import (
     circular_interval,
     invert_transform,
     make_transform,
+    resample_polyline,
     rotation_deg,
     transform_error,
 )
 from reassembly.icp import icp_2d, rigid_fit
 from reassembly.synth import random_polygon
-from reassembly.geometry import resample_polyline
 
 
 def test_rigid_fit_exact(rng: np.random.Generator) -> None:

@@ -82,7 +82,7 @@ def test_ambiguous_near_duplicates_resolved_by_material(rng: np.random.Generator
     # No fallback needed for a clear match: the classifier is not called.
     clear, _ = _query_mask(db.contour("other3"), make_transform(0.3, 0, 0))
     calls.clear()
-    assert retr.identify(clear, 1.0, classify_material=classify).status == "match" and calls == []
+    assert retr.identify(clear, MPP, classify_material=classify).status == "match" and calls == []
 
 
 def test_unknown_fragment_is_rejected(library, rng: np.random.Generator) -> None:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reassembly.geometry import make_transform
+from reassembly.geometry import apply_transform, make_transform
 from reassembly.matching import (
     complementary_distance,
     edge_score,
@@ -15,7 +15,6 @@ from reassembly.matching import (
     orientation_histogram,
     profile_extrema,
 )
-from reassembly.geometry import apply_transform
 from reassembly.types import TactileProfile
 
 

@@ -1,0 +1,69 @@
+"""Assembly planning: a disc cut into 4-5 pieces is put back together."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly
+from reassembly.assembly_render import render_assembly
+from reassembly.contour import FusedContour
+from reassembly.geometry import make_transform
+from reassembly.synth import cut_disc, random_polygon
+
+
+@pytest.mark.parametrize(("n_pieces", "seed"), [(4, 11), (5, 12)])
+def test_disc_reassembly_recovers_all_transforms(tmp_path: Path, n_pieces: int, seed: int) -> None:
+    scene = cut_disc(np.random.default_rng(seed), n_pieces=n_pieces)
+    plan = plan_assembly(scene.fragments)
+    assert plan.unplaced == {}
+    assert len(plan.assemblies) == 1
+    asm = plan.assemblies[0]
+    assert sorted(p.id for p in asm.placements) == sorted(scene.fragments)
+    assert [p.order for p in asm.placements] == list(range(n_pieces))
+    # every fragment after the anchor is attached to one placed before it
+    seen = {asm.anchor}
+    for p in asm.placements[1:]:
+        assert p.attached_to in seen
+        seen.add(p.id)
+    for fid, (rot, trans) in assembly_errors(asm, scene.poses, scene.fragments).items():
+        assert rot < 2.0 and trans < 1.0, (fid, rot, trans)
+    # Tree edges join true neighbours; a loop closure flagged inconsistent is a false pair that the
+    # check caught (opposite pieces touching only at the centre), never a true neighbour.
+    def neighbours(a: str, b: str) -> bool:
+        d = cKDTree(scene.world_contours[a]).query(scene.world_contours[b], k=1)[0]
+        return int(np.sum(d < 0.3)) > 20
+
+    assert all(neighbours(p.id, p.attached_to) for p in asm.placements[1:])
+    for lc in asm.loops:
+        assert lc.consistent == neighbours(lc.a, lc.b), lc
+    out = tmp_path / "plan.json"
+    plan.write_json(out)
+    data = json.loads(out.read_text())
+    assert {p["id"] for p in data["assemblies"][0]["placements"]} == set(scene.fragments)
+    img = render_assembly(plan, scene.fragments, tmp_path / "plan.png", scene.poses)
+    assert cv2.imread(str(tmp_path / "plan.png")).shape == img.shape
+
+
+def test_groups_by_parent_and_reports_unplaceable(rng: np.random.Generator) -> None:
+    scene = cut_disc(rng, n_pieces=2)
+    frags = dict(scene.fragments)
+    # A stray fragment of another object that mates with nothing.
+    stray = random_polygon(rng, 12.0)
+    frags["stray"] = FusedContour.from_points(stray)
+    parents = {"p0": "dish", "p1": "dish", "stray": "cup"}
+    pairs = compute_pair_matches(frags, parents)
+    assert set(pairs) == {("p0", "p1")}  # no cross-object pairs are even tried
+    plan = plan_assembly(frags, pairs=pairs, parents=parents)
+    assert "stray" in plan.unplaced
+    (asm,) = plan.assemblies
+    assert asm.parent_object == "dish" and {p.id for p in asm.placements} == {"p0", "p1"}
+    errs = assembly_errors(asm, scene.poses, scene.fragments)
+    assert all(r < 2.0 and t < 1.0 for r, t in errs.values())
+    # A moved copy of the same stray is still unknown to the plan: no forced placement.
+    frags["stray2"] = FusedContour.from_points(stray @ make_transform(0.3)[:2, :2].T)
+    assert "stray2" in plan_assembly(frags, parents={**parents, "stray2": "mug"}).unplaced
