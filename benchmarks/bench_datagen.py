@@ -112,14 +112,20 @@ def main() -> None:
     parser.add_argument("--fast-images", type=int, default=8)
     parser.add_argument("--rss-frames", type=int, default=200)
     parser.add_argument("--fracture-repeats", type=int, default=3)
+    parser.add_argument("--name", default="datagen", help="results file stem")
     args = parser.parse_args()
-    figures = {"fracture": bench_fracture(args.fracture_repeats)}
-    figures["default"] = bench_dataset("default", args.default_images)
-    figures["fast"] = bench_dataset("fast", args.fast_images, "preset=fast")
-    figures["default_no_prefetch"] = bench_dataset("default_np", args.default_images, "prefetch=0")
+    figures: dict = {}
+    if args.fracture_repeats:
+        figures["fracture"] = bench_fracture(args.fracture_repeats)
+    if args.default_images:
+        # the same frames with and without scene prefetch, side by side
+        figures["default"] = bench_dataset("default", args.default_images)
+        figures["default_no_prefetch"] = bench_dataset("default_np", args.default_images, "prefetch=0")
+    if args.fast_images:
+        figures["fast"] = bench_dataset("fast", args.fast_images, "preset=fast")
     if args.rss_frames:
         figures["memory"] = bench_rss(args.rss_frames)
-    print(write_result("datagen", figures))
+    print(write_result(args.name, figures))
 
 
 if __name__ == "__main__":
