@@ -83,9 +83,10 @@ def test_same_seed_same_masks_with_prefetch_and_in_shards(reference: Path, tmp_p
     ref, new = _stack(reference), _stack(again)
     assert ref.keys() == new.keys()
     assert all(np.array_equal(ref[s], new[s]) for s in ref)
-    strip = [(a["image_id"], a["segmentation"]["counts"], a["attributes"]) for a in build_coco(reference)["annotations"]]
-    assert strip == [(a["image_id"], a["segmentation"]["counts"], a["attributes"])
-                     for a in build_coco(again)["annotations"]]
+    def strip(root: Path) -> list:
+        return [(a["image_id"], a["segmentation"]["counts"], a["attributes"]) for a in build_coco(root)["annotations"]]
+
+    assert strip(reference) == strip(again)
 
     sharded = tmp_path / "sharded"
     _generate(sharded, "--multirun", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "num_images=4",
