@@ -10,7 +10,8 @@ PYTEST_ARGS ?=
 comma   := ,
 STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
-.PHONY: setup dataset dataset-shards verify preview test test-fast lint format bench clean-venv
+.PHONY: setup dataset dataset-shards verify preview train sweep evaluate export test test-fast lint format \
+        bench bench-seg bench-retrieval clean-venv
 
 $(STAMP): pyproject.toml
 	@test -x $(PYTHON) || $(PY) -m venv $(VENV)
@@ -41,6 +42,23 @@ verify: setup
 preview: setup
 	$(BIN)/datagen preview $(DIR)
 
+## train: train TransFragNet (make train ARGS="data.root=data/transfrag_default experiment=paper")
+train: setup
+	$(PYTHON) -m training.train $(ARGS)
+
+## sweep: Hydra multirun hyper-parameter search with the Optuna sweeper
+sweep: setup
+	$(PYTHON) -m training.train -m hparams_search=transfragnet_optuna $(ARGS)
+
+## evaluate: table-I style report over named test sets
+evaluate: setup
+	$(PYTHON) -m training.evaluate $(ARGS)
+
+## export: ONNX + safetensors + metadata for the rig (make export CKPT=path/to/best.ckpt)
+CKPT ?=
+export: setup
+	$(PYTHON) -m training.export checkpoint=$(CKPT) $(ARGS)
+
 ## test: the whole suite, as CI runs it (fast, slow, blender and train tests)
 test: setup
 	$(PYTHON) -m pytest $(PYTEST_ARGS)
@@ -59,6 +77,12 @@ format: setup
 ## bench: the data-generator benchmarks (JSON under benchmarks/results/)
 bench: setup
 	$(PYTHON) benchmarks/bench_datagen.py $(ARGS)
+
+bench-seg: setup
+	$(PYTHON) benchmarks/bench_segmentation.py $(ARGS)
+
+bench-retrieval: setup
+	$(PYTHON) benchmarks/bench_retrieval_scaling.py $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

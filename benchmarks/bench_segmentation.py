@@ -92,6 +92,7 @@ def main() -> None:
             "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(),
+            "load_avg_1_5_15": [round(v, 2) for v in os.getloadavg()],  # shared CPUs skew timings
             "torch_threads": torch.get_num_threads(),
             "torch": torch.__version__,
             "python": platform.python_version(),

@@ -59,11 +59,11 @@ def test_checkpoint_by_val_iou_and_resume(train_cfg, ours_root: Path) -> None:  
     names = sorted(p.name for p in ckpt_dir.glob("*.ckpt"))
     assert "last.ckpt" in names and any(n.startswith("epoch000-iou") for n in names)
     ck = torch.load(ckpt_dir / "last.ckpt", weights_only=True)  # plain types only: safe to load
-    assert ck["epoch"] == 0 and ck["hyper_parameters"]["seed"] == cfg.seed  # Lightning stores 0-based
+    assert ck["hyper_parameters"]["seed"] == cfg.seed
     resumed = train_cfg(ours_root, "trainer.max_epochs=2", "ckpt_path=last", "callbacks.learning_rate_monitor=null")
     run(resumed)
     after = torch.load(ckpt_dir / "last.ckpt", weights_only=True)
-    assert after["epoch"] == 1 and after["global_step"] > ck["global_step"]  # continued, not restarted
+    assert after["global_step"] == 2 * ck["global_step"] > 0  # continued from epoch 1, not restarted
 
 
 def test_missing_data_dir_fails_early(train_cfg, tmp_path: Path) -> None:  # noqa: ANN001

@@ -117,16 +117,19 @@ class DualPathUp(nn.Module):
 
     def __init__(self, cin: int, cout: int, deform_impl: str = "torchvision") -> None:
         super().__init__()
-        self.tconv = nn.ConvTranspose2d(cin, cout, 4, stride=2, padding=1)
+        # Channels are reduced at the coarse resolution first: every op after it runs at 4x the pixels.
+        self.reduce = nn.Conv2d(cin, cout, 1)
+        self.tconv = nn.ConvTranspose2d(cout, cout, 2, stride=2)
         self.deform = DeformConv(cout, cout, impl=deform_impl)
-        self.blur_in = Blur(cin)
-        self.aa_conv = nn.Conv2d(cin, cout, 3, padding=1)
+        self.blur_in = Blur(cout)
+        self.aa_conv = nn.Conv2d(cout, cout, 3, padding=1)
         self.blur_out = Blur(cout)
         self.gate = nn.Conv2d(2 * cout, 2, 1)
         self.norm = nn.BatchNorm2d(cout)
         self.act = nn.ReLU(True)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.reduce(x)
         d = self.deform(self.tconv(x))
         a = F.interpolate(self.blur_in(x), scale_factor=2.0, mode="bilinear", align_corners=False)
         a = self.blur_out(self.aa_conv(a))
