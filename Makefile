@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 comma   := ,
 STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
-.PHONY: setup dataset dataset-shards verify preview train sweep evaluate export test test-fast lint format \
+.PHONY: setup dataset dataset-shards verify preview tactile-dataset train sweep evaluate export test test-fast lint format \
         bench bench-seg bench-retrieval clean-venv
 
 $(STAMP): pyproject.toml
@@ -41,6 +41,10 @@ verify: setup
 	$(BIN)/datagen verify $(DIR)
 preview: setup
 	$(BIN)/datagen preview $(DIR)
+
+## tactile-dataset: simulated GelSight Mini frames for the fragments of DIR (ARGS="seed=1 contacts_per_edge=4")
+tactile-dataset: setup
+	$(PYTHON) -m datagen.tactile_dataset dataset_dir=$(DIR) $(ARGS)
 
 ## train: train TransFragNet (make train ARGS="data.root=data/transfrag_default experiment=paper")
 train: setup

@@ -92,7 +92,15 @@ def _sample_with_retries(cfg: Mapping[str, Any], index: int, lib: AssetLibrary) 
 
 def _write_meshes(root: Path, spec: SceneSpec) -> None:
     for frag in spec.fragments:
-        data = trimesh.exchange.ply.export_ply(frag.mesh, encoding="binary")
+        # The fracture labels travel inside the PLY as a per-face uchar property "fractured"
+        # (1 = created by fracture) rather than in a sidecar: one atomic file can never disagree with
+        # its labels, and merge_shards / copies that only know meshes/<id>.ply keep them. A copy, so
+        # the scene's mesh (shared with the renderer) is not mutated.
+        mesh = frag.mesh.copy(include_cache=False)
+        labels = np.asarray(frag.fractured_faces, dtype=bool)
+        if labels.shape == (len(mesh.faces),):
+            mesh.face_attributes["fractured"] = labels.astype(np.uint8)
+        data = trimesh.exchange.ply.export_ply(mesh, encoding="binary")
         atomic_write_bytes(root / "meshes" / f"{frag.fragment_id}.ply", data)
 
 

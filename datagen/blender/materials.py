@@ -66,6 +66,23 @@ def _crystal(nodes, links, material: dict):
     return mix.outputs["Shader"]
 
 
+def _light_shadows(nodes, links, shader, material: dict):
+    """Let shadow rays through as tinted transparency.
+
+    With refractive caustics off (they are noise at our sample counts), a glass shard would cast a
+    fully black shadow and look dark against the table seen through it; real glass casts a light
+    shadow. Shadow rays therefore see a Transparent BSDF, while camera and bounce rays see the glass.
+    """
+    path = nodes.new("ShaderNodeLightPath")
+    clear = nodes.new("ShaderNodeBsdfTransparent")
+    clear.inputs["Color"].default_value = (*material.get("color", [1.0, 1.0, 1.0]), 1.0)
+    mix = nodes.new("ShaderNodeMixShader")
+    links.new(path.outputs["Is Shadow Ray"], mix.inputs["Fac"])
+    links.new(shader, mix.inputs[1])
+    links.new(clear.outputs["BSDF"], mix.inputs[2])
+    return mix.outputs["Shader"]
+
+
 def build_material(name: str, material: dict) -> bpy.types.Material:
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
@@ -74,7 +91,7 @@ def build_material(name: str, material: dict) -> bpy.types.Material:
     out = nodes.new("ShaderNodeOutputMaterial")
     kind = material["class"]
     if kind in ("colorless_crystal", "colored_crystal"):
-        links.new(_crystal(nodes, links, material), out.inputs["Surface"])
+        links.new(_light_shadows(nodes, links, _crystal(nodes, links, material), material), out.inputs["Surface"])
     else:
         bsdf = _principled(nodes, material)
         shader = bsdf.outputs["BSDF"]
@@ -89,6 +106,6 @@ def build_material(name: str, material: dict) -> bpy.types.Material:
             links.new(shader, mix.inputs[1])
             links.new(haze.outputs["BSDF"], mix.inputs[2])
             shader = mix.outputs["Shader"]
-        links.new(shader, out.inputs["Surface"])
+        links.new(_light_shadows(nodes, links, shader, material), out.inputs["Surface"])
     _absorption(nodes, links, out, material)
     return mat

@@ -22,6 +22,12 @@ PREVIEW_PNG = "preview.png"
 SHARDS_DIR = "shards"
 """Optional ``<root>/shards/``: the shard datasets a merged root was built from. Each is a dataset of its
 own (own manifest), so the parent's manifest and verify skip this directory."""
+TACTILE_DIR = "tactile"
+"""Optional ``<root>/tactile/``: simulated GelSight frames of the fragments, a dataset with its own manifest."""
+LOGS_DIR = "logs"
+"""Run logs (Hydra, Blender): they change on every rerun and are not data."""
+SKIPPED_TOP_DIRS = (SHARDS_DIR, TACTILE_DIR, LOGS_DIR)
+"""Top-level directories that the dataset's manifest and verify do not cover."""
 
 STEM_WIDTH = 6
 """Default zero padding of stems: 27,000 images need 5 digits; 6 leaves room for larger variants."""

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from datagen.writers.atomic import atomic_write_json
-from datagen.writers.layout import MANIFEST_JSON, SHARDS_DIR, DatasetFileError, is_temp_name
+from datagen.writers.layout import MANIFEST_JSON, SKIPPED_TOP_DIRS, DatasetFileError, is_temp_name
 from datagen.writers.readers import read_json
 
 MANIFEST_FORMAT = "transfrag-manifest"
@@ -40,8 +40,8 @@ def list_data_files(root: str | Path) -> list[str]:
     root = Path(root)
     rels: list[str] = []
     for dirpath, dirnames, filenames in os.walk(root):
-        if Path(dirpath) == root and SHARDS_DIR in dirnames:
-            dirnames.remove(SHARDS_DIR)
+        if Path(dirpath) == root:
+            dirnames[:] = [d for d in dirnames if d not in SKIPPED_TOP_DIRS]
         for name in filenames:
             if is_temp_name(name):
                 continue

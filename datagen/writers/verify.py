@@ -15,7 +15,7 @@ from datagen.writers.layout import (
     INSTANCES_DIR,
     MASKS_DIR,
     META_DIR,
-    SHARDS_DIR,
+    SKIPPED_TOP_DIRS,
     DatasetFileError,
     check_stem,
     is_temp_name,
@@ -32,8 +32,8 @@ _PLY_MAGIC = b"ply"
 def _temp_files(root: Path) -> list[str]:
     out = []
     for dirpath, dirnames, filenames in os.walk(root):
-        if Path(dirpath) == root and SHARDS_DIR in dirnames:
-            dirnames.remove(SHARDS_DIR)  # shard datasets are verified on their own
+        if Path(dirpath) == root:  # shard and tactile datasets are verified on their own
+            dirnames[:] = [d for d in dirnames if d not in SKIPPED_TOP_DIRS]
         out += [(Path(dirpath) / n).relative_to(root).as_posix() for n in filenames if is_temp_name(n)]
     return sorted(out)
 
