@@ -166,4 +166,6 @@ def circular_interval(params: np.ndarray, period: float) -> tuple[float, float]:
     gaps = np.diff(np.concatenate([p, [p[0] + period]]))
     k = int(np.argmax(gaps))
     start = p[(k + 1) % len(p)]
-    return float(start), float(period - gaps[k])
+    # max(0, .): with all params equal, rounding can make period - gaps[k] a tiny negative number, and an
+    # interval of negative length covers nothing (fuse_contour then took the mean of an empty arc).
+    return float(start), max(0.0, float(period - gaps[k]))

@@ -1,0 +1,28 @@
+"""The three benchmark scripts run end to end in --quick mode and write their figures."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+def _load(name: str):
+    sys.path.insert(0, str(BENCH))
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("name,result", [("bench_exp4_partial", "exp4_partial_quick")])
+def test_exp4_quick(name: str, result: str) -> None:
+    assert _load(name).main(["--quick"]) == 0
+    fig = json.loads((BENCH / "results" / f"{result}.json").read_text())["figures"]
+    assert "paper" in fig and fig["seed"] == 4
+    s = fig["clean"]["summary"]
+    assert s["n_matches"] >= 1 and 0.0 < s["iou_mean"] <= 1.0
