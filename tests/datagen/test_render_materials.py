@@ -72,3 +72,18 @@ def test_low_bounce_limits_would_render_glass_black(rng):
     bright = _render(material)
     dark = _render(material, max_bounces=1, transmission_bounces=1, transparent_max_bounces=1)
     assert dark < 0.5 * bright
+
+
+def test_gpu_request_without_gpu_is_a_clear_error():
+    from datagen.blender import render as blender_render
+
+    blender_render.reset_blender()
+    cfg = {"device": "GPU", "samples": 1, "adaptive_threshold": 0.0, "denoiser": "NONE", "threads": 0,
+           "max_bounces": 8, "transmission_bounces": 8, "glossy_bounces": 4, "diffuse_bounces": 2,
+           "transparent_max_bounces": 8, "caustics": False}
+    try:
+        info = blender_render.configure(cfg, 16, 16)
+    except RuntimeError as exc:  # the usual case here: no GPU
+        assert "render.device: GPU was asked for but Cycles found no GPU" in str(exc)
+    else:
+        assert info["device"] in blender_render.GPU_BACKENDS
