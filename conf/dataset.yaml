@@ -70,6 +70,7 @@ materials:
 
 background:
   procedural_count: 160   # distinct procedural support-plane textures (wood, stone, tiles, ...)
+  ids: null               # [first, last] catalogue ids to draw from, e.g. [0, 139] to train, [140, 159] held out
   user_probability: 0.0   # chance of a user image texture from the assets manifest instead
   scale: [0.6, 2.5]       # random affine transform of the texture...
   rotation_deg: [0.0, 360.0]
@@ -80,6 +81,7 @@ background:
 
 environment:
   procedural_count: 120   # distinct procedural environments (sky models, studio gradients)
+  ids: null               # [first, last] catalogue ids to draw from (held-out environments)
   user_probability: 0.0   # chance of a user HDRI from the assets manifest instead
   strength: [0.3, 1.5]
 

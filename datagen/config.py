@@ -117,6 +117,9 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
 
     for section in ("background", "environment"):
         _positive(cfg, f"{section}.procedural_count", integer=True)
+        ids = _get(cfg, f"{section}.ids")
+        if ids is not None:
+            as_range(f"{section}.ids", ids, integer=True, low=0, high=_get(cfg, f"{section}.procedural_count") - 1)
         p = _get(cfg, f"{section}.user_probability")
         if not isinstance(p, int | float) or not 0 <= p <= 1:
             raise ConfigError(f"{section}.user_probability: expected a probability in [0, 1], got {p!r}")

@@ -108,6 +108,12 @@ def _sample_objects(cfg: Mapping[str, Any], stem: str, lib: AssetLibrary,
     return objects, dropped
 
 
+def _catalogue_id(section: Mapping[str, Any], rng: np.random.Generator) -> int:
+    """A procedural catalogue entry, restricted to ``ids`` when set (held-out backgrounds/environments)."""
+    first, last = section.get("ids") or (0, int(section["procedural_count"]) - 1)
+    return int(rng.integers(int(first), int(last) + 1))
+
+
 def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.random.Generator) -> SceneSpec:
     """Sample the complete scene of image ``index``."""
     stem = f"{index:06d}"
@@ -144,7 +150,7 @@ def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.
         tex = lib.textures[int(rng.integers(len(lib.textures)))]
         background: dict[str, Any] = {"source": "user", "file": str(tex.path), "sha256": tex.sha256}
     else:
-        background = {"source": "procedural", **procedural_texture(int(rng.integers(bg_cfg["procedural_count"])))}
+        background = {"source": "procedural", **procedural_texture(_catalogue_id(bg_cfg, rng))}
     background["affine"] = {"scale": uniform(rng, bg_cfg["scale"]),
                             "rotation_deg": uniform(rng, bg_cfg["rotation_deg"]),
                             "shear": uniform(rng, bg_cfg["shear"]),
@@ -158,7 +164,7 @@ def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.
                                        "rotation_deg": float(rng.uniform(0, 360))}
     else:
         environment = {"source": "procedural",
-                       **procedural_environment(int(rng.integers(env_cfg["procedural_count"])))}
+                       **procedural_environment(_catalogue_id(env_cfg, rng))}
     environment["strength"] = uniform(rng, env_cfg["strength"])
 
     light_cfg = cfg["lights"]

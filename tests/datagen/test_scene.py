@@ -94,3 +94,19 @@ def test_assets_manifest_errors_name_the_file(tmp_path: Path):
         load_assets(manifest)
     with pytest.raises(AssetError, match="asset manifest not found"):
         load_assets(tmp_path / "nope.yaml")
+
+
+def test_background_and_environment_id_ranges_hold_out_catalogue_entries(make_cfg):
+    cfg = make_cfg("background.ids=[140,159]", "environment.ids=[100,119]", "fragments.per_image=[1,1]")
+    for seed in range(6):
+        spec = _spec(cfg, seed, seed)
+        assert 140 <= spec.background["id"] <= 159
+        assert 100 <= spec.environment["id"] <= 119
+
+
+def test_id_range_outside_catalogue_is_an_error(make_cfg):
+    from datagen.config import validate_config
+    from datagen.ranges import ConfigError
+
+    with pytest.raises(ConfigError, match="background.ids: max 200 is above the allowed 159"):
+        validate_config(make_cfg("background.ids=[0,200]"))
