@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 comma   := ,
 STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
-.PHONY: setup dataset dataset-shards verify preview tactile-dataset train sweep evaluate export test test-fast lint format \
+.PHONY: setup dataset dataset-shards verify preview tactile-dataset train sweep evaluate export rig-sim rig-selftest test test-fast lint format \
         bench bench-seg bench-retrieval clean-venv
 
 $(STAMP): pyproject.toml
@@ -62,6 +62,15 @@ evaluate: setup
 CKPT ?=
 export: setup
 	$(PYTHON) -m training.export checkpoint=$(CKPT) $(ARGS)
+
+## rig-sim: the figure-12 loop on the simulated rig (DIR = a dataset, MODEL = an exported segmenter .onnx)
+MODEL ?=
+rig-sim: setup
+	$(PYTHON) -m hardware.cli run rig.sim.dataset=$(DIR) models.segmenter=$(MODEL) $(ARGS)
+
+## rig-selftest: hand-eye calibration round trip on synthetic board views
+rig-selftest: setup
+	$(PYTHON) -m hardware.cli selftest-handeye
 
 ## test: the whole suite, as CI runs it (fast, slow, blender and train tests)
 test: setup

@@ -1,0 +1,1 @@
+"""Exported models behind ONNX Runtime (numpy + OpenCV + onnxruntime only)."""

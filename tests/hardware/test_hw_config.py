@@ -1,0 +1,45 @@
+"""conf/rig.yaml composes for both rigs; every error is one line naming the field."""
+from __future__ import annotations
+
+import pytest
+
+from hardware.config import load_rig_config
+from hardware.errors import RigConfigError
+
+REAL_OK = ["rig=real", "rig.arm.host=10.0.0.2", "rig.arm.observe_joints=[0,-1.5,1.5,-1.5,-1.5,0]",
+           "rig.gripper.port=/dev/ttyUSB0", "rig.tactile.left.serial=2BG80H3X", "rig.tactile.right.serial=28J3CWXU",
+           "rig.camera.serial=123"]
+
+
+def _err(overrides: list[str]) -> str:
+    with pytest.raises(RigConfigError) as e:
+        load_rig_config(overrides)
+    msg = str(e.value)
+    assert "\n" not in msg
+    return msg
+
+
+def test_sim_and_real_compose():
+    cfg = load_rig_config(["rig.sim.dataset=/data/x"])
+    assert cfg.kind == "sim" and cfg.sim.dataset == "/data/x" and cfg.safety.max_gripper_force == 30.0
+    real = load_rig_config(REAL_OK)
+    assert real.kind == "real" and real.gripper.port == "/dev/ttyUSB0" and real.tactile["right"].serial == "28J3CWXU"
+    assert real.calibration.endswith("rig_calibration.yaml")
+
+
+def test_missing_fields_are_named():
+    assert _err([]).startswith("rig.sim.dataset: missing")
+    assert _err([o for o in REAL_OK if not o.startswith("rig.gripper.port")]).startswith("rig.gripper.port: missing")
+    assert _err([o for o in REAL_OK if "right.serial" not in o]).startswith("rig.tactile.right.serial: missing")
+
+
+def test_limits_and_values_checked():
+    assert _err(["rig.sim.dataset=/x", "safety.workspace_min=[-0.4,-0.7,0.7]"]).startswith("safety.workspace_min[2]")
+    assert _err(["rig.sim.dataset=/x", "safety.joint_min=[-1,-1,-1,-1,-1,7]"]).startswith("safety.joint_min[5]")
+    assert _err(["rig.sim.dataset=/x", "motion.linear_speed=0.9"]).startswith("motion.linear_speed")
+    assert _err(["rig.sim.dataset=/x", "motion.press_force=60"]).startswith("motion.press_force")
+    assert _err(["rig.sim.dataset=/x", "safety.workspace_max=[1,2]"]).startswith("safety.workspace_max")
+    assert _err([*REAL_OK, "rig.tactile.right.serial=2BG80H3X"]).startswith("rig.tactile.right.serial: same as left")
+    assert _err([*REAL_OK, "rig.gripper.unit=300"]).startswith("rig.gripper.unit")
+    assert _err(["rig.sim.dataset=/x", "rig.kind=mars"]).startswith("rig.kind")
+    assert _err(["rig=nope"]).startswith("conf/rig.yaml:")
