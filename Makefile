@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 comma   := ,
 STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
-.PHONY: setup dataset dataset-shards verify preview tactile-dataset train sweep evaluate export rig-sim rig-selftest test test-fast lint format \
+.PHONY: setup dataset dataset-shards verify preview tactile-dataset train train-tactile sweep evaluate export rig-sim rig-selftest test test-fast lint format \
         bench bench-seg bench-retrieval clean-venv
 
 $(STAMP): pyproject.toml
@@ -49,6 +49,10 @@ tactile-dataset: setup
 ## train: train TransFragNet (make train ARGS="data.root=data/transfrag_default experiment=paper")
 train: setup
 	$(PYTHON) -m training.train $(ARGS)
+
+## train-tactile: the contact U-Net on a tactile dataset (ARGS="data.root=data/transfrag_default/tactile")
+train-tactile: setup
+	$(PYTHON) -m training.train_tactile $(ARGS)
 
 ## sweep: Hydra multirun hyper-parameter search with the Optuna sweeper
 sweep: setup

@@ -124,7 +124,7 @@ def bench_iou(seg: OnnxContactSegmenter, root: Path, fragments: list[str] | None
     """Contact IoU at the frame's full resolution, per material (and per shape when the meta has one)."""
     by_mat: dict[str, list[float]] = defaultdict(list)
     by_shape: dict[str, list[float]] = defaultdict(list)
-    ms = []
+    ms, area_ratio = [], []
     for fid in list_tactile_frames(root):
         rgb, bg, mask, _h, _g, meta = read_tactile_frame(root, fid)
         if fragments is not None and meta.get("fragment_id") not in fragments:
@@ -135,6 +135,7 @@ def bench_iou(seg: OnnxContactSegmenter, root: Path, fragments: list[str] | None
         pred = seg.predict(rgb, bg)
         ms.append(1e3 * (time.perf_counter() - t))
         v = iou(pred, mask)
+        area_ratio.append(float(pred.sum() / max(mask.sum(), 1)))
         by_mat[str(meta.get("material", "unknown"))].append(v)
         if "shape" in meta:
             by_shape[str(meta["shape"])].append(v)
@@ -147,6 +148,7 @@ def bench_iou(seg: OnnxContactSegmenter, root: Path, fragments: list[str] | None
                     "n_frames": len(v)} for k, v in sorted(g.items())}
 
     out = {"root": str(root), "n_frames": len(allv), "mean_iou": round(float(np.mean(allv)), 4),
+           "predicted_over_true_area_median": round(float(np.median(area_ratio)), 3),
            "per_material": summary(by_mat), "segment_ms_median": round(float(np.median(ms)), 2)}
     if by_shape:
         out["per_shape"] = summary(by_shape)

@@ -13,6 +13,7 @@ import json
 import logging
 import sys
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,9 @@ def export(
     net, hp = model_from_checkpoint(ckpt, {"deform_impl": deform_impl})
     dm = hp.get("data_meta") or {}
     size = int(dm.get("img_size", hp["model"].get("img_size", 224)))
+    # Non-square or non-RGB inputs (the tactile U-Net: 6 channels at 240x320) say so in data_meta.
+    hw = [int(v) for v in dm.get("input_size_hw") or (size, size)]
+    channels = int(dm.get("in_channels", 3))
     pp = {**(hp.get("postprocess") or {}), **(postprocess or {})}
     if threshold is not None:
         pp["threshold"] = float(threshold)
@@ -54,12 +58,12 @@ def export(
     onnx_path, st_path, meta_path = out / "model.onnx", out / "model.safetensors", out / "model.json"
 
     meta: dict[str, Any] = {
-        "format": "transfrag-segmentation/1",
+        "format": dm.get("format", "transfrag-segmentation/1"),
         "model": hp["model"],
         "input_name": "image",
         "output_name": "logits",
-        "input_shape": ["batch", 3, size, size],
-        "input_size_hw": [size, size],
+        "input_shape": ["batch", channels, *hw],
+        "input_size_hw": hw,
         "channel_order": dm.get("channel_order", "RGB"),
         "input_scale": "uint8/255 then (x-mean)/std",
         "mean": list(dm.get("mean", IMAGENET_MEAN)),
@@ -72,8 +76,9 @@ def export(
         "seed": hp.get("seed"),
         "opset": opset,
     }
+    meta.update(dm.get("export_meta") or {})  # task-specific fields the runtime needs (e.g. frame size)
 
-    x = torch.zeros(2, 3, size, size)  # batch 1 would be specialised away by torch.export (0/1 rule)
+    x = torch.zeros(2, channels, *hw)  # batch 1 would be specialised away by torch.export (0/1 rule)
     batch = torch.export.Dim("batch", min=1, max=1024)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -93,21 +98,25 @@ def export(
     save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(st_path),
               metadata={"hyper_parameters": hp_json, "source_checkpoint_sha256": meta["source_checkpoint_sha256"]})
 
-    meta["parity"] = parity_check(net, onnx_path, size, **(parity or {}))
+    meta["parity"] = parity_check(net, onnx_path, hw, **{"channels": channels, **(parity or {})})
     meta["files"] = {"onnx": onnx_path.name, "safetensors": st_path.name}
     meta_path.write_text(json.dumps(meta, indent=2))
     return meta
 
 
 def parity_check(
-    net: Any, onnx_path: Path, size: int, batch: int = 2, seed: int = 0, atol: float = 1e-3,
-    max_mask_disagreement: float = 1e-3,
+    net: Any, onnx_path: Path, size: int | Sequence[int], batch: int = 2, seed: int = 0, atol: float = 1e-3,
+    max_mask_disagreement: float = 1e-3, channels: int = 3,
 ) -> dict[str, Any]:
-    """Compare PyTorch and ONNX Runtime (CPU) probabilities on a seeded random batch."""
+    """Compare PyTorch and ONNX Runtime (CPU) probabilities on a seeded random batch.
+
+    ``size`` is the square side or ``(H, W)``; ``channels`` the input channel count.
+    """
     import onnxruntime as ort
     import torch
 
-    x = np.random.default_rng(seed).normal(0, 1, (batch, 3, size, size)).astype(np.float32)
+    hw = (int(size), int(size)) if isinstance(size, int) else tuple(int(v) for v in size)
+    x = np.random.default_rng(seed).normal(0, 1, (batch, int(channels), *hw)).astype(np.float32)
     with torch.no_grad():
         ref = torch.sigmoid(net(torch.from_numpy(x))).numpy()
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])

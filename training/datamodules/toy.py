@@ -45,7 +45,7 @@ def make_toy_dataset(
                 (root / d).mkdir(parents=True, exist_ok=True)
             cv2.imwrite(str(root / "images" / f"{stem}.png"), bgr)
             cv2.imwrite(str(root / "masks" / f"{stem}.png"), mask * 255)
-            meta = {"seed": seed, "index": i, "fragments": [{"material": "soda_lime_glass"}], "scene": {"toy": True}}
+            meta = {"seed": seed, "index": i, "fragments": [{"material": "glass"}], "scene": {"toy": True}}
             (root / "meta" / f"{stem}.json").write_text(json.dumps(meta))
         elif layout == "transfrag27k":
             (root / "rgb").mkdir(parents=True, exist_ok=True)

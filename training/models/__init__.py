@@ -40,4 +40,4 @@ def build_model(cfg: Mapping[str, Any]) -> nn.Module:
 
 
 # Import for the registration side effect; kept at the bottom so the decorator exists.
-from training.models import plain_seg, reference_fpn, transfragnet  # noqa: E402,F401
+from training.models import material_fusion, plain_seg, reference_fpn, tactile_unet, transfragnet  # noqa: E402,F401

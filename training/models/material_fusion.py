@@ -1,0 +1,142 @@
+"""Dual-branch late-fusion material classifier (paper IV.C, figure 11).
+
+* visual branch: ResNet-18 whose final FC is replaced by a linear projection to 512;
+* tactile branch: three blocks (3x3 conv, ReLU, 2x2 max-pool, batch-norm), 3->16->32->64 channels,
+  global average pooling, linear to 128;
+* late fusion: concatenation (640) and FC 640->256->128->C with ReLU and dropout 0.5 / 0.3.
+
+``variant`` picks the ablation from the same code: ``fused`` (both branches, 640 in), ``visual``
+(512 in) or ``tactile`` (128 in); the classifier keeps its 256 -> 128 -> C shape in all three.
+
+Missing tactile (the paper has ~300 visual vs ~100 tactile samples): the fused model takes a per-sample
+``has_tactile`` flag and zeroes F_t where it is 0, so one graph (and one ONNX file) serves both cases.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import timm
+import torch
+from torch import nn
+
+from training.models import register_model
+
+VARIANTS = ("fused", "visual", "tactile")
+
+
+class VisualBranch(nn.Module):
+    """timm ResNet-18 up to global pooling (512), then the paper's linear projection to ``out_dim``."""
+
+    def __init__(self, backbone: str = "resnet18", weights: str | None = None, out_dim: int = 512) -> None:
+        super().__init__()
+        kwargs: dict = {}
+        pretrained = False
+        if weights:
+            path = Path(weights).expanduser()
+            if not path.is_file():
+                raise FileNotFoundError(f"model.weights: no such file {path}")
+            # Nothing can be downloaded: timm reads the local file (torchvision and timm ResNet keys agree);
+            # num_classes=0 makes timm drop the checkpoint's 1000-class fc.
+            kwargs["pretrained_cfg_overlay"] = {"file": str(path)}
+            pretrained = True
+        self.body = timm.create_model(backbone, pretrained=pretrained, num_classes=0, **kwargs)
+        self.proj = nn.Linear(int(self.body.num_features), out_dim)
+        self.out_dim = out_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.proj(self.body(x))
+
+
+class TactileBranch(nn.Module):
+    """The paper's lightweight CNN; the block order (conv, ReLU, max-pool, BN) is as written there."""
+
+    def __init__(self, channels: Sequence[int] = (16, 32, 64), out_dim: int = 128, in_channels: int = 3) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        c_in = in_channels
+        for c in channels:
+            layers += [nn.Conv2d(c_in, c, 3, padding=1), nn.ReLU(inplace=True), nn.MaxPool2d(2), nn.BatchNorm2d(c)]
+            c_in = c
+        self.features = nn.Sequential(*layers)
+        self.pool = nn.AdaptiveAvgPool2d(1)
+        self.proj = nn.Linear(c_in, out_dim)
+        self.out_dim = out_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.proj(self.pool(self.features(x)).flatten(1))
+
+
+def classifier_head(in_dim: int, hidden: Sequence[int], dropout: Sequence[float], num_classes: int) -> nn.Sequential:
+    if len(hidden) != len(dropout):
+        raise ValueError(f"model.hidden {list(hidden)} and model.dropout {list(dropout)} must have the same length")
+    layers: list[nn.Module] = []
+    d = in_dim
+    for h, p in zip(hidden, dropout, strict=True):
+        layers += [nn.Linear(d, h), nn.ReLU(inplace=True), nn.Dropout(p)]
+        d = h
+    layers.append(nn.Linear(d, num_classes))
+    return nn.Sequential(*layers)
+
+
+class MaterialFusionNet(nn.Module):
+    def __init__(
+        self,
+        variant: str = "fused",
+        num_classes: int = 5,
+        backbone: str = "resnet18",
+        weights: str | None = None,
+        visual_dim: int = 512,
+        tactile_dim: int = 128,
+        tactile_channels: Sequence[int] = (16, 32, 64),
+        hidden: Sequence[int] = (256, 128),
+        dropout: Sequence[float] = (0.5, 0.3),
+    ) -> None:
+        super().__init__()
+        if variant not in VARIANTS:
+            raise ValueError(f"model.variant={variant!r} must be one of {list(VARIANTS)}")
+        self.variant = variant
+        self.visual = VisualBranch(backbone, weights, visual_dim) if variant != "tactile" else None
+        self.tactile = TactileBranch(tactile_channels, tactile_dim) if variant != "visual" else None
+        in_dim = (visual_dim if self.visual else 0) + (tactile_dim if self.tactile else 0)
+        self.head = classifier_head(in_dim, hidden, dropout, num_classes)
+        self.in_dim = in_dim
+
+    def tactile_features(self, tactile: torch.Tensor, has_tactile: torch.Tensor | None) -> torch.Tensor:
+        assert self.tactile is not None
+        if has_tactile is None:
+            return self.tactile(tactile)
+        keep = has_tactile.reshape(-1, 1).to(tactile.dtype)
+        if self.training:
+            # Run the CNN on real frames only so placeholder frames do not bias batch-norm statistics;
+            # in eval mode BN is per-sample, so computing all rows and masking gives the same numbers
+            # and stays a static graph for ONNX.
+            idx = torch.nonzero(keep[:, 0] > 0.5).flatten()
+            out = tactile.new_zeros(tactile.shape[0], self.tactile.out_dim)
+            if idx.numel() > 0:
+                out = out.index_copy(0, idx, self.tactile(tactile.index_select(0, idx)))
+            return out
+        return self.tactile(tactile) * keep
+
+    def forward(
+        self,
+        visual: torch.Tensor | None = None,
+        tactile: torch.Tensor | None = None,
+        has_tactile: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        feats: list[torch.Tensor] = []
+        if self.visual is not None:
+            if visual is None:
+                raise ValueError(f"{self.variant} material model needs the visual input")
+            feats.append(self.visual(visual))
+        if self.tactile is not None:
+            if tactile is None:
+                raise ValueError(f"{self.variant} material model needs the tactile input")
+            # Only the fused model can do without tactile; a tactile-only model always has it.
+            feats.append(self.tactile_features(tactile, has_tactile if self.visual is not None else None))
+        return self.head(torch.cat(feats, dim=1) if len(feats) > 1 else feats[0])
+
+
+@register_model("material_fusion")
+def material_fusion(**kwargs: object) -> MaterialFusionNet:
+    return MaterialFusionNet(**kwargs)  # type: ignore[arg-type]
