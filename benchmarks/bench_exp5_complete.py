@@ -116,7 +116,10 @@ def main(argv: list[str] | None = None) -> int:
         fused = {f.id: fused_contour(f, profiles[f.id]) for f in obj.fragments}
         t_tactile = time.perf_counter() - t0
         vis = {f.id: vision_contour(f) for f in obj.fragments}
-        fused_res, plan, best = evaluate_object(obj, fused, None)
+        # Ground-truth broken-outline labels on the fused contour too (as for the vision-only baseline):
+        # the matcher needs the whole broken outline, of which the presses touch only part.
+        fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm) for f in obj.fragments}
+        fused_res, plan, best = evaluate_object(obj, fused, fused_use)
         vis_res, _, _ = evaluate_object(obj, {i: v[0] for i, v in vis.items()}, {i: v[1] for i, v in vis.items()})
         n_prof = sum(len(p) for p in profiles.values())
         accepted = sum(a.accepted for c in fused.values() for a in c.alignments)

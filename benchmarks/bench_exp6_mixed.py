@@ -254,7 +254,9 @@ def main(argv: list[str] | None = None) -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     assembly = {}
     if fused is not None:
-        assembly["visual_tactile"] = assemble(rows, db_frags, fused, None, RESULTS / f"{name}.png")
+        # Ground-truth broken-outline labels on the fused contours, as for the vision-only run.
+        fused_use = {i: db_frags[i].fracture_flags(c.points_mm) for i, c in fused.items()}
+        assembly["visual_tactile"] = assemble(rows, db_frags, fused, fused_use, RESULTS / f"{name}.png")
     assembly["vision_only"] = assemble(rows, db_frags, {i: v[0] for i, v in vis.items()},
                                        {i: v[1] for i, v in vis.items()},
                                        RESULTS / f"{name}.png" if fused is None else None)

@@ -21,6 +21,7 @@ from reassembly import _validate as v
 from reassembly.contour import FusedContour
 from reassembly.geometry import invert_transform, make_transform, transform_error
 from reassembly.matching.config import MatchConfig
+from reassembly.matching.junctions import find_junctions
 from reassembly.matching.pairwise import PairMatch, match_pair
 
 
@@ -30,11 +31,21 @@ class AssemblyConfig:
     loop_rot_tol_deg: float = 3.0
     loop_trans_tol_mm: float = 2.0
     relax_iterations: int = 10
+    # Matches re-fitted to the intact outline are preferred in the tree: their pose comes from the
+    # rim, not from pushing slanted silhouettes into contact.
+    junction_weight: float = 2.0
+    # A junction pose is not pushed into contact, so its S(T) over the 0.6 mm contact is lower than a
+    # contact fit's (~0.6-0.8 on true mates of tuning seeds 101/102): its own acceptance threshold.
+    min_total_junction: float = 0.55
+    # Segment-window matches between two fragments that both mate through junctions are a last
+    # resort in the tree: on rim pieces they are the ambiguous fits the junctions exist to avoid.
+    segment_weight_rim: float = 0.1
+    exclusive_junctions: bool = True  # a junction mates with one fragment only (greedy, best first)
     match: MatchConfig = field(default_factory=MatchConfig)
 
     def __post_init__(self) -> None:
-        v.unit_interval(self, "min_total")
-        v.positive(self, "loop_rot_tol_deg", "loop_trans_tol_mm")
+        v.unit_interval(self, "min_total", "min_total_junction")
+        v.positive(self, "loop_rot_tol_deg", "loop_trans_tol_mm", "junction_weight", "segment_weight_rim")
         v.non_negative(self, "relax_iterations")
 
 
@@ -121,6 +132,25 @@ def _edge(pairs: Mapping[tuple[str, str], PairMatch], u: str, w: str) -> np.ndar
     return invert_transform(pairs[(w, u)].transform)
 
 
+def exclusive_junction_matches(good: Mapping[tuple[str, str], PairMatch]) -> dict[tuple[str, str], PairMatch]:
+    """Drop junction matches that reuse a junction already taken by a better match.
+
+    Where a break meets the intact outline exactly two fragments meet, so each junction of a
+    fragment has at most one mate. Pie-like pieces of a round plate fit on either side of each
+    other almost equally well; this global rule lets the better-scoring neighbour claim the side.
+    """
+    used: set[tuple[str, int]] = set()
+    out = {k: m for k, m in good.items() if m.method != "junctions"}
+    for (a, b), m in sorted(((k, m) for k, m in good.items() if m.method == "junctions"),
+                            key=lambda km: -km[1].confidence):
+        slots = {(a, ia) for ia, _ in m.junction_pairs} | {(b, ib) for _, ib in m.junction_pairs}
+        if slots & used:
+            continue
+        used |= slots
+        out[(a, b)] = m
+    return out
+
+
 def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[str, str], PairMatch] | None = None,
                   parents: Mapping[str, str | None] | None = None, config: AssemblyConfig | None = None,
                   fracture: Mapping[str, np.ndarray] | None = None) -> AssemblyPlan:
@@ -128,10 +158,18 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
     cfg = config or AssemblyConfig()
     if pairs is None:
         pairs = compute_pair_matches(fragments, parents, cfg.match, fracture)
-    good = {k: m for k, m in pairs.items() if m.accepted and m.scores.total >= cfg.min_total}
+    good = {k: m for k, m in pairs.items() if m.accepted
+            and m.scores.total >= (cfg.min_total_junction if m.method == "junctions" else cfg.min_total)}
+    if cfg.exclusive_junctions:
+        good = exclusive_junction_matches(good)
+    # Rim pieces: fragments whose labelled outline has junctions (whether or not a match was accepted).
+    rim = {i for i in fragments if fracture is not None and i in fracture
+           and find_junctions(fragments[i].points_mm, fracture[i])[0]}
     adj: dict[str, dict[str, float]] = {i: {} for i in fragments}
     for (a, b), m in good.items():
-        adj[a][b] = adj[b][a] = m.confidence
+        both_rim = a in rim and b in rim
+        w = cfg.junction_weight if m.method == "junctions" else (cfg.segment_weight_rim if both_rim else 1.0)
+        adj[a][b] = adj[b][a] = m.confidence * w
 
     groups: dict[str | None, list[str]] = {}
     for i in sorted(fragments):
@@ -189,8 +227,9 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
                     p.transform = poses[p.id]
             assemblies.append(Assembly(parent, anchor, placements, loops))
             remaining -= placed
-    pair_scores = {k: {**m.scores.as_dict(), "accepted": m.accepted and m.scores.total >= cfg.min_total,
-                       "reason": m.reason} for k, m in pairs.items()}
+    pair_scores = {k: {**m.scores.as_dict(), "accepted": k in good, "method": m.method,
+                       "reason": m.reason or ("" if k in good else "junction taken by a better match")}
+                   for k, m in pairs.items()}
     return AssemblyPlan(assemblies, unplaced, pair_scores)
 
 

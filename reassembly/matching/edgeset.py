@@ -1,11 +1,12 @@
 """Edge point sets to be matched: ordered runs of boundary points with tactile samples."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from reassembly.contour import FusedContour, profile_edge_samples
+from reassembly.matching.junctions import Circle, Junction, find_junctions, intact_circle
 from reassembly.types import TactileProfile
 
 
@@ -22,6 +23,10 @@ class EdgeSet:
     gradient: np.ndarray
     runs: list[np.ndarray]
     outline: np.ndarray | None = None
+    # Intact-outline structure (only when the fracture labels are known or estimated, not for touch-only
+    # selections): junctions where the break meets the intact outline, and the rim circle if round.
+    junctions: list[Junction] = field(default_factory=list)
+    circle: Circle | None = None
 
 
 def _circular_runs(sel: np.ndarray) -> list[np.ndarray]:
@@ -38,12 +43,22 @@ def _circular_runs(sel: np.ndarray) -> list[np.ndarray]:
     return runs
 
 
-def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None) -> EdgeSet:
+def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None,
+                          structure: bool | None = None) -> EdgeSet:
     """The fracture part of a contour: ``use`` if given, else its touch points, else all points.
 
     Touch points are the default because the robot samples fracture edges with touch; a
-    vision-only contour falls back to the whole outline.
+    vision-only contour falls back to the whole outline. ``structure`` (default: when ``use`` is
+    given) adds the junctions and rim circle of the intact outline: ``use`` must then label the
+    whole broken outline, which touch points (sparse presses) do not.
     """
+    if structure is None:
+        structure = use is not None
+    junctions: list[Junction] = []
+    circle = None
+    if structure and use is not None:
+        junctions, _ = find_junctions(contour.points_mm, use)
+        circle = intact_circle(contour.points_mm, use)
     if use is None:
         use = contour.touch if contour.touch.any() else np.ones(len(contour.points_mm), dtype=bool)
     use = np.asarray(use, dtype=bool)
@@ -54,7 +69,8 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None) 
     sizes = np.cumsum([0] + [len(r) for r in runs])
     return EdgeSet(points=contour.points_mm[order], height=contour.height_mm[order],
                    gradient=contour.gradient[order],
-                   runs=[np.arange(sizes[i], sizes[i + 1]) for i in range(len(runs))], outline=contour.points_mm)
+                   runs=[np.arange(sizes[i], sizes[i + 1]) for i in range(len(runs))], outline=contour.points_mm,
+                   junctions=junctions, circle=circle)
 
 
 def edge_set_from_profile(profile: TactileProfile, window_px: int = 5) -> EdgeSet:

@@ -8,7 +8,7 @@ fit over a few millimetres must not beat a good fit over the whole shared edge.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -24,6 +24,7 @@ from reassembly.matching.edgeset import EdgeSet, edge_set_from_contour, edge_set
 from reassembly.matching.flip import complement_gradients, flip_profile
 from reassembly.matching.gradient import gradient_score
 from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
+from reassembly.matching.rim import band_coverage, junction_hypotheses, rim_refine
 from reassembly.types import TactileProfile
 
 
@@ -49,6 +50,8 @@ class PairMatch:
     accepted: bool
     reason: str
     n_hypotheses: int
+    method: str = "segments"  # "junctions": proposed and re-fitted by the intact outline (matching/rim.py)
+    junction_pairs: list[tuple[int, int]] = field(default_factory=list)  # (index in A, in B) of those junctions
 
     @property
     def confidence(self) -> float:
@@ -127,14 +130,58 @@ def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> 
     return ScoreBreakdown(edge, grad, height, float(total), float(min(coverage, 1.0)), contact_mm, overlap, n_contact)
 
 
+def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree) -> PairMatch | None:
+    """Best candidate proposed by junction pairs and re-fitted to the intact outline, or None.
+
+    Each junction transform is fine-tuned by ICP on the fracture points (gate = the slant band), then
+    re-fitted to the junctions (and rim centre) that coincide after it: the ICP fixes which junctions
+    belong together, the intact outline fixes the pose, because pushing slanted silhouettes into
+    contact would bias the pose by the projected face width. Ranked by S(T) x band coverage.
+    """
+    best: tuple[float, np.ndarray, ScoreBreakdown, list[tuple[int, int]]] | None = None
+    H = junction_hypotheses(A, B)
+    for T0 in H:
+        res = icp_2d(B.points, A.points, init=T0, max_iter=cfg.icp_max_iter, max_dist=cfg.band_mm, target_tree=tree,
+                     trim_fraction=0.2)
+        T1 = res.transform if res.n_inliers >= 3 else T0
+        T, jp, _ = rim_refine(A, B, T1, cfg)
+        if not jp:  # the ICP slid away from the junction: keep the junction's own pose
+            T, jp, _ = rim_refine(A, B, T0, cfg)
+        sb = score_transform(A, B, T, cfg)
+        if sb.overlap > cfg.max_overlap:
+            continue
+        bc = band_coverage(A, B, T, cfg.band_mm)
+        if bc < cfg.min_band_coverage:
+            continue
+        key = sb.total * bc
+        if best is None or key > best[0]:
+            # Coverage reports the band share here: the contact share of slanted silhouettes is not
+            # a measure of how much edge the match explains.
+            best = (key, T, replace(sb, coverage=bc), jp)
+    if best is None:
+        return None
+    _, T, sb, jp = best
+    reasons = [] if sb.n_contact > 0 else ["no contact"]
+    return PairMatch(T, sb, not reasons, "; ".join(reasons), len(H), "junctions", jp)
+
+
 def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -> PairMatch:
-    """Search the transform taking edge set B onto A; returns the best, with its score breakdown."""
+    """Search the transform taking edge set B onto A; returns the best, with its score breakdown.
+
+    When both edge sets carry intact-outline junctions, candidates proposed by junction pairs are
+    tried first (``_junction_match``); the segment-window search is the fallback (interior pieces
+    with no intact outline, open tactile edges).
+    """
     cfg = config or MatchConfig()
+    tree = cKDTree(A.points)
+    if cfg.use_junctions and A.junctions and B.junctions:
+        jm = _junction_match(A, B, cfg, tree)
+        if jm is not None:
+            return jm
     H = hypotheses(A, B, cfg)
     if len(H) == 0:
         return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 0.0, 0), False,
                          "no segment correspondence hypotheses", 0)
-    tree = cKDTree(A.points)
     best: tuple[float, np.ndarray, ScoreBreakdown] | None = None
     rejected_overlap = 0
     for T0 in H[: cfg.refine_top]:

@@ -1,0 +1,201 @@
+"""Fracture / intact structure of a closed contour: junctions where the break meets the intact outline.
+
+Complete fractures of flat objects leave fragments whose outline alternates between intact runs
+(a dish's rim arc, a pane's straight side) and fracture runs. Where a fracture face meets the
+intact outline (a *junction*), two mating fragments meet at the same point, and the intact outline
+continues from one fragment into the other with the same tangent (and, for a round object, on the
+same circle). One junction correspondence therefore fixes a full rigid transform, and there are
+only a handful per pair: far fewer and far more discriminative than correspondences between
+smooth fracture segments, which slide along each other (the paper excludes intact facets from
+complete-fracture matching; here they constrain the pose instead of being matched).
+
+Orientation: closed contours are CCW, so if fragment A's intact run *ends* at a junction (the
+contour turns into the break, ``kind = +1``: run start), the mate's contour comes out of the
+break there and its intact run *starts* (``kind = -1``: run end), with the same direction of
+travel along the intact outline.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reassembly.geometry import arc_lengths
+
+RUN_START = 1  # intact -> fracture along the CCW contour
+RUN_END = -1  # fracture -> intact
+
+
+@dataclass
+class Circle:
+    centre: np.ndarray
+    radius: float
+    rms: float
+
+
+@dataclass
+class Junction:
+    point: np.ndarray  # (2,) mm, between the last intact and the first fracture point
+    tangent: np.ndarray  # (2,) unit direction of travel of the intact outline at the junction
+    kind: int  # RUN_START or RUN_END
+    intact_mm: float  # length of the adjacent intact run (longer runs give better tangents)
+
+
+def circular_runs(sel: np.ndarray) -> list[np.ndarray]:
+    """Contiguous runs of True in a circular bool array, as ordered index arrays."""
+    idx = np.nonzero(sel)[0]
+    if len(idx) == 0:
+        return []
+    if len(idx) == len(sel):
+        return [idx]
+    runs = np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1)
+    if sel[0] and sel[-1] and len(runs) > 1:  # the run through the index origin
+        runs = [np.concatenate([runs[-1], runs[0]])] + runs[1:-1]
+    return runs
+
+
+def fit_circle(points: np.ndarray) -> Circle | None:
+    """Algebraic (Kasa) circle fit; None when degenerate (collinear points)."""
+    p = np.asarray(points, dtype=float)
+    if len(p) < 3:
+        return None
+    m = p.mean(axis=0)
+    q = p - m
+    A = np.column_stack([2 * q, np.ones(len(q))])
+    b = np.sum(q * q, axis=1)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    c = sol[:2]
+    r2 = sol[2] + c @ c
+    if not np.isfinite(r2) or r2 <= 0:
+        return None
+    r = float(np.sqrt(r2))
+    rms = float(np.sqrt(np.mean((np.linalg.norm(q - c, axis=1) - r) ** 2)))
+    return Circle(c + m, r, rms)
+
+
+def _clean_labels(arc_step: np.ndarray, fracture: np.ndarray, min_run_mm: float) -> np.ndarray:
+    """Drop runs (of either label) shorter than ``min_run_mm``: label noise at corners, not structure."""
+    lab = fracture.copy()
+    for value in (True, False):
+        for run in circular_runs(lab == value):
+            if len(run) < len(lab) and arc_step[run].sum() < min_run_mm:
+                lab[run] = not value
+    return lab
+
+
+def _tangent(pts: np.ndarray, max_radius_mm: float, at: np.ndarray | None = None) -> np.ndarray:
+    """Direction of travel at ``at`` (default: the last point) of an ordered polyline: circle tangent
+    if it is an arc (a chord direction would be off by half the subtended angle), else the principal
+    direction."""
+    travel = pts[-1] - pts[0]
+    c = fit_circle(pts)
+    if c is not None and c.radius < max_radius_mm and c.rms < 0.5:
+        r = (pts[-1] if at is None else at) - c.centre
+        t = np.array([-r[1], r[0]])
+    else:
+        t = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][0]
+    t = t / max(np.linalg.norm(t), 1e-12)
+    return t if t @ travel >= 0 else -t
+
+
+def _extend_on_curve(pts: np.ndarray, lab: np.ndarray, run: np.ndarray, max_radius_mm: float, snap_mm: float,
+                     max_extend_mm: float) -> np.ndarray:
+    """Grow an intact run at both ends over fracture-labelled points that still lie on its curve
+    (the circle or line fitted to the run), up to ``max_extend_mm`` per end."""
+    n = len(pts)
+    c = fit_circle(pts[run])
+    if c is not None and c.radius < max_radius_mm and c.rms < 0.5:
+        def dist(p: np.ndarray) -> float:
+            return abs(float(np.linalg.norm(p - c.centre)) - c.radius)
+    else:
+        m = pts[run].mean(axis=0)
+        nrm = np.linalg.svd(pts[run] - m, full_matrices=False)[2][1]
+
+        def dist(p: np.ndarray) -> float:
+            return abs(float((p - m) @ nrm))
+    idx = list(run)
+    for direction in (1, -1):
+        grown = 0.0
+        while True:
+            last = idx[-1] if direction == 1 else idx[0]
+            nxt = (last + direction) % n
+            if not lab[nxt] or nxt in (idx[0], idx[-1]):
+                break
+            grown += float(np.linalg.norm(pts[nxt] - pts[last]))
+            if grown > max_extend_mm or dist(pts[nxt]) > snap_mm:
+                break
+            if direction == 1:
+                idx.append(nxt)
+            else:
+                idx.insert(0, nxt)
+    return np.asarray(idx)
+
+
+def find_junctions(points: np.ndarray, fracture: np.ndarray, min_intact_mm: float = 8.0, fit_mm: float = 25.0,
+                   min_run_mm: float = 3.0, max_radius_mm: float = 2000.0, snap_mm: float = 0.25,
+                   max_extend_mm: float = 4.0) -> tuple[list[Junction], np.ndarray]:
+    """Junctions of a closed CCW contour with per-point fracture labels; returns (junctions, cleaned labels).
+
+    The tangent is fitted on up to ``fit_mm`` of the intact run next to the junction; runs shorter
+    than ``min_intact_mm`` give no junction (their direction would be noise). The junction is the
+    corner where the outline leaves the intact curve, not where the labels switch: labels from a
+    projected fracture face (or a dilated ground truth) eat up to ~2 mm into the intact outline,
+    and the two mates' labels do so on both sides of the true corner.
+    """
+    pts = np.asarray(points, dtype=float)
+    step = np.diff(arc_lengths(pts))  # step[i]: length of segment i -> i + 1
+    lab = _clean_labels(step, np.asarray(fracture, dtype=bool), min_run_mm)
+    out: list[Junction] = []
+    if lab.all() or not lab.any():
+        return out, lab
+    for run in circular_runs(~lab):
+        length = float(step[run[:-1]].sum())
+        if length < min_intact_mm:
+            continue
+        # Intact run [i0 .. i1]: it ends at a RUN_START junction (next point is fracture) and begins
+        # at a RUN_END junction (previous point is fracture). Tangents are fitted on the labelled run
+        # (the grown ends bend into the corner) and evaluated at the grown ends.
+        cum = np.concatenate([[0.0], np.cumsum(step[run[:-1]])])
+        tail = run[cum >= cum[-1] - fit_mm]
+        head = run[cum <= fit_mm]
+        grown = _extend_on_curve(pts, lab, run, max_radius_mm, snap_mm, max_extend_mm)
+        end, start = pts[grown[-1]].copy(), pts[grown[0]].copy()
+        out.append(Junction(end, _tangent(pts[tail], max_radius_mm, end), RUN_START, length))
+        # fitted backwards from the run's first point, then turned to the direction of travel
+        out.append(Junction(start, -_tangent(pts[head][::-1], max_radius_mm, start), RUN_END, length))
+    return out, lab
+
+
+def intact_circle(points: np.ndarray, fracture: np.ndarray, max_rms_mm: float = 0.5, min_radius_mm: float = 10.0,
+                  max_radius_mm: float = 1000.0, min_intact_mm: float = 15.0) -> Circle | None:
+    """One circle through all intact points (a round object's rim), or None if they are not on one."""
+    pts = np.asarray(points, dtype=float)
+    intact = ~np.asarray(fracture, dtype=bool)
+    step = np.diff(arc_lengths(pts))
+    if step[intact].sum() < min_intact_mm:
+        return None
+    c = fit_circle(pts[intact])
+    if c is None or not (min_radius_mm <= c.radius <= max_radius_mm) or c.rms > max_rms_mm:
+        return None
+    return c
+
+
+def estimate_fracture(points: np.ndarray, window_mm: float = 4.0, max_dev_mm: float = 0.08,
+                      min_run_mm: float = 6.0) -> np.ndarray:
+    """Vision-only guess of the broken outline: intact outline is locally smooth (a rim arc, a straight
+    side), a break is rough. A point is intact when a circle fitted to the +/- ``window_mm`` around it
+    deviates by less than ``max_dev_mm`` (RMS); short runs are merged into their neighbours."""
+    pts = np.asarray(points, dtype=float)
+    n = len(pts)
+    step = np.diff(arc_lengths(pts))
+    spacing = float(np.median(step))
+    h = max(int(round(window_mm / max(spacing, 1e-9))), 2)
+    idx = (np.arange(n)[:, None] + np.arange(-h, h + 1)[None]) % n
+    rough = np.zeros(n, dtype=bool)
+    for i in range(n):
+        c = fit_circle(pts[idx[i]])
+        if c is None:  # exactly collinear: smooth
+            continue
+        # Nearly straight windows fit huge circles; their RMS is still the deviation from smoothness.
+        rough[i] = c.rms > max_dev_mm
+    return _clean_labels(step, rough, min_run_mm)
