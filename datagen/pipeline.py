@@ -12,7 +12,10 @@ import itertools
 import json
 import logging
 import multiprocessing
+import os
 import resource
+import signal
+import threading
 import time
 from collections import deque
 from collections.abc import Mapping
@@ -144,6 +147,28 @@ def run(cfg: Mapping[str, Any], progress: bool = True) -> dict:
     return summary
 
 
+def _die_with_parent(parent_pid: int) -> None:
+    """Prefetch-worker initializer: exit when the job that started us is gone.
+
+    A worker blocked on its task queue never sees EOF if the parent is SIGKILLed (it holds both
+    ends of its own pipe), so without this a killed job would leave an orphan behind for ever.
+    """
+    try:  # Linux: have the kernel kill us with the parent
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:  # portable fallback, and covers a parent that died before prctl
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
+
+
 @contextlib.contextmanager
 def _scene_source(cfg: Mapping[str, Any], lib: AssetLibrary, todo: list[int]):
     """Yield an iterator of (spec, seed, attempt) for ``todo``, prepared ahead in a worker process.
@@ -157,7 +182,8 @@ def _scene_source(cfg: Mapping[str, Any], lib: AssetLibrary, todo: list[int]):
         yield (_sample_with_retries(cfg, i, lib) for i in todo)
         return
     # spawn, not fork: the parent may already hold Blender's threads and GPU context
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_die_with_parent, initargs=(os.getpid(),))
     try:
         def generate():
             pending: deque = deque()

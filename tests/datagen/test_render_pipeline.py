@@ -132,3 +132,32 @@ def test_changed_config_into_same_dir_is_refused(reference: Path):
     result = _generate(reference, "num_images=4", "seed=99", check=False)
     assert result.returncode == 2
     assert "holds a dataset made with a different config" in result.stderr
+
+
+@pytest.mark.slow
+def test_killing_the_job_leaves_no_prefetch_worker(tmp_path: Path):
+    out = tmp_path / "orphan"
+    cmd = [sys.executable, "-m", "datagen.generate", *TINY_ARGS, f"output_dir={out}", "num_images=50", "prefetch=1"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    children: list[int] = []
+    while not children:
+        assert proc.poll() is None and time.time() < deadline, "job ended before its worker started"
+        children = [int(p) for p in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()]
+        time.sleep(0.1)
+    while not (out / "meta" / "000000.json").exists():  # the worker is busy preparing scenes by now
+        assert proc.poll() is None and time.time() < deadline
+        time.sleep(0.1)
+    proc.kill()  # only the parent: the worker must notice by itself
+    proc.wait()
+    deadline = time.time() + 20
+    while any(Path(f"/proc/{c}").exists() and "zombie" not in _state(c) for c in children):
+        assert time.time() < deadline, f"prefetch worker(s) {children} outlived the killed job"
+        time.sleep(0.2)
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/status").read_text().split("State:")[1].split("\n")[0].lower()
+    except (OSError, IndexError):
+        return "zombie"
