@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 comma   := ,
 STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
-.PHONY: setup dataset dataset-shards verify preview tactile-dataset train train-tactile sweep evaluate export rig-sim rig-selftest test test-fast lint format \
+.PHONY: setup dataset dataset-shards verify preview tactile-dataset train train-tactile sweep evaluate export rig-sim rig-selftest demo test test-fast lint format \
         bench bench-seg bench-retrieval clean-venv
 
 $(STAMP): pyproject.toml
@@ -71,6 +71,13 @@ export: setup
 MODEL ?=
 rig-sim: setup
 	$(PYTHON) -m hardware.cli run rig.sim.dataset=$(DIR) models.segmenter=$(MODEL) $(ARGS)
+
+## demo: the whole loop on the simulated rig (models by path; without MODEL a labelled oracle detector)
+MATERIAL_MODEL ?=
+CONTACT_MODEL  ?=
+demo: setup
+	$(PYTHON) -m hardware.demo $(if $(MODEL),--model $(MODEL)) $(if $(MATERIAL_MODEL),--material-model $(MATERIAL_MODEL)) \
+	  $(if $(CONTACT_MODEL),--contact-model $(CONTACT_MODEL)) $(ARGS)
 
 ## rig-selftest: hand-eye calibration round trip on synthetic board views
 rig-selftest: setup

@@ -165,7 +165,12 @@ def cmd_run(a: argparse.Namespace) -> int:
         raise RigConfigError("models.segmenter: missing (path to the exported model.onnx)")
     seg = OnnxSegmenter(cfg.models.segmenter)
     clf = OnnxClassifier(cfg.models.classifier) if cfg.models.classifier else None
-    summary = run(build_rig(cfg), seg, clf)
+    contact = None
+    if cfg.models.contact_unet:
+        from reassembly.tactile.learned_mask import OnnxContactSegmenter
+
+        contact = OnnxContactSegmenter(cfg.models.contact_unet)
+    summary = run(build_rig(cfg), seg, clf, contact=contact)
     print(json.dumps(summary, indent=1))
     return 0
 

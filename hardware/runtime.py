@@ -142,19 +142,24 @@ def sample_edges(rig: Rig, pose: np.ndarray, width: float, log_: RunLog, key: st
     return out
 
 
-def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog) -> dict[str, Any]:
-    """reassembly.tactile.reconstruct on each side's frame; sides without contact are reported."""
+def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog, contact: Any = None) -> dict[str, Any]:
+    """reassembly.tactile.reconstruct on each side's frame; sides without contact are reported.
+
+    ``contact`` is the optional exported contact U-Net (``models.contact_unet``, an
+    OnnxContactSegmenter: (frame, reference) -> bool mask); None thresholds the difference image.
+    """
     from reassembly.tactile import TactileInputError, reconstruct
 
     out = {}
     for s in SIDES:
         frame, ref = log_.load_image(sample["frames"][s]), log_.load_image(sample["references"][s])
         try:
-            prof = reconstruct(frame, ref, None)
+            prof = reconstruct(frame, ref, None, contact_mask=None if contact is None else contact(frame, ref))
         except TactileInputError as e:
             out[s] = {"ok": False, "reason": str(e)}
             continue
         out[s] = {"ok": True, "contact_px": int(prof.contact_mask.sum()),
+                  "mask_source": "threshold" if contact is None else "model",
                   "height_max_mm": float(np.nanmax(prof.height_mm)),
                   "height": log_.save_image(f"{sample['frames'][s].split('/')[-1][:-4]}_height.npy", prof.height_mm),
                   "contact": log_.save_image(f"{sample['frames'][s].split('/')[-1][:-4]}_contact.png",
@@ -171,18 +176,30 @@ def classify(classifier: Any, rgb: np.ndarray, det: Detection, tactile: np.ndarr
     return label
 
 
-def register(db: Any, det: Detection, mm_per_px: float, material: str | None, rgb: np.ndarray) -> dict[str, Any]:
+def register(db: Any, det: Detection, mm_per_px: float, material: str | None, rgb: np.ndarray,
+             source: str = "sim") -> dict[str, Any]:
     """Query the database with the visual mask (paper's fallback rule inside Retriever); insert when unknown."""
     from reassembly.database import FragmentRecord, SamplingInfo
-    from reassembly.retrieval import Retriever
+    from reassembly.retrieval import RetrievalConfig, Retriever
+    from reassembly.shape_align import AlignConfig
 
-    result = Retriever(db).identify(det.mask.astype(np.uint8), mm_per_px,
-                                    classify_material=(lambda: material) if material else None) if len(db) else None
+    # 480 contour points as in reassembly's exp. 6: with the default 160 the Chamfer between two
+    # samplings of one outline (~0.6 mm) pushes true matches under the rejection score (docs/reassembly.md).
+    cfg = RetrievalConfig(align=AlignConfig(n_points=480))
+    result = Retriever(db, cfg).identify(det.mask.astype(np.uint8), mm_per_px,
+                                         classify_material=(lambda: material) if material else None) \
+        if len(db) else None
+    # The ranked candidates are logged whatever the status, so Top-1/Top-3 can be scored afterwards.
+    top = [] if result is None else [{"id": c.id, "score": float(c.score), "iou": float(c.iou)}
+                                     for c in result.candidates[:3]]
+    fallback = bool(result is not None and result.fallback_used)
     if result is not None and result.status == "match":
-        return {"status": "match", "id": result.best.id, "score": result.best.score}
+        return {"status": "match", "id": result.best.id, "score": result.best.score, "candidates": top,
+                "fallback_used": fallback}
     db.insert(FragmentRecord(det.id, det.mask.astype(np.uint8), mm_per_px, material,
-                             sampling=SamplingInfo(source="sim" if material is None else "rig")))
-    return {"status": "inserted", "id": det.id, "query": None if result is None else result.status}
+                             sampling=SamplingInfo(source=source)))  # "sim" | "real": the rig kind
+    return {"status": "inserted", "id": det.id, "query": None if result is None else result.status,
+            "candidates": top, "fallback_used": fallback}
 
 
 def plan(detections: list[Detection], mm_per_px: float) -> dict[str, Any]:
@@ -206,8 +223,12 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
             g = grasps[p["id"]]
             pose = np.asarray(g["pose"])
             P = np.asarray(p["transform"])  # fragment mm -> anchor mm, both in the image-mm frame
-            uv0 = table_to_pixel(pose[:3, 3], K, cam_in_base)
-            uv1 = table_to_pixel(pose[:3, 3] + 0.01 * pose[:3, 1], K, cam_in_base)
+            # P moves table-plane (mask) points: map the TCP's foot on the table, not the TCP itself,
+            # which sits pad_centre_height above it (projecting that adds parallax, mm at the image edge).
+            # Two points symmetric about the foot, because sampling_pose puts the TCP at their midpoint.
+            foot = np.array([pose[0, 3], pose[1, 3], TABLE_Z])
+            y = 0.01 * np.array([pose[0, 1], pose[1, 1], 0.0])
+            uv0, uv1 = table_to_pixel(foot - y, K, cam_in_base), table_to_pixel(foot + y, K, cam_in_base)
             moved = [(P @ np.array([*(uv * mm_per_px), 1.0]))[:2] / mm_per_px for uv in (uv0, uv1)]
             q0, q1 = (pixel_to_table(uv, K, cam_in_base) for uv in moved)
             target = sampling_pose(q0, q1, pose[2, 3])
@@ -220,6 +241,13 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
             rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
             rig.arm.move_l(pose, m.linear_speed, m.linear_accel)
             state = rig.gripper.move_to(0.0)
+            if state is not None and GripState(state) != GripState.CAUGHT:  # None: dry run
+                # Nothing between the fingers: carrying an empty gripper to the target would log a
+                # placement that never happened.  Open, retreat, report it.
+                rig.gripper.move_to(opening)
+                rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
+                done.append({"id": p["id"], "grip_state": GripState(state).name, "skipped": "not caught at pick"})
+                continue
             rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
             rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
             place = target.copy()
@@ -234,7 +262,7 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
 
 # --- the loop ---------------------------------------------------------------------------------------
 def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog: RunLog | None = None,
-        execute: bool = True) -> dict[str, Any]:
+        execute: bool = True, contact: Any = None) -> dict[str, Any]:
     """One reassembly run on ``rig``; returns the summary also written as the last step."""
     cfg = rig.config
     runlog = runlog or RunLog(cfg.run.out_dir, cfg.run.resume)
@@ -275,14 +303,19 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
             grasps[d.id] = runlog.step(f"grasp/{d.id}", _grasp)
             sample = runlog.step(f"sample/{d.id}", lambda d=d: sample_edges(rig, np.asarray(grasps[d.id]["pose"]),
                                                                             grasps[d.id]["width"], runlog, d.id))
-            runlog.step(f"reconstruct/{d.id}", lambda s=sample: reconstruct_profiles(rig, s, runlog))
+            runlog.step(f"reconstruct/{d.id}", lambda s=sample: reconstruct_profiles(rig, s, runlog, contact))
             material = runlog.step(f"classify/{d.id}", lambda d=d, s=sample: {
                 "material": classify(classifier, rgb, d, runlog.load_image(s["frames"]["left"]))})["material"]
-            runlog.step(f"database/{d.id}", lambda d=d, m=material: register(db, d, mmpp, m, rgb))
+            # The scale at the fragment itself, not at the image centre: retrieval compares outlines in
+            # mm, and with a tilted camera the centre's scale is off by a few % at the image edge.
+            runlog.step(f"database/{d.id}", lambda d=d, m=material: register(
+                db, d, mm_per_px_on_table(K, cam, np.asarray(d.centroid_px)), m, rgb,
+                "sim" if cfg.kind == "sim" else "real"))
         plan_json = runlog.step("plan", lambda: plan(dets, mmpp))
         placed = runlog.step("execute", lambda: execute_placements(rig, plan_json, grasps, K, cam, mmpp)) \
             if execute else []
         rig.arm.move_j(rig.observe_joints, cfg.motion.joint_speed, cfg.motion.joint_accel)
-    summary = {"fragments": len(dets), "placed": len(placed), "unplaced": plan_json.get("unplaced", []),
+    summary = {"fragments": len(dets), "placed": sum(not e.get("skipped") for e in placed),
+               "not_caught": [e["id"] for e in placed if e.get("skipped")], "unplaced": plan_json.get("unplaced", []),
                "refused_commands": len(rig.commands.refused()), "dry_run": cfg.run.dry_run}
     return runlog.step("summary", lambda: summary)

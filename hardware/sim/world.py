@@ -39,6 +39,21 @@ class SimWorld:
     opening: float = 1.0
     grasped: tuple[str, np.ndarray] | None = None  # (fragment id, fragment pose in the TCP frame)
     log: list[dict] = field(default_factory=list)
+    _dense: dict[str, np.ndarray] = field(default_factory=dict)  # fragment id -> densified local vertices
+
+    def dense_vertices_base(self, frag: SimFragment, max_edge_m: float = 1.5e-3) -> np.ndarray:
+        """The fragment's vertices after subdividing every edge to <= ``max_edge_m``, in the base frame.
+
+        The pad-window test below looks at vertices; a coarse mesh (a pane's long straight cut is one
+        edge) has none inside the window even where its faces pass between the pads."""
+        if frag.id not in self._dense:
+            from trimesh.remesh import subdivide_to_size
+
+            v, _ = subdivide_to_size(np.asarray(frag.mesh.vertices), np.asarray(frag.mesh.faces), max_edge_m,
+                                     max_iter=12)
+            self._dense[frag.id] = np.asarray(v)
+        v = self._dense[frag.id]
+        return v @ frag.pose[:3, :3].T + frag.pose[:3, 3]
 
     def tcp_pose(self) -> np.ndarray:
         return kin.fk(self.q) @ self.tcp_offset
@@ -53,15 +68,16 @@ class SimWorld:
         F = nominal_finger_in_tcp(side, self.opening, self.stroke_m, self.closing_axis)
         return self.tcp_pose() @ F @ (np.eye(4) if sensor_to_finger is None else sensor_to_finger)
 
-    def fragment_between_fingers(self) -> tuple[SimFragment, float] | None:
-        """The fragment whose material lies between the pads, and its width (m) along the closing axis."""
+    def fragment_between_fingers(self) -> tuple[SimFragment, float, float] | None:
+        """The fragment whose material lies between the pads, its width (m) along the closing axis and
+        the centre of that extent along the axis (m, TCP frame)."""
         T = invert(self.tcp_pose())
         ax = np.asarray(self.closing_axis, dtype=np.float64)
         ax /= np.linalg.norm(ax)
         side_ax = np.cross([0.0, 0.0, 1.0], ax)
         best = None
         for frag in self.scene.fragments.values():
-            v = frag.vertices_base() @ T[:3, :3].T + T[:3, 3]
+            v = self.dense_vertices_base(frag) @ T[:3, :3].T + T[:3, 3]
             along, lateral, down = v @ ax, v @ side_ax, v[:, 2]
             near = (np.abs(lateral) < PAD_HALF_MM[0] * 1e-3) & (np.abs(down) < PAD_HALF_MM[1] * 1e-3)
             if near.sum() < 2:
@@ -69,7 +85,7 @@ class SimWorld:
             lo, hi = along[near].min(), along[near].max()
             gap = self.opening * self.stroke_m
             if lo > -gap / 2 and hi < gap / 2 and (best is None or hi - lo > best[1]):
-                best = (frag, float(hi - lo))
+                best = (frag, float(hi - lo), float(hi + lo) / 2.0)
         return best
 
 
@@ -129,7 +145,13 @@ class SimGripper:
             hit = w.fragment_between_fingers()
             target_gap = opening * w.stroke_m
             if hit is not None and hit[1] - 2 * squeeze_mm(self.force) * 1e-3 > target_gap:
-                frag, width = hit
+                frag, width, centre = hit
+                # The parallel fingers close symmetrically: the first to touch pushes the fragment
+                # (sliding on the table) until both touch, so it ends centred between the pads.
+                ax = np.asarray(w.closing_axis, dtype=np.float64)
+                shift = np.eye(4)
+                shift[:3, 3] = -centre * (w.tcp_pose()[:3, :3] @ (ax / np.linalg.norm(ax)))
+                frag.pose = shift @ frag.pose
                 w.opening = (width - 2 * squeeze_mm(self.force) * 1e-3) / w.stroke_m
                 w.grasped = (frag.id, invert(w.tcp_pose()) @ frag.pose)
                 self._state = GripState.CAUGHT
@@ -184,10 +206,14 @@ class SimGelSight:
         for frag in self.world.scene.fragments.values():
             v = frag.vertices_base()
             local = (v - S[:3, 3]) @ S[:3, :3] * 1000.0  # sensor frame, mm
-            if local[:, 2].min() > 0.0 or local[:, 2].min() < -5.0:
-                continue  # not touching the gel plane (or wholly behind it)
+            if local[:, 2].min() > 0.0:
+                continue  # wholly in front of the gel plane
+            # Only what lies under the pad counts: a fragment wider elsewhere reaches far behind the gel
+            # plane outside the sensing area, which must not hide the contact (the old whole-mesh test
+            # skipped such fragments).  Surface more than 5 mm behind the plane is not this pad's contact.
             depth = rasterize_depth(local, np.asarray(frag.mesh.faces), sensor)
-            pen = np.maximum(pen, np.where(np.isfinite(depth), np.clip(-depth, 0.0, 3.0), 0.0))
+            under = np.isfinite(depth) & (depth > -5.0)
+            pen = np.maximum(pen, np.where(under, np.clip(-depth, 0.0, 3.0), 0.0))
         return pen
 
     def read(self) -> np.ndarray:

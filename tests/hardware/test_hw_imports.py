@@ -8,6 +8,7 @@ MODULES = ["hardware", "hardware.runtime", "hardware.rig", "hardware.config", "h
            "hardware.drivers.ag95", "hardware.drivers.ur5", "hardware.drivers.gelsight_mini",
            "hardware.drivers.realsense", "hardware.calibration.handeye", "hardware.calibration.store",
            "hardware.sim.world", "hardware.sim.kinematics", "hardware.perception.onnx_models", "hardware.cli",
+           "hardware.demo", "hardware.sim.oracle", "hardware.sim.report",
            "datagen.tactile_sim", "training.postprocess", "reassembly.tactile", "reassembly.assembly",
            "reassembly.database", "reassembly.retrieval"]
 

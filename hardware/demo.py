@@ -1,0 +1,333 @@
+"""`make demo`: the figure-12 loop end to end, on the simulated rig by default.
+
+    python -m hardware.demo [--model SEG.onnx | --smoke] [--material-model MAT.onnx] [--contact-model UNET.onnx]
+                            [--out DIR] [--seed N] [--resolution W H] ... [conf/rig.yaml overrides]
+
+1. scene: the Blender generator renders one overhead image of one completely broken flat object
+   (``python -m datagen.generate``, a subprocess: this package never imports bpy); the sim rig's
+   table, GelSight contacts and ground truth come from that sample's meshes and poses;
+2. models: exported ONNX files by path.  Without ``--model`` the detector is the labelled
+   ORACLE (true instance masks, hardware.sim.oracle) so the demo runs in minutes on 2 cores;
+   ``--smoke`` instead trains a tiny smoke TransFragNet for a bounded time on a small generated
+   set, exports it (cached) and uses that — every output says which one ran;
+3. the database gets the reference scan (the paper's first imaging pass, hardware.sim.oracle);
+4. ``hardware.runtime.run`` on the rig built from conf/rig.yaml — the same call as
+   ``python -m hardware.cli run``, so ``rig=real ...`` runs the same code on the real cell;
+5. report: ``report.json`` + ``report.png`` in the run directory, scored against the simulator's
+   ground truth (hardware.sim.report), and a one-screen summary.
+
+Subprocesses (generator, training, export) are started with the interpreter running this module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import logging
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hardware.errors import RigConfigError, RigError
+
+log = logging.getLogger("hardware.demo")
+FLAT_KINDS = ("pane",)  # the rig places fragments in the table plane: only flat objects can be re-formed
+SMOKE_RECIPE = 2  # bump when the smoke recipe changes: it is part of the cache key
+ALL_KINDS = ("dish", "bowl", "cup", "beaker", "bottle", "test_tube", "wine_glass", "lid", "pane")
+
+
+def _run(cmd: list[str], log_path: Path, what: str, timeout_s: float | None = None) -> float:
+    """Run a subprocess with its output in ``log_path``; returns seconds; one-line error on failure."""
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    with open(log_path, "w") as f:
+        f.write("$ " + " ".join(cmd) + "\n")
+        f.flush()
+        try:
+            r = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, timeout=timeout_s, check=False)
+        except subprocess.TimeoutExpired as e:
+            raise RuntimeError(f"{what}: timed out after {timeout_s:.0f} s (log: {log_path})") from e
+    if r.returncode != 0:
+        tail = log_path.read_text().strip().splitlines()[-3:]
+        raise RuntimeError(f"{what}: exit {r.returncode} (log: {log_path}): {' | '.join(tail)}")
+    return time.perf_counter() - t
+
+
+def generator_args(out: Path, seed: int, resolution: tuple[int, int], samples: int, fragments: tuple[int, int],
+                   kinds: Sequence[str], num_images: int = 1) -> list[str]:
+    """Overrides of conf/dataset.yaml for the demo scene: one object, completely broken, overhead camera.
+
+    Every kind not asked for gets weight 0 (Hydra merges a dict override into the defaults, it
+    does not replace them)."""
+    weights = ",".join(f"{k}:{1.0 if k in kinds else 0.0}" for k in ALL_KINDS)
+    return [f"num_images={num_images}", f"seed={seed}", f"resolution=[{resolution[0]},{resolution[1]}]",
+            f"render.samples={samples}", f"fragments.per_image=[{fragments[0]},{fragments[1]}]",
+            "objects.per_scene=[1,1]", f"objects.kinds={{{weights}}}",
+            "fracture.mode_weights={complete:1.0,partial:0.0}", "camera.mode_weights={overhead:1.0,oblique:0.0}",
+            f"output_dir={out}", "prefetch=0"]
+
+
+def generate_scene(out: Path, a: argparse.Namespace) -> float:
+    cmd = [sys.executable, "-m", "datagen.generate",
+           *generator_args(out, a.seed, tuple(a.resolution), a.samples, tuple(a.fragments), a.kinds)]
+    return _run(cmd, out.parent / "logs" / "generate.log", "scene generation (datagen.generate)")
+
+
+def smoke_model(a: argparse.Namespace, logs: Path) -> tuple[Path, dict[str, Any]]:
+    """Train (or reuse from the cache) a tiny TransFragNet and export it.  A wiring check, not a detector."""
+    key = hashlib.sha256(json.dumps([SMOKE_RECIPE, a.train_images, a.train_minutes, a.seed, a.train_resolution,
+                                     a.kinds, a.train_args], sort_keys=True).encode()).hexdigest()[:12]
+    root = Path(a.cache) / f"smoke_{key}"
+    onnx, info_path = root / "export" / "model.onnx", root / "smoke.json"
+    if onnx.is_file() and info_path.is_file():
+        info = json.loads(info_path.read_text())
+        info["cached"] = True
+        return onnx, info
+    t = time.perf_counter()
+    data = root / "data"
+    gen_s = _run([sys.executable, "-m", "datagen.generate",
+                  *generator_args(data, a.seed + 1000, tuple(a.train_resolution), 8, tuple(a.fragments), a.kinds,
+                                  a.train_images)], logs / "smoke_generate.log", "smoke training data")
+    run_dir = root / "train"
+    # lr 1e-3 (paper: 1e-4 over 100 epochs of 27K images): a few hundred steps must get somewhere.
+    train_s = _run([sys.executable, "-m", "training.train", "experiment=smoke", f"data.root={data}",
+                    f"seed={a.seed}", "logger=csv", "optim.lr=1e-3",
+                    f"+trainer.max_time=00:00:{a.train_minutes:02d}:00", "trainer.max_epochs=1000",
+                    "test_after_fit=false", f"hydra.run.dir={run_dir}", *a.train_args],
+                   logs / "smoke_train.log", "smoke training (training.train)", timeout_s=a.train_minutes * 60 + 300)
+    # last.ckpt: for a minutes-long run the latest weights are the best guess (val IoU on 1-2 images is noise).
+    ckpts = sorted((run_dir / "checkpoints").glob("*.ckpt"), key=lambda p: (p.name != "last.ckpt", p.name))
+    if not ckpts:
+        raise RuntimeError(f"smoke training: no checkpoint under {run_dir / 'checkpoints'}")
+    exp_s = _run([sys.executable, "-m", "training.export", f"checkpoint={ckpts[0]}", f"out_dir={root / 'export'}",
+                  f"hydra.run.dir={root / 'export' / 'hydra'}"], logs / "smoke_export.log", "export (training.export)")
+    info = {"kind": "smoke", "note": "SMOKE TransFragNet: tiny network, minutes of CPU training on "
+            f"{a.train_images} generated images; a wiring check, not the paper's detector",
+            "checkpoint": str(ckpts[0]), "train_images": a.train_images, "train_minutes_cap": a.train_minutes,
+            "seed": a.seed, "seconds": {"generate": round(gen_s, 1), "train": round(train_s, 1),
+                                        "export": round(exp_s, 1), "total": round(time.perf_counter() - t, 1)}}
+    info_path.write_text(json.dumps(info, indent=1))
+    info["cached"] = False
+    return onnx, info
+
+
+def _overrides_kind(overrides: Sequence[str]) -> str:
+    from hardware.config import compose_rig_config
+
+    return str(compose_rig_config(overrides).rig.kind)
+
+
+def run_demo(a: argparse.Namespace) -> dict[str, Any]:
+    from hardware.config import load_rig_config
+    from hardware.perception.onnx_models import OnnxClassifier, OnnxSegmenter
+    from hardware.rig import build_rig
+    from hardware.runtime import run
+
+    t0 = time.perf_counter()
+    out = Path(a.out or f"outputs/demo/{time.strftime('%Y-%m-%d_%H-%M-%S')}").resolve()
+    if (out / "rig" / "steps").exists():
+        raise FileExistsError(f"--out: {out} already holds a demo run; pick another directory")
+    out.mkdir(parents=True, exist_ok=True)
+    logs = out / "logs"
+    times: dict[str, float] = {}
+    kind = _overrides_kind(a.overrides)
+    sim = kind == "sim"
+
+    # 1. scene (sim only: the real rig has a real table)
+    dataset = Path(a.dataset).resolve() if a.dataset else out / "scene"
+    if sim and not a.dataset:
+        log.info("1/5 scene: rendering with the Blender generator (seed %d) -> %s", a.seed, dataset)
+        times["generate_scene"] = generate_scene(dataset, a)
+
+    # 2. models
+    if a.model:
+        seg_info: dict[str, Any] = {"kind": "onnx", "path": str(Path(a.model).resolve())}
+    elif a.smoke:
+        log.info("2/5 models: SMOKE TransFragNet (trained here, cached in %s)", a.cache)
+        t = time.perf_counter()
+        path, seg_info = smoke_model(a, logs)
+        seg_info["path"] = str(path)
+        times["smoke_model"] = time.perf_counter() - t
+    elif sim:
+        seg_info = {"kind": "oracle"}
+    else:
+        raise RigConfigError("--model: the real rig needs an exported segmenter (--model SEG.onnx or --smoke)")
+    overrides = [*a.overrides, f"run.out_dir={out / 'rig'}", f"run.seed={a.seed}"]
+    if sim:
+        overrides.append(f"rig.sim.dataset={dataset}")
+    for key, val in (("segmenter", seg_info.get("path")), ("classifier", a.material_model),
+                     ("contact_unet", a.contact_model)):
+        if val:
+            overrides.append(f"models.{key}={Path(val).resolve()}")
+    cfg = load_rig_config(overrides)
+    # Models load before the rig connects, so a bad model file never leaves a real arm connected.
+    segmenter: Any = OnnxSegmenter(cfg.models.segmenter) if cfg.models.segmenter else None
+    classifier = OnnxClassifier(cfg.models.classifier) if cfg.models.classifier else None
+    contact = None
+    if cfg.models.contact_unet:
+        from reassembly.tactile.learned_mask import OnnxContactSegmenter
+
+        contact = OnnxContactSegmenter(cfg.models.contact_unet)
+    rig = build_rig(cfg)
+    if segmenter is None:  # only reachable on the simulated rig
+        from hardware.sim.oracle import ORACLE_NOTE, OracleSegmenter
+
+        segmenter = OracleSegmenter.from_dataset(dataset, rig.world.scene.stem)
+        seg_info["note"] = ORACLE_NOTE
+        log.warning("2/5 models: %s (pass --model SEG.onnx or --smoke for a network)", ORACLE_NOTE)
+    else:
+        log.info("2/5 models: segmenter %s (%s)", cfg.models.segmenter, seg_info.get("note", "exported model"))
+
+    # 3. database: the reference scan on the sim rig; on the real rig the database of earlier runs
+    from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo
+
+    Path(cfg.database).parent.mkdir(parents=True, exist_ok=True)
+    db = FragmentDB(cfg.database)
+    scan = []
+    if sim:
+        from hardware.sim.oracle import reference_scan
+
+        t = time.perf_counter()
+        scene = rig.world.scene
+        # Scanned at the camera's own resolution on the table, as if the same camera took the first pass.
+        scan_mmpp = float(scene.cam_in_base[2, 3] * 1000.0 / scene.K[0, 0])
+        for r in reference_scan(scene, np.random.default_rng(a.seed + 7), scan_mmpp):
+            db.insert(FragmentRecord(r["id"], r["mask"].astype(np.uint8), r["mm_per_px"], r["material"],
+                                     r["parent_object"], SamplingInfo(source="sim", notes="demo reference scan")))
+            scan.append({k: v for k, v in r.items() if k != "mask"})
+        times["reference_scan"] = time.perf_counter() - t
+        log.info("3/5 database: reference scan of %d fragments -> %s", len(scan), cfg.database)
+
+    # 4. the figure-12 loop
+    log.info("4/5 rig (%s): observe, detect, grasp, sample, reconstruct, classify, database, plan, execute", kind)
+    initial = {fid: f.pose.copy() for fid, f in rig.world.scene.fragments.items()} if sim else {}
+    t = time.perf_counter()
+    summary = run(rig, segmenter, classifier, db, contact=contact)
+    times["rig_loop"] = time.perf_counter() - t
+
+    # 5. report
+    log.info("5/5 report: %s", "scored against the simulator's ground truth" if sim else "real rig: times only")
+    report: dict[str, Any] = {
+        "seed": a.seed, "rig": kind, "out_dir": str(out), "dataset": str(dataset) if sim else None,
+        "segmenter": seg_info, "classifier": cfg.models.classifier, "contact_unet": cfg.models.contact_unet,
+        "generator": generator_args(dataset, a.seed, tuple(a.resolution), a.samples, tuple(a.fragments), a.kinds)
+        if sim and not a.dataset else None,
+        "reference_scan": scan, "loop_summary": summary}
+    from hardware.sim.report import load_steps, step_times
+
+    steps = load_steps(out / "rig")
+    report["step_times"] = step_times(steps)
+    if sim:
+        report.update(_score(out, dataset, rig, steps, seg_info, initial))
+    times["total"] = time.perf_counter() - t0
+    report["phase_seconds"] = {k: round(v, 2) for k, v in times.items()}
+    (out / "report.json").write_text(json.dumps(report, indent=1))
+    return report
+
+
+def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: dict[str, Any],
+           initial: dict[str, np.ndarray]) -> dict[str, Any]:
+    import cv2
+
+    from hardware.sim import report as rep
+
+    scene = rig.world.scene
+    instances = cv2.imread(str(dataset / "instances" / f"{scene.stem}.png"), cv2.IMREAD_UNCHANGED)
+    det, det_to_gt, dets = rep.detection_metrics(out / "rig", steps, instances, scene)
+    if seg_info["kind"] == "oracle":
+        det["note"] = "oracle segmenter: detection scores are 1 by construction"
+    res = {"detection": det, "detection_to_truth": det_to_gt,
+           "material": rep.material_metrics(steps, det_to_gt, scene),
+           "retrieval": rep.retrieval_metrics(steps, det_to_gt),
+           "placement": rep.placement_metrics(steps, det_to_gt, scene),
+           "execution": rep.execution_metrics(steps, det_to_gt, scene, initial)}
+    rgb = cv2.cvtColor(cv2.imread(str(out / "rig" / "images" / "observe_rgb.png")), cv2.COLOR_BGR2RGB)
+    anchors = res["placement"]["anchors"]
+    p = res["placement"]
+    title = [f"segmenter: {seg_info['kind']}", f"placed {p['placed']}/{p['expected_placements']}, "
+             f"within 1 mm & 2 deg: {p['within_1mm_2deg']}"]
+    rep.render_report(out / "report.png", rgb, instances, dets, scene, anchors[0] if anchors else None, title)
+    res["picture"] = str(out / "report.png")
+    return res
+
+
+def format_summary(r: dict[str, Any]) -> str:
+    """One screen of text."""
+    seg = r["segmenter"]
+    lines = ["=" * 78, f"transfrag demo  rig={r['rig']}  seed={r['seed']}  -> {r['out_dir']}",
+             f"segmenter: {seg['kind'].upper()} - " + (seg.get("note") or str(seg.get("path"))),
+             f"classifier: {r['classifier'] or 'none'}   contact U-Net: {r['contact_unet'] or 'none (threshold)'}"]
+    s = r["loop_summary"]
+    lines.append(f"loop: {s['fragments']} fragments, {s['placed']} placed, {len(s['unplaced'])} unplaced by the "
+                 f"plan, {len(s.get('not_caught', []))} not caught at pick, {s['refused_commands']} refused commands")
+    if "detection" in r:
+        d, m, q, p = r["detection"], r["material"], r["retrieval"], r["placement"]
+        lines.append(f"detection: {d['detections']} det / {d['true_fragments']} true, mean IoU per fragment "
+                     f"{d['mean_iou_per_fragment']}, foreground IoU {d['foreground_iou']}")
+        lines.append("material: " + (f"accuracy {m['accuracy']} over {m['n']}" if m["evaluated"] else m["reason"]))
+        lines.append(f"retrieval: Top-1 {q['top1']}  Top-3 {q['top3']}  over {q['n']}  {q['status_counts']}  "
+                     f"fallback used {q['fallback_used']}")
+        lines.append(f"placement: {p['placed']}/{p['expected_placements']} placed, median error "
+                     f"{p['median_translation_mm']} mm / {p['median_rotation_deg']} deg")
+        lines.append(f"  within 1 mm & 2 deg: {p['within_1mm_2deg']} (share {p['share_within_1mm_2deg']}); "
+                     f"{len(p['mirrored_fragments'])} lie mirrored vs the anchor, share of the other "
+                     f"{p['reachable_placements']}: {p['share_within_1mm_2deg_of_reachable']}")
+        e = r["execution"]
+        lines.append(f"execution (rig vs its own plan): median RMS {e['median_rms_mm']} mm over {e['n']} placements")
+    st = r["step_times"]
+    lines.append("step seconds (total/count): " + ", ".join(f"{k} {v['total_s']:.1f}/{v['count']}"
+                                                            for k, v in st.items() if k != "summary"))
+    lines.append("phase seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in r["phase_seconds"].items()))
+    lines.append(f"report: {r['out_dir']}/report.json" + (f", {r['picture']}" if r.get("picture") else ""))
+    lines.append("=" * 78)
+    return "\n".join(lines)
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m hardware.demo", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("overrides", nargs="*", help="conf/rig.yaml overrides, e.g. rig=real rig.arm.host=...")
+    p.add_argument("--out", help="run directory (default outputs/demo/<time>)")
+    p.add_argument("--seed", type=int, default=0, help="scene, rig and training seed")
+    p.add_argument("--model", help="exported TransFragNet model.onnx (training/export.py)")
+    p.add_argument("--smoke", action="store_true", help="no --model: train + export a smoke TransFragNet "
+                   "instead of the oracle")
+    p.add_argument("--material-model", help="exported material classifier .onnx (training/export_material.py)")
+    p.add_argument("--contact-model", help="exported tactile contact U-Net .onnx (training/train_tactile.py)")
+    p.add_argument("--dataset", help="use this dataset root instead of rendering a scene")
+    p.add_argument("--resolution", type=int, nargs=2, default=[640, 480], metavar=("W", "H"))
+    p.add_argument("--samples", type=int, default=16, help="Cycles samples of the scene render")
+    p.add_argument("--fragments", type=int, nargs=2, default=[4, 6], metavar=("MIN", "MAX"))
+    p.add_argument("--kinds", nargs="+", default=list(FLAT_KINDS), choices=ALL_KINDS,
+                   help="object kinds to break (flat ones: the rig re-forms objects in the table plane)")
+    p.add_argument("--train-images", type=int, default=12)
+    p.add_argument("--train-resolution", type=int, nargs=2, default=[320, 240], metavar=("W", "H"))
+    p.add_argument("--train-minutes", type=int, default=5, help="wall-clock cap of the smoke training")
+    p.add_argument("--train-arg", dest="train_args", action="append", default=[],
+                   help="extra training.train override (repeatable)")
+    p.add_argument("--cache", default="outputs/demo_cache", help="where smoke models are cached")
+    p.add_argument("-q", "--quiet", action="store_true")
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if a.quiet else logging.INFO, format="%(asctime)s %(message)s",
+                        datefmt="%H:%M:%S")
+    try:
+        report = run_demo(a)
+    except (RigError, RigConfigError, FileNotFoundError, FileExistsError, RuntimeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(format_summary(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

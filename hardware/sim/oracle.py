@@ -1,0 +1,95 @@
+"""Ground-truth stand-ins for the demo on the simulated rig, each labelled as such in its output.
+
+* ``OracleSegmenter``: the dataset's instance map in place of TransFragNet (same call signature as
+  ``hardware.perception.onnx_models.OnnxSegmenter``: RGB -> (mask, fragments)).  It exists so the
+  figure-12 loop can be demonstrated on 2 CPU cores without a trained network; it measures the
+  rest of the loop, not detection.  Only the simulated rig has an instance map, so it cannot be
+  used on the real rig.
+* ``reference_scan``: the paper's first pass (exp. 5: "the complete set of fragments is imaged ...
+  to create an initial index in the database"), here as top-down silhouettes rasterised from the
+  true meshes at a different, seeded yaw, so the loop's database query is a real retrieval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from hardware.sim.scene import SimScene
+
+ORACLE_NOTE = "ORACLE segmenter: ground-truth instance masks of the rendered scene, not a model"
+
+
+@dataclass
+class OracleSegmenter:
+    """Per-instance masks from ``instances/<stem>.png``; interaction points as training.postprocess."""
+
+    instances: np.ndarray  # (H, W) uint16, 0 = background
+    min_area: int = 20
+    kind: str = "oracle"
+    note: str = ORACLE_NOTE
+
+    @classmethod
+    def from_dataset(cls, root: str | Path, stem: str, min_area: int = 20) -> OracleSegmenter:
+        path = Path(root) / "instances" / f"{stem}.png"
+        inst = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if inst is None:
+            raise FileNotFoundError(f"oracle segmenter: {path} is missing")
+        return cls(inst, min_area)
+
+    def __call__(self, rgb: np.ndarray) -> tuple[np.ndarray, list[Any]]:
+        from training.postprocess import Fragment, longest_chord
+
+        if rgb.shape[:2] != self.instances.shape:
+            raise ValueError(f"oracle segmenter: image {rgb.shape[:2]} != instance map {self.instances.shape}")
+        frags = []
+        for k in np.unique(self.instances):
+            comp = self.instances == k
+            if k == 0 or comp.sum() < self.min_area:
+                continue
+            contours, _ = cv2.findContours(comp.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            contour = max(contours, key=cv2.contourArea).reshape(-1, 2)
+            ys, xs = np.nonzero(comp)
+            bbox = (int(xs.min()), int(ys.min()), int(np.ptp(xs)) + 1, int(np.ptp(ys)) + 1)
+            frags.append(Fragment(comp, contour, longest_chord(contour), int(comp.sum()), bbox,
+                                  (float(xs.mean()), float(ys.mean()))))
+        mask = np.zeros(self.instances.shape, bool)
+        for f in frags:
+            mask |= f.mask
+        return mask, frags
+
+
+def footprint(vertices_xy_mm: np.ndarray, faces: np.ndarray, mm_per_px: float, offset_mm: np.ndarray,
+              shape: tuple[int, int]) -> np.ndarray:
+    """Orthographic top-down mask: every projected triangle filled one by one (a single fillPoly over
+    many triangles fills by parity and would punch holes where they overlap)."""
+    img = np.zeros(shape, np.uint8)
+    shift = 4
+    px = np.round((np.asarray(vertices_xy_mm)[:, :2] - offset_mm) / mm_per_px * (1 << shift)).astype(np.int32)
+    for tri in px[np.asarray(faces)]:
+        cv2.fillConvexPoly(img, tri.reshape(3, 1, 2), 1, lineType=cv2.LINE_8, shift=shift)
+    return img.astype(bool)
+
+
+def reference_scan(scene: SimScene, rng: np.random.Generator, mm_per_px: float = 0.25) -> list[dict[str, Any]]:
+    """One database record per true fragment: its silhouette lying as it lies now (same face up),
+    turned by a random yaw, at ``mm_per_px``.  Materials and parents are the true ones, i.e. as if
+    the scan pass had classified them correctly (an assumption stated in the demo report)."""
+    out = []
+    for fid, f in scene.fragments.items():
+        v = f.vertices_base()[:, :2] * 1000.0
+        c = v.mean(axis=0)
+        a = rng.uniform(-np.pi, np.pi)
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        v = (v - c) @ R.T
+        pad = 8 * mm_per_px
+        lo = v.min(axis=0) - pad
+        size = np.ceil((v.max(axis=0) + pad - lo) / mm_per_px).astype(int) + 1
+        mask = footprint(v, np.asarray(f.mesh.faces), mm_per_px, lo, (int(size[1]), int(size[0])))
+        out.append({"id": fid, "mask": mask, "mm_per_px": mm_per_px, "material": f.material,
+                    "parent_object": f.object_id, "yaw_deg": float(np.degrees(a))})
+    return out

@@ -1,0 +1,261 @@
+"""Score a finished rig run against the simulator's ground truth and draw the final assembly.
+
+Reads only the run log (``steps/*.json``, ``images/``) plus the SimWorld, so the same scoring
+works on a resumed run.  Metrics (docs/hardware.md, "Demo"):
+
+* detection: per true fragment the best mask IoU of any detection (missed = 0), and the IoU of
+  the union masks;
+* material: classifier label vs the generator's material, per detection matched to a fragment;
+* retrieval: Top-1 / Top-3 of the database query against the reference scan (true ids);
+* placement: each placed fragment's pose relative to its assembly's anchor vs the intact
+  object's (``hardware.sim.evaluate``), share within 1 mm and 2 deg over every fragment that
+  should have been placed; fragments lying mirrored relative to the anchor are flagged (a
+  planar pick-and-place cannot turn a fragment over);
+* time per step from the run log.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from hardware.sim.evaluate import relative_pose_errors
+from hardware.sim.oracle import footprint
+from hardware.sim.scene import SimScene
+from hardware.transforms import invert
+
+TOL_MM, TOL_DEG = 1.0, 2.0
+_COLOURS = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
+            (240, 50, 230), (210, 245, 60)]  # RGB
+
+
+def load_steps(run_dir: str | Path) -> dict[str, dict[str, Any]]:
+    """key -> step record (the last "done" record of each key)."""
+    out = {}
+    for p in sorted((Path(run_dir) / "steps").glob("*.json")):
+        rec = json.loads(p.read_text())
+        if rec.get("status") == "done":
+            out[rec["key"]] = rec
+    return out
+
+
+def step_times(steps: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Per step kind (``sample/frag_00`` -> ``sample``): count, total and mean seconds."""
+    acc: dict[str, list[float]] = defaultdict(list)
+    for key, rec in steps.items():
+        acc[key.split("/")[0]].append(float(rec["finished"]) - float(rec["started"]))
+    return {k: {"count": len(v), "total_s": round(sum(v), 3), "mean_s": round(sum(v) / len(v), 3)}
+            for k, v in acc.items()}
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    u = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / u) if u else 0.0
+
+
+def detection_metrics(run_dir: Path, steps: dict[str, Any], instances: np.ndarray,
+                      scene: SimScene) -> tuple[dict[str, Any], dict[str, str | None], dict[str, np.ndarray]]:
+    """(metrics, detection id -> true fragment id or None, detection id -> mask)."""
+    by_instance = {f.instance_id: fid for fid, f in scene.fragments.items()}
+    dets = {f["id"]: cv2.imread(str(run_dir / f["mask"]), cv2.IMREAD_GRAYSCALE) > 0
+            for f in steps["detect"]["result"]["fragments"]}
+    truth = {by_instance[k]: instances == k for k in np.unique(instances) if k in by_instance}
+    per_gt = {}
+    for fid, m in truth.items():
+        per_gt[fid] = max((_iou(m, d) for d in dets.values()), default=0.0)
+    det_to_gt: dict[str, str | None] = {}
+    for did, d in dets.items():  # the true fragment it overlaps most (None: spurious)
+        best = max(truth.items(), key=lambda kv: np.logical_and(kv[1], d).sum(), default=(None, None))
+        det_to_gt[did] = best[0] if best[0] is not None and _iou(best[1], d) > 0.1 else None
+    union_pred = np.any(list(dets.values()), axis=0) if dets else np.zeros(instances.shape, bool)
+    metrics = {"true_fragments": len(truth), "detections": len(dets),
+               "mean_iou_per_fragment": round(float(np.mean(list(per_gt.values()))), 4) if per_gt else None,
+               "foreground_iou": round(_iou(union_pred, instances > 0), 4),
+               "detected_iou_gt_0.5": int(sum(v > 0.5 for v in per_gt.values())),
+               "spurious": int(sum(v is None for v in det_to_gt.values())),
+               "per_fragment_iou": {k: round(v, 4) for k, v in per_gt.items()}}
+    return metrics, det_to_gt, dets
+
+
+def material_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene) -> dict[str, Any]:
+    rows = []
+    for did, gid in det_to_gt.items():
+        rec = steps.get(f"classify/{did}")
+        if rec is None or gid is None:
+            continue
+        rows.append({"id": did, "true": scene.fragments[gid].material, "predicted": rec["result"]["material"]})
+    judged = [r for r in rows if r["predicted"] is not None]
+    if not judged:
+        return {"evaluated": False, "reason": "no material classifier given (MATERIAL_MODEL=...)", "per_fragment": rows}
+    acc = sum(r["true"] == r["predicted"] for r in judged) / len(judged)
+    return {"evaluated": True, "accuracy": round(acc, 4), "n": len(judged), "per_fragment": rows}
+
+
+def retrieval_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None]) -> dict[str, Any]:
+    rows, statuses = [], defaultdict(int)
+    for did, gid in det_to_gt.items():
+        rec = steps.get(f"database/{did}")
+        if rec is None:
+            continue
+        r = rec["result"]
+        cands = [c["id"] for c in r.get("candidates", [])]
+        status = r["status"] if r["status"] == "match" else f"inserted ({r.get('query')})"
+        statuses[status] += 1
+        rows.append({"id": did, "true": gid, "status": status, "top3": cands,
+                     "top1_ok": bool(cands and cands[0] == gid), "top3_ok": gid in cands,
+                     "fallback_used": bool(r.get("fallback_used"))})
+    n = len(rows)
+    return {"n": n, "top1": round(sum(r["top1_ok"] for r in rows) / n, 4) if n else None,
+            "top3": round(sum(r["top3_ok"] for r in rows) / n, 4) if n else None,
+            "status_counts": dict(statuses), "fallback_used": int(sum(r["fallback_used"] for r in rows)),
+            "per_fragment": rows}
+
+
+def _mirrored(scene: SimScene, anchor: str, fid: str) -> bool:
+    """True when the fragment lies face-down relative to the anchor (vs the intact object)."""
+    A, f = scene.fragments[anchor], scene.fragments[fid]
+    D = invert(invert(A.to_parent) @ f.to_parent) @ (invert(A.pose) @ f.pose)
+    return bool(D[2, 2] < 0.0)
+
+
+def placement_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene) -> dict[str, Any]:
+    plan = steps.get("plan", {}).get("result", {"assemblies": [], "unplaced": []})
+    executed = {p["id"] for p in steps.get("execute", {}).get("result", []) if not p.get("skipped")}
+    rows, anchors = [], []
+    for asm in plan["assemblies"]:
+        anchor = det_to_gt.get(asm["anchor"])
+        if anchor is None:
+            continue
+        anchors.append(anchor)
+        errs = relative_pose_errors(scene, anchor)
+        for p in asm["placements"]:
+            gid = det_to_gt.get(p["id"])
+            if p["order"] == 0 or gid is None or gid not in errs:
+                continue
+            e = errs[gid]
+            rows.append({"id": p["id"], "true": gid, "anchor": anchor, "executed": p["id"] in executed,
+                         "translation_mm": round(e["translation_mm"], 3), "rotation_deg": round(e["rotation_deg"], 3),
+                         "mirrored_vs_anchor": _mirrored(scene, anchor, gid),
+                         "within_tol": e["translation_mm"] < TOL_MM and e["rotation_deg"] < TOL_DEG})
+    # Every true fragment but one anchor per object should have been placed; unplaced count as misses.
+    objects = {f.object_id for f in scene.fragments.values()}
+    expected = len(scene.fragments) - len(objects)
+    ok = sum(r["within_tol"] for r in rows)
+    # Fragments lying mirrored relative to the (first) anchor cannot be re-formed without a flip motion:
+    # the share over the others says what a perfect matcher could reach on this scene.
+    ref = anchors[0] if anchors else None
+    mirrored_all = [fid for fid, f in scene.fragments.items() if ref is not None and fid != ref
+                    and f.object_id == scene.fragments[ref].object_id and _mirrored(scene, ref, fid)]
+    reachable = expected - len(mirrored_all)
+    ok_reach = sum(r["within_tol"] and not r["mirrored_vs_anchor"] for r in rows)
+    return {"assemblies": len(plan["assemblies"]), "anchors": anchors, "placed": len(rows),
+            "expected_placements": expected, "unplaced": plan.get("unplaced", []),
+            "within_1mm_2deg": ok, "share_within_1mm_2deg": round(ok / expected, 4) if expected else None,
+            "mirrored_fragments": mirrored_all, "reachable_placements": reachable,
+            "share_within_1mm_2deg_of_reachable": round(ok_reach / reachable, 4) if reachable > 0 else None,
+            "median_translation_mm": round(float(np.median([r["translation_mm"] for r in rows])), 3) if rows else None,
+            "median_rotation_deg": round(float(np.median([r["rotation_deg"] for r in rows])), 3) if rows else None,
+            "mirrored_vs_anchor": int(sum(r["mirrored_vs_anchor"] for r in rows)), "per_fragment": rows}
+
+
+def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene,
+                      initial_poses: dict[str, np.ndarray]) -> dict[str, Any]:
+    """How faithfully the rig carried out the plan, separately from whether the plan was right.
+
+    Each planned transform (image-mm frame) is applied to the fragment's true vertices where they
+    lay before the run (through table -> pixel -> mm -> pixel -> table, as the runtime maps it);
+    the RMS distance to the same vertices after execution is the execution error."""
+    from hardware.runtime import mm_per_px_on_table, pixel_to_table, table_to_pixel
+
+    obs = steps["observe"]["result"]
+    K, cam = np.asarray(obs["K"]), np.asarray(obs["cam_in_base"])
+    mmpp = mm_per_px_on_table(K, cam, np.array([K[0, 2], K[1, 2]]))
+    executed = {p["id"] for p in steps.get("execute", {}).get("result", []) if not p.get("skipped")}
+    rows = []
+    for asm in steps.get("plan", {}).get("result", {}).get("assemblies", []):
+        for p in asm["placements"]:
+            gid = det_to_gt.get(p["id"])
+            if p["order"] == 0 or gid is None or p["id"] not in executed:
+                continue
+            f = scene.fragments[gid]
+            v = np.asarray(f.mesh.vertices)[:: max(1, len(f.mesh.vertices) // 200)]
+            T0 = initial_poses[gid]
+            before = v @ T0[:3, :3].T + T0[:3, 3]
+            after = v @ f.pose[:3, :3].T + f.pose[:3, 3]
+            P = np.asarray(p["transform"])
+            planned = []
+            for q in before:
+                uv = table_to_pixel(np.array([q[0], q[1], 0.0]), K, cam)
+                uv2 = (P @ np.array([*(uv * mmpp), 1.0]))[:2] / mmpp
+                planned.append(pixel_to_table(uv2, K, cam)[:2])
+            d = np.linalg.norm(np.asarray(planned) - after[:, :2], axis=1) * 1000.0
+            rows.append({"id": p["id"], "rms_mm": round(float(np.sqrt(np.mean(d ** 2))), 3),
+                         "max_mm": round(float(d.max()), 3)})
+    return {"n": len(rows), "median_rms_mm": round(float(np.median([r["rms_mm"] for r in rows])), 3) if rows
+            else None, "per_fragment": rows}
+
+
+# --- picture -------------------------------------------------------------------------------------
+def _outline(img: np.ndarray, mask: np.ndarray, colour: tuple[int, int, int], thickness: int = 2) -> None:
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(img, contours, -1, colour, thickness, cv2.LINE_AA)
+
+
+def _text(img: np.ndarray, lines: list[str], colour: tuple[int, int, int] = (0, 0, 0)) -> None:
+    for i, s in enumerate(lines):
+        cv2.putText(img, s, (8, 18 + 18 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
+
+
+def render_report(path: str | Path, rgb: np.ndarray, instances: np.ndarray, dets: dict[str, np.ndarray],
+                  scene: SimScene, anchor: str | None, title: list[str], size: int = 480) -> None:
+    """Left: the camera image, true outlines green, detections red.  Right: top-down, the intact
+    object re-posed on the final anchor (grey, filled) under the final fragment footprints
+    (coloured outlines).  Written as RGB PNG."""
+    h = size
+    left = cv2.resize(rgb, (int(rgb.shape[1] * h / rgb.shape[0]), h), interpolation=cv2.INTER_AREA).copy()
+    sx = left.shape[1] / rgb.shape[1]
+    for k in np.unique(instances):
+        if k:
+            _outline(left, cv2.resize((instances == k).astype(np.uint8), left.shape[1::-1],
+                                      interpolation=cv2.INTER_NEAREST), (0, 255, 0), 1)
+    for did, m in dets.items():
+        m2 = cv2.resize(m.astype(np.uint8), left.shape[1::-1], interpolation=cv2.INTER_NEAREST)
+        _outline(left, m2, (255, 0, 0), 1)
+        ys, xs = np.nonzero(m)
+        if xs.size:
+            cv2.putText(left, did[-2:], (int(xs.mean() * sx), int(ys.mean() * sx)), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                        (255, 255, 0), 1, cv2.LINE_AA)
+    _text(left, ["camera: true (green) / detected (red)"], (255, 255, 255))
+    right = np.full((h, h, 3), 255, np.uint8)
+    if anchor is not None:
+        A = scene.fragments[anchor]
+        frags = [f for f in scene.fragments.values() if f.object_id == A.object_id]
+        finals, truths = [], []
+        for f in frags:
+            v = np.asarray(f.mesh.vertices)
+            G = A.pose @ invert(A.to_parent) @ f.to_parent  # where the intact object says it belongs
+            truths.append(v @ G[:3, :3].T + G[:3, 3])
+            finals.append(f.vertices_base())
+        allxy = np.vstack(finals + truths)[:, :2] * 1000.0
+        lo, hi = allxy.min(0), allxy.max(0)
+        mmpp = max(float(np.max(hi - lo)), 1.0) / (0.85 * h)
+        off = (lo + hi) / 2 - mmpp * h / 2
+        for f, t in zip(frags, truths, strict=True):
+            m = footprint(t[:, :2] * 1000.0, np.asarray(f.mesh.faces), mmpp, off, (h, h))
+            right[m] = (205, 205, 205)
+        for i, (f, fv) in enumerate(zip(frags, finals, strict=True)):
+            m = footprint(fv[:, :2] * 1000.0, np.asarray(f.mesh.faces), mmpp, off, (h, h))
+            _outline(right, m, _COLOURS[i % len(_COLOURS)] if f.id != anchor else (0, 0, 0), 2)
+        bar = 10.0 / mmpp  # a 10 mm scale bar
+        cv2.line(right, (10, h - 12), (10 + int(bar), h - 12), (0, 0, 0), 2)
+        cv2.putText(right, "10 mm", (14 + int(bar), h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    legend = ["grey: intact object on the anchor (black)", "colour: final fragment poses"] if anchor is not None \
+        else ["no assembly was planned: nothing to compare"]
+    _text(right, [*title, *legend])
+    img = np.hstack([left, np.full((h, 4, 3), 255, np.uint8), right])
+    cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
