@@ -4,6 +4,8 @@ numpy / scipy / OpenCV only.  Conventions: x along columns, y along rows, H posi
 gel, normal n ~ (-dH/dx, -dH/dy, 1); see docs/tactile.md.
 """
 
+# The CLI lives in reconstruct_cli.py: a submodule named "reconstruct" would replace the
+# package attribute ``reconstruct`` (the function) as soon as anything imported it.
 from reassembly.tactile.calibration import (
     Calibration,
     calibrate_from_ball_presses,

@@ -10,7 +10,7 @@ import pytest
 
 from datagen.tactile_sim import SimConfig, shapes, simulate_from_penetration
 from reassembly.tactile import TactileInputError, reconstruct, write_profile_figure
-from reassembly.tactile.reconstruct import main as reconstruct_main
+from reassembly.tactile.reconstruct_cli import main as reconstruct_main
 
 CASES = {
     "sphere_cap": lambda: shapes.sphere_cap(4.0, 0.8),

@@ -1,6 +1,6 @@
 """CLI: reconstruct one frame into a figure PNG and an .npz.
 
-``python -m reassembly.tactile.reconstruct FRAME.png --background BG.png [--calib c.json] --out DIR``
+``python -m reassembly.tactile.reconstruct_cli FRAME.png --background BG.png [--calib c.json] --out DIR``
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from reassembly.tactile.pipeline import reconstruct
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m reassembly.tactile.reconstruct", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m reassembly.tactile.reconstruct_cli", description=__doc__)
     ap.add_argument("frame", type=Path)
     ap.add_argument("--background", type=Path, required=True)
     ap.add_argument("--calib", type=Path, default=None, help="calibration JSON (default: the shipped one)")
