@@ -10,8 +10,8 @@ PYTEST_ARGS ?=
 comma   := ,
 STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
-.PHONY: setup dataset dataset-shards verify preview tactile-dataset train train-tactile sweep evaluate export rig-sim rig-selftest demo test test-fast lint format \
-        bench bench-seg bench-retrieval clean-venv
+.PHONY: setup dataset dataset-shards verify preview tactile-dataset train train-tactile train-material sweep evaluate export rig-sim rig-selftest demo test test-fast lint format \
+        bench bench-seg bench-material bench-retrieval clean-venv
 
 $(STAMP): pyproject.toml
 	@test -x $(PYTHON) || $(PY) -m venv $(VENV)
@@ -53,6 +53,10 @@ train: setup
 ## train-tactile: the contact U-Net on a tactile dataset (ARGS="data.root=data/transfrag_default/tactile")
 train-tactile: setup
 	$(PYTHON) -m training.train_tactile $(ARGS)
+
+## train-material: the visual-tactile material classifier (ARGS="data.root=... model.variant=fused")
+train-material: setup
+	$(PYTHON) -m training.train_material $(ARGS)
 
 ## sweep: Hydra multirun hyper-parameter search with the Optuna sweeper
 sweep: setup
@@ -104,6 +108,9 @@ bench: setup
 
 bench-seg: setup
 	$(PYTHON) benchmarks/bench_segmentation.py $(ARGS)
+
+bench-material: setup
+	$(PYTHON) benchmarks/bench_material.py $(ARGS)
 
 bench-retrieval: setup
 	$(PYTHON) benchmarks/bench_retrieval_scaling.py $(ARGS)

@@ -1,0 +1,53 @@
+# Material classifier (paper IV.C): python -m training.train_material [experiment=...] [key=value ...]
+# Same layout as conf/train.yaml; the trainer/, callbacks/ and logger/ groups are shared with segmentation.
+#   ablation side by side:  python -m training.train_material -m model.variant=visual,tactile,fused
+defaults:
+  - data: material_pairs
+  - model: material_fusion
+  - trainer: default
+  - callbacks: default
+  - logger: many
+  - _self_                    # below the shared groups so the checkpoint monitor below wins
+  - experiment: material_paper
+
+task_name: train_material
+seed: 1234                    # seeds torch/numpy/python and dataloader workers; stored in run_meta.json
+visual_size: 224              # paper: RGB crops 3x224x224
+tactile_size: 128             # paper: GelSight frames 3x128x128
+optimized_metric: val/acc_best
+ckpt_path: null               # a checkpoint to resume from, or "last"
+test_after_fit: true
+label_smoothing: 0.0          # paper: plain cross-entropy
+job_devices: null             # parallel multirun: job n sees GPU job_devices[n % len]
+export:                       # ONNX + safetensors + metadata of the best checkpoint under <run>/export
+  after_fit: true
+  exporter: dynamo            # or legacy (TorchScript: same graph here, exports ~5x faster)
+  opset: 18
+
+optim:                        # paper: Adam lr 1e-4, weight decay 1e-4, ReduceLROnPlateau halving the lr
+  name: adam
+  lr: 1.0e-4
+  weight_decay: 1.0e-4
+  scheduler: plateau
+  plateau:
+    monitor: val/loss
+    factor: 0.5
+    patience: 5
+
+callbacks:
+  model_checkpoint:
+    filename: "epoch{epoch:03d}-acc{val/acc:.4f}"
+    monitor: val/acc
+    mode: max
+
+paths:
+  output_dir: ${hydra:runtime.output_dir}
+
+hydra:
+  run:
+    dir: outputs/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${model.variant}
+  job:
+    chdir: false

@@ -1,0 +1,194 @@
+"""``python -m training.export_material --checkpoint CKPT [--out DIR]``: the material classifier as ONNX
+(dynamic batch) + safetensors + metadata (class names in logit order, input sizes, normalisation, crop
+policy, seed), then a PyTorch-vs-ONNX-Runtime parity check (exit 1 on failure).
+
+Graph inputs follow the variant: fused ``visual, tactile, has_tactile`` (has_tactile = 0 zeroes the tactile
+features, so the missing-tactile fallback runs in the same ONNX file); visual ``visual``; tactile
+``tactile``. Output: ``logits`` (N, C); probabilities = softmax. ``training.infer.material_onnx`` runs it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from training.errors import TransFragInputError
+from training.infer.material_onnx import MATERIAL_FORMAT
+
+INPUTS = {"fused": ("visual", "tactile", "has_tactile"), "visual": ("visual",), "tactile": ("tactile",)}
+
+
+class _Fused(nn.Module):
+    """Explicit signatures per variant: torch.export maps dynamic_shapes onto argument names."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, visual: torch.Tensor, tactile: torch.Tensor, has_tactile: torch.Tensor) -> torch.Tensor:
+        return self.net(visual=visual, tactile=tactile, has_tactile=has_tactile)
+
+
+class _Visual(_Fused):
+    def forward(self, visual: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+        return self.net(visual=visual)
+
+
+class _Tactile(_Fused):
+    def forward(self, tactile: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+        return self.net(tactile=tactile)
+
+
+GRAPHS: dict[str, type[nn.Module]] = {"fused": _Fused, "visual": _Visual, "tactile": _Tactile}
+
+
+def _example(variant: str, batch: int, vs: int, ts: int, seed: int) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(seed)
+    arrays = {"visual": rng.normal(0, 1, (batch, 3, vs, vs)), "tactile": rng.normal(0, 1, (batch, 3, ts, ts)),
+              "has_tactile": (np.arange(batch) % 2 == 0)}  # both paths in one batch
+    return tuple(arrays[k].astype(np.float32) for k in INPUTS[variant])
+
+
+def _softmax(x: np.ndarray) -> np.ndarray:
+    e = np.exp(x - x.max(1, keepdims=True))
+    return e / e.sum(1, keepdims=True)
+
+
+def parity_check(graph: nn.Module, onnx_path: Path, variant: str, vs: int, ts: int, batch: int = 3,
+                 seed: int = 0, atol: float = 1e-4) -> dict[str, Any]:
+    """Max |p_torch - p_onnx| and argmax agreement on a seeded batch mixing has_tactile 1 and 0."""
+    import onnxruntime as ort
+
+    xs = _example(variant, batch, vs, ts, seed)
+    with torch.no_grad():
+        ref = _softmax(graph(*(torch.from_numpy(x) for x in xs)).numpy())
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    got = _softmax(sess.run(["logits"], dict(zip(INPUTS[variant], xs, strict=True)))[0])
+    diff = float(np.abs(ref - got).max())
+    agree = bool((ref.argmax(1) == got.argmax(1)).all())
+    return {"batch": batch, "seed": seed, "max_abs_prob_diff": diff, "argmax_agree": agree, "atol": atol,
+            "passed": bool(diff <= atol and agree)}
+
+
+def _set_metadata(onnx_path: Path, meta: dict[str, Any]) -> None:
+    import onnx
+
+    model = onnx.load(str(onnx_path))
+    del model.metadata_props[:]
+    for k, v in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = k, v if isinstance(v, str) else json.dumps(v)
+    onnx.save(model, str(onnx_path))
+
+
+def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, opset: int = 18,
+                    parity: dict[str, Any] | None = None, exporter: str = "dynamo") -> dict[str, Any]:
+    """Export a MaterialModule checkpoint (or our safetensors); returns the metadata (also ``model.json``).
+
+    ``exporter``: ``dynamo`` (torch's default, as training.export uses) or ``legacy`` (TorchScript; about 5x
+    faster to export, same graph for this network: plain convs, no custom ops)."""
+    if exporter not in ("dynamo", "legacy"):
+        raise TransFragInputError(f"exporter={exporter!r} must be dynamo or legacy")
+    from safetensors.torch import save_file
+
+    from training.checkpoint_io import model_from_checkpoint, sha256_file
+
+    ckpt = Path(checkpoint).expanduser()
+    net, hp = model_from_checkpoint(ckpt)
+    variant = str(hp["model"].get("variant", ""))
+    if hp["model"].get("name") != "material_fusion" or variant not in INPUTS:
+        raise TransFragInputError(f"checkpoint={ckpt}: not a material_fusion model (model {hp['model'].get('name')})")
+    dm = hp.get("data_meta") or {}
+    vs, ts = int(dm.get("visual_size", 224)), int(dm.get("tactile_size", 128))
+    out = Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem
+    out.mkdir(parents=True, exist_ok=True)
+    onnx_path, st_path, meta_path = out / "model.onnx", out / "model.safetensors", out / "model.json"
+    names = list(INPUTS[variant])
+    shapes = {"visual": ["batch", 3, vs, vs], "tactile": ["batch", 3, ts, ts], "has_tactile": ["batch"]}
+    meta: dict[str, Any] = {
+        "format": MATERIAL_FORMAT,
+        "variant": variant,
+        "class_names": list(hp.get("class_names") or []),
+        "model": hp["model"],
+        "input_names": names,
+        "input_shapes": {k: shapes[k] for k in names},
+        "output_name": "logits",
+        "output": "logits (N, C) in class_names order; probabilities = softmax(logits)",
+        "visual_size": vs,
+        "tactile_size": ts,
+        "channel_order": "RGB",
+        "input_scale": "uint8/255 then (x-mean)/std",
+        "visual_mean": list(dm.get("visual_mean", (0.485, 0.456, 0.406))),
+        "visual_std": list(dm.get("visual_std", (0.229, 0.224, 0.225))),
+        "tactile_mean": list(dm.get("tactile_mean", (0.5, 0.5, 0.5))),
+        "tactile_std": list(dm.get("tactile_std", (0.5, 0.5, 0.5))),
+        "visual_preprocess": "fragment crop, padded black to a square, resized to visual_size",
+        "tactile_preprocess": "GelSight RGB frame, centre-cropped to a square, resized to tactile_size",
+        "has_tactile": "fused only: 1 = a real frame, 0 = missing (tactile features zeroed)",
+        "source_checkpoint": str(ckpt),
+        "source_checkpoint_sha256": sha256_file(ckpt),
+        "seed": hp.get("seed"),
+        "split_seed": dm.get("split_seed"),
+        "opset": opset,
+        "exporter": exporter,
+    }
+    if len(meta["class_names"]) != int(hp["model"].get("num_classes", 0)):
+        raise TransFragInputError(f"checkpoint={ckpt}: class_names do not match the model's output width")
+
+    graph = GRAPHS[variant](net).eval()
+    xs = tuple(torch.from_numpy(x) for x in _example(variant, 2, vs, ts, 0))  # batch 2: 0/1 would specialise
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if exporter == "dynamo":
+            batch = torch.export.Dim("batch", min=1, max=4096)
+            prog = torch.onnx.export(graph, xs, dynamo=True, opset_version=opset, input_names=names,
+                                     output_names=["logits"], dynamic_shapes={k: {0: batch} for k in names},
+                                     external_data=False, verbose=False)
+            prog.save(str(onnx_path))
+        else:
+            torch.onnx.export(graph, xs, str(onnx_path), dynamo=False, opset_version=opset, input_names=names,
+                              output_names=["logits"], dynamic_axes={k: {0: "batch"} for k in [*names, "logits"]})
+    _set_metadata(onnx_path, meta)
+
+    hp_json = json.dumps({k: hp.get(k) for k in ("model", "class_names", "data_meta", "seed")})
+    save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(st_path),
+              metadata={"hyper_parameters": hp_json, "source_checkpoint_sha256": meta["source_checkpoint_sha256"]})
+    meta["parity"] = parity_check(graph, onnx_path, variant, vs, ts, **(parity or {}))
+    meta["files"] = {"onnx": onnx_path.name, "safetensors": st_path.name}
+    meta_path.write_text(json.dumps(meta, indent=2))
+    return meta
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--out", default=None, help="default: <checkpoint dir>/export/<checkpoint stem>")
+    ap.add_argument("--opset", type=int, default=18)
+    ap.add_argument("--atol", type=float, default=1e-4, help="parity tolerance on probabilities")
+    ap.add_argument("--exporter", choices=("dynamo", "legacy"), default="dynamo")
+    args = ap.parse_args(argv)
+    for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    try:
+        meta = export_material(args.checkpoint, args.out, args.opset, {"atol": args.atol}, args.exporter)
+    except (TransFragInputError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+    par = meta["parity"]
+    print(f"exported {meta['variant']} {meta['files']} (parity max |dp| {par['max_abs_prob_diff']:.2e}, "
+          f"passed={par['passed']})")
+    if not par["passed"]:
+        print("error: ONNX Runtime output differs from PyTorch beyond tolerance", file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
