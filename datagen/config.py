@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from datagen.ranges import ConfigError, as_range, check_weights
+from datagen.ranges import ConfigError, as_range, check_weights, get_path
 from reassembly.types import MATERIALS
 
 LIGHT_TYPES = ("POINT", "AREA")
@@ -40,17 +40,10 @@ _RANGES: dict[str, tuple[bool, float | None, float | None]] = {
 }
 
 
-def _get(cfg: Mapping[str, Any], path: str) -> Any:
-    node: Any = cfg
-    for key in path.split("."):
-        if not isinstance(node, Mapping) or key not in node:
-            raise ConfigError(f"{path}: missing from the config")
-        node = node[key]
-    return node
 
 
 def _positive(cfg: Mapping[str, Any], path: str, integer: bool = False, allow_zero: bool = False) -> None:
-    v = _get(cfg, path)
+    v = get_path(cfg, path)
     ok_type = isinstance(v, int) if integer else isinstance(v, int | float)
     if isinstance(v, bool) or not ok_type or v < 0 or (v == 0 and not allow_zero):
         kind = "an integer" if integer else "a number"
@@ -63,29 +56,29 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
 
     _positive(cfg, "num_images", integer=True)
     _positive(cfg, "seed", integer=True, allow_zero=True)
-    res = _get(cfg, "resolution")
+    res = get_path(cfg, "resolution")
     if (not isinstance(res, list | tuple) or len(res) != 2
             or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 8 for v in res)):
         raise ConfigError(f"resolution: expected [width, height] integers >= 8, got {res!r}")
-    shard_count, shard_index = _get(cfg, "shard.count"), _get(cfg, "shard.index")
+    shard_count, shard_index = get_path(cfg, "shard.count"), get_path(cfg, "shard.index")
     _positive(cfg, "shard.count", integer=True)
     if not isinstance(shard_index, int) or not 0 <= shard_index < shard_count:
         raise ConfigError(f"shard.index: expected 0 <= index < shard.count={shard_count}, got {shard_index!r}")
 
     for path, (is_int, low, high) in _RANGES.items():
-        as_range(path, _get(cfg, path), integer=is_int, low=low, high=high)
+        as_range(path, get_path(cfg, path), integer=is_int, low=low, high=high)
 
     _positive(cfg, "render.samples", integer=True)
-    if _get(cfg, "render.denoiser") not in DENOISERS:
+    if get_path(cfg, "render.denoiser") not in DENOISERS:
         raise ConfigError(f"render.denoiser: expected one of {', '.join(DENOISERS)}, "
-                          f"got {_get(cfg, 'render.denoiser')!r}")
+                          f"got {get_path(cfg, 'render.denoiser')!r}")
     for key in ("max_bounces", "transmission_bounces", "glossy_bounces", "transparent_max_bounces"):
         _positive(cfg, f"render.{key}", integer=True)
-    if _get(cfg, "render.transmission_bounces") < 8:
+    if get_path(cfg, "render.transmission_bounces") < 8:
         raise ConfigError("render.transmission_bounces: below 8 renders thick glass black; use >= 8")
 
-    kinds = check_weights("objects.kinds", _get(cfg, "objects.kinds"), OBJECT_KINDS)
-    ranges = _get(cfg, "objects.ranges") or {}
+    kinds = check_weights("objects.kinds", get_path(cfg, "objects.kinds"), OBJECT_KINDS)
+    ranges = get_path(cfg, "objects.ranges") or {}
     for kind, params in ranges.items():
         if kind not in OBJECT_KINDS:
             raise ConfigError(f"objects.ranges: unknown kind {kind!r} (known: {', '.join(OBJECT_KINDS)})")
@@ -99,15 +92,15 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 
-    check_weights("fracture.mode_weights", _get(cfg, "fracture.mode_weights"), FRACTURE_MODES)
+    check_weights("fracture.mode_weights", get_path(cfg, "fracture.mode_weights"), FRACTURE_MODES)
     for key in ("seed_noise", "margin", "jagged_amplitude", "min_dimension", "min_thickness"):
         _positive(cfg, f"fracture.{key}", allow_zero=True)
     _positive(cfg, "fracture.jagged_resolution")
     _positive(cfg, "fracture.recursion", integer=True, allow_zero=True)
 
-    check_weights("materials.weights", _get(cfg, "materials.weights"), MATERIALS)
+    check_weights("materials.weights", get_path(cfg, "materials.weights"), MATERIALS)
     for material in MATERIALS:
-        params = _get(cfg, f"materials.{material}")
+        params = get_path(cfg, f"materials.{material}")
         for name, value in params.items():
             if name.endswith("probability"):
                 if not isinstance(value, int | float) or not 0 <= value <= 1:
@@ -117,24 +110,24 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
 
     for section in ("background", "environment"):
         _positive(cfg, f"{section}.procedural_count", integer=True)
-        ids = _get(cfg, f"{section}.ids")
+        ids = get_path(cfg, f"{section}.ids")
         if ids is not None:
-            as_range(f"{section}.ids", ids, integer=True, low=0, high=_get(cfg, f"{section}.procedural_count") - 1)
-        p = _get(cfg, f"{section}.user_probability")
+            as_range(f"{section}.ids", ids, integer=True, low=0, high=get_path(cfg, f"{section}.procedural_count") - 1)
+        p = get_path(cfg, f"{section}.user_probability")
         if not isinstance(p, int | float) or not 0 <= p <= 1:
             raise ConfigError(f"{section}.user_probability: expected a probability in [0, 1], got {p!r}")
-    if _get(cfg, "background.procedural_count") < 150:
+    if get_path(cfg, "background.procedural_count") < 150:
         raise ConfigError("background.procedural_count: the paper's diversity needs >= 150 textures")
-    if _get(cfg, "environment.procedural_count") < 100:
+    if get_path(cfg, "environment.procedural_count") < 100:
         raise ConfigError("environment.procedural_count: the paper's diversity needs >= 100 environments")
 
-    for t in _get(cfg, "lights.types"):
+    for t in get_path(cfg, "lights.types"):
         if t not in LIGHT_TYPES:
             raise ConfigError(f"lights.types: unknown light type {t!r} (known: {', '.join(LIGHT_TYPES)})")
-    check_weights("camera.mode_weights", _get(cfg, "camera.mode_weights"), CAMERA_MODES)
-    target = _get(cfg, "brightness.target_mean")
+    check_weights("camera.mode_weights", get_path(cfg, "camera.mode_weights"), CAMERA_MODES)
+    target = get_path(cfg, "brightness.target_mean")
     if target is not None:
         as_range("brightness.target_mean", target, low=0.01, high=0.99)
-    area = _get(cfg, "placement.area")
+    area = get_path(cfg, "placement.area")
     if not isinstance(area, list | tuple) or len(area) != 2 or min(area) <= 0:
         raise ConfigError(f"placement.area: expected [x, y] metres > 0, got {area!r}")

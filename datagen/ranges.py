@@ -11,6 +11,16 @@ class ConfigError(ValueError):
     """A configuration value is wrong; the message is one line naming the field."""
 
 
+def get_path(cfg: Mapping[str, Any], path: str) -> Any:
+    """``cfg["a"]["b"]`` for ``path="a.b"``, or a ConfigError naming the missing field."""
+    node: Any = cfg
+    for key in path.split("."):
+        if not isinstance(node, Mapping) or key not in node:
+            raise ConfigError(f"{path}: missing from the config")
+        node = node[key]
+    return node
+
+
 def as_range(path: str, value: Any, *, integer: bool = False, low: float | None = None,
              high: float | None = None) -> tuple[float, float]:
     """Check that ``value`` is ``[min, max]`` (or a scalar, meaning a fixed value) and return it."""

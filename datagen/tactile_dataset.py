@@ -29,7 +29,7 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
-from datagen.ranges import ConfigError, as_range, integer, uniform
+from datagen.ranges import ConfigError, as_range, get_path, integer, uniform
 from datagen.tactile_io import (
     DATASET_JSON,
     PREVIEW_PNG,
@@ -106,17 +106,10 @@ class TactileSettings:
     content: dict = field(default_factory=dict)  # the frame-changing part of the config, for the hash
 
 
-def _get(cfg: Mapping[str, Any], path: str) -> Any:
-    node: Any = cfg
-    for key in path.split("."):
-        if not isinstance(node, Mapping) or key not in node:
-            raise ConfigError(f"{path}: missing from the config")
-        node = node[key]
-    return node
 
 
 def _int(cfg: Mapping[str, Any], path: str, low: int, optional: bool = False) -> int | None:
-    v = _get(cfg, path)
+    v = get_path(cfg, path)
     if v is None and optional:
         return None
     if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -125,14 +118,14 @@ def _int(cfg: Mapping[str, Any], path: str, low: int, optional: bool = False) ->
 
 
 def _num(cfg: Mapping[str, Any], path: str, low: float) -> float:
-    v = _get(cfg, path)
+    v = get_path(cfg, path)
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < low:
         raise ConfigError(f"{path}: expected a number >= {low}, got {v!r}")
     return float(v)
 
 
 def _bool(cfg: Mapping[str, Any], path: str) -> bool:
-    v = _get(cfg, path)
+    v = get_path(cfg, path)
     if not isinstance(v, bool):
         raise ConfigError(f"{path}: expected true or false, got {v!r}")
     return v
@@ -140,7 +133,7 @@ def _bool(cfg: Mapping[str, Any], path: str) -> bool:
 
 def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
     """Check the config and the source dataset; raise ConfigError (one line naming the field)."""
-    raw_dir = _get(cfg, "dataset_dir")
+    raw_dir = get_path(cfg, "dataset_dir")
     if raw_dir in (None, "", "???"):
         raise ConfigError("dataset_dir: required (the root of a dataset made by `make dataset`)")
     dataset_dir = Path(str(raw_dir))
@@ -148,10 +141,10 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
         raise ConfigError(f"dataset_dir: directory does not exist: {dataset_dir}")
     if not (dataset_dir / "meta").is_dir() or not (dataset_dir / "meshes").is_dir():
         raise ConfigError(f"dataset_dir: {dataset_dir} is not a `make dataset` output (needs meta/ and meshes/)")
-    out = _get(cfg, "output_dir")
+    out = get_path(cfg, "output_dir")
     if out in (None, ""):
         raise ConfigError("output_dir: required")
-    optics = _get(cfg, "optics")
+    optics = get_path(cfg, "optics")
     if optics not in OPTICS:
         raise ConfigError(f"optics: expected one of {', '.join(OPTICS)}, got {optics!r}")
     sensor = SensorSpec(
@@ -159,7 +152,7 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
         height_px=_int(cfg, "sensor.height_px", 16),
         mm_per_px=_num(cfg, "sensor.mm_per_px", 1e-4),
     )
-    depth = as_range("depth_range_mm", _get(cfg, "depth_range_mm"), low=0.01, high=5.0)
+    depth = as_range("depth_range_mm", get_path(cfg, "depth_range_mm"), low=0.01, high=5.0)
     if depth[0] <= 0:
         raise ConfigError(f"depth_range_mm: min must be > 0, got {depth[0]}")
     settings = TactileSettings(
@@ -175,15 +168,15 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
         sensor=sensor,
         optics=str(optics),
         optics_variation=_num(cfg, "variation.optics", 0.0),
-        led_gain=as_range("variation.led_gain", _get(cfg, "variation.led_gain"), low=0.1, high=3.0),
-        noise_dn=as_range("variation.noise_dn", _get(cfg, "variation.noise_dn"), low=0.0, high=50.0),
-        background_frames=as_range("variation.background_frames", _get(cfg, "variation.background_frames"),
+        led_gain=as_range("variation.led_gain", get_path(cfg, "variation.led_gain"), low=0.1, high=3.0),
+        noise_dn=as_range("variation.noise_dn", get_path(cfg, "variation.noise_dn"), low=0.0, high=50.0),
+        background_frames=as_range("variation.background_frames", get_path(cfg, "variation.background_frames"),
                                    integer=True, low=1, high=256),
-        gel_sigma_mm=as_range("variation.gel_sigma_mm", _get(cfg, "variation.gel_sigma_mm"), low=0.0, high=2.0),
+        gel_sigma_mm=as_range("variation.gel_sigma_mm", get_path(cfg, "variation.gel_sigma_mm"), low=0.0, high=2.0),
         shear_mm=_num(cfg, "variation.shear_mm", 0.0),
         markers=_bool(cfg, "markers.enabled"),
-        marker_spacing_mm=as_range("markers.spacing_mm", _get(cfg, "markers.spacing_mm"), low=0.2),
-        marker_radius_mm=as_range("markers.radius_mm", _get(cfg, "markers.radius_mm"), low=0.01),
+        marker_spacing_mm=as_range("markers.spacing_mm", get_path(cfg, "markers.spacing_mm"), low=0.2),
+        marker_radius_mm=as_range("markers.radius_mm", get_path(cfg, "markers.radius_mm"), low=0.01),
         limit_fragments=_int(cfg, "limit_fragments", 1, optional=True),
         workers=_int(cfg, "workers", 1),
         progress=_bool(cfg, "progress"),
