@@ -29,7 +29,7 @@ from reassembly.geometry import (
     resample_polyline,
     rotation_part,
 )
-from reassembly.icp import icp_2d
+from reassembly.icp import IcpResult, icp_2d
 from reassembly.types import TactileProfile
 
 SOURCE_VISION = 0
@@ -107,11 +107,33 @@ class FusionConfig:
     max_residual_mm: float = 1.0  # tactile points farther than this from the visual contour are outliers
     sample_window_px: int = 5  # half-size of the window averaging height/gradient at an edge pixel
     min_edge_points: int = 10
+    # How far the tactile pose may be wrong (robot + hand-eye). When set, the ICP correction is clamped
+    # to this (translation at the profile's centroid, rotation about it): a slanted break's silhouette
+    # lies 1-4 mm outside the top edge the sensor touches, and an unbounded ICP drags the precise
+    # touched edge onto that biased outline. None for both: the unbounded paper fusion.
+    pose_uncertainty_mm: float | None = 0.5
+    pose_uncertainty_deg: float | None = 1.0
+    # Bounded mode: touched points may sit off the silhouette by the wall's slant, so outliers are
+    # judged against the profile's own median gap (``max_residual_mm``) and this absolute cap.
+    max_silhouette_gap_mm: float = 5.0
+    # A correct pose lays the whole touched edge along the outline at one gap; when fewer of its edge
+    # points than this share the gap, the pose (or the press) is wrong and vision is kept there.
+    min_inlier_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         v.positive(self, "visual_spacing_mm", "touch_spacing_mm", "icp_max_dist_mm", "max_correction_mm",
-                   "max_correction_deg", "max_residual_mm")
+                   "max_correction_deg", "max_residual_mm", "max_silhouette_gap_mm")
         v.positive_int(self, "icp_max_iter", "sample_window_px", "min_edge_points")
+        if (self.pose_uncertainty_mm is None) != (self.pose_uncertainty_deg is None):
+            v.fail(self, "pose_uncertainty_deg", "must be None exactly when pose_uncertainty_mm is None",
+                   self.pose_uncertainty_deg)
+        if self.pose_uncertainty_mm is not None:
+            v.positive(self, "pose_uncertainty_mm", "pose_uncertainty_deg")
+        v.unit_interval(self, "min_inlier_fraction")
+
+    @property
+    def bounded(self) -> bool:
+        return self.pose_uncertainty_mm is not None
 
 
 def visual_contour_mm(mask: np.ndarray, mm_per_px: float, spacing_mm: float = 0.5) -> np.ndarray:
@@ -177,14 +199,34 @@ def _covered_mask(s_visual: np.ndarray, start: float, length: float, period: flo
     return np.mod(s_visual - start, period) <= length
 
 
+def clamp_correction(corr: np.ndarray, centre: np.ndarray, max_mm: float, max_deg: float) -> np.ndarray:
+    """The rigid ``corr`` limited to ``max_deg`` rotation about ``centre`` and ``max_mm`` shift of ``centre``.
+
+    Expressed about the profile's own centroid so the bound means what the rig's pose uncertainty
+    means (error at the press), independent of where the fragment frame's origin happens to be.
+    """
+    theta = float(np.arctan2(corr[1, 0], corr[0, 0]))
+    shift = apply_transform(corr, centre[None])[0] - centre
+    theta = float(np.clip(theta, -np.radians(max_deg), np.radians(max_deg)))
+    norm = float(np.linalg.norm(shift))
+    if norm > max_mm:
+        shift = shift * (max_mm / norm)
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.eye(3)
+    out[:2, :2] = [[c, -s], [s, c]]
+    out[:2, 2] = centre + shift - out[:2, :2] @ centre
+    return out
+
+
 def fuse_contour(visual_mask: np.ndarray, mm_per_px: float, profiles: Sequence[TactileProfile],
                  config: FusionConfig | None = None) -> FusedContour:
     """Refine the visual contour with tactile edge profiles (each with an approximate pose).
 
-    Per profile: edge pixels -> fragment mm through the pose; centroid registration against the
-    visual contour points they cover; ICP refinement bounded by ``icp_max_dist_mm``; the profile is
-    rejected (and vision kept there) when the correction exceeds ``max_correction_*`` or too few
-    edge points remain. Accepted tactile points from all profiles are binned along the visual
+    Per profile: edge pixels -> fragment mm through the pose, then either (default, ``pose_uncertainty_*``
+    set) an ICP from that pose whose correction is clamped to the pose uncertainty, or (both None) the
+    paper's centroid registration plus free ICP, rejected when the correction exceeds
+    ``max_correction_*``. Either way a profile with too few edge points near the outline is rejected
+    and vision kept there. Accepted tactile points from all profiles are binned along the visual
     contour's arc length and replace the visual points on the arcs they cover.
     """
     cfg = config or FusionConfig()
@@ -205,28 +247,13 @@ def fuse_contour(visual_mask: np.ndarray, mm_per_px: float, profiles: Sequence[T
             alignments.append(ProfileAlignment(k, np.eye(3), np.nan, len(px), False, "too few edge pixels"))
             continue
         pts = apply_transform(prof.pose, px)
-        # Centroid registration: shift the tactile edge onto the centroid of the visual arc it covers.
-        _, near = tree.query(pts, k=1)
-        start, length = circular_interval(s_visual[near], period)
-        arc = visual[_covered_mask(s_visual, start, length, period)]
-        shift = arc.mean(axis=0) - pts.mean(axis=0)
-        init = np.eye(3)
-        init[:2, 2] = shift
-        res = icp_2d(pts, visual, init=init, max_iter=cfg.icp_max_iter, max_dist=cfg.icp_max_dist_mm,
-                     target_tree=tree)
-        corr = res.transform
-        angle = abs(np.degrees(np.arctan2(corr[1, 0], corr[0, 0])))
+        found = (_bounded_alignment(k, pts, visual, tree, cfg) if cfg.bounded
+                 else _unbounded_alignment(k, pts, visual, s_visual, period, tree, cfg))
+        if isinstance(found, ProfileAlignment):  # rejected: vision stays on this arc
+            alignments.append(found)
+            continue
+        corr, res, keep = found
         moved = apply_transform(corr, pts)
-        move = float(np.max(np.linalg.norm(moved - pts, axis=1)))
-        if move > cfg.max_correction_mm or angle > cfg.max_correction_deg or res.n_inliers < cfg.min_edge_points:
-            alignments.append(ProfileAlignment(k, corr, res.rmse, res.n_inliers, False,
-                                               f"correction {move:.2f} mm / {angle:.1f} deg too large"))
-            continue
-        resid, _ = tree.query(moved, k=1)
-        keep = resid <= cfg.max_residual_mm
-        if keep.sum() < cfg.min_edge_points:
-            alignments.append(ProfileAlignment(k, corr, res.rmse, int(keep.sum()), False, "too few inliers"))
-            continue
         R = rotation_part(corr) @ rotation_part(prof.pose)
         touch_s.append(_project_to_contour(moved[keep], visual, cum, tree))
         touch_pts.append(moved[keep])
@@ -281,3 +308,58 @@ def fuse_contour(visual_mask: np.ndarray, mm_per_px: float, profiles: Sequence[T
     gg = np.vstack([np.full((nv, 2), np.nan), t_g])[order]
     ii = np.concatenate([np.full(nv, -1), t_i]).astype(np.int32)[order]
     return FusedContour(pts, src, hh, gg, ii, alignments)
+
+
+def _unbounded_alignment(k: int, pts: np.ndarray, visual: np.ndarray, s_visual: np.ndarray, period: float,
+                         tree: cKDTree, cfg: FusionConfig) -> ProfileAlignment | tuple[np.ndarray, IcpResult,
+                                                                                        np.ndarray]:
+    """The paper's registration: centroid shift onto the covered visual arc, then a free ICP.
+
+    Returns the rejected alignment, or (correction, ICP result, inlier mask of ``pts``).
+    """
+    _, near = tree.query(pts, k=1)
+    start, length = circular_interval(s_visual[near], period)
+    arc = visual[_covered_mask(s_visual, start, length, period)]
+    init = np.eye(3)
+    init[:2, 2] = arc.mean(axis=0) - pts.mean(axis=0)
+    res = icp_2d(pts, visual, init=init, max_iter=cfg.icp_max_iter, max_dist=cfg.icp_max_dist_mm,
+                 target_tree=tree)
+    corr = res.transform
+    angle = abs(np.degrees(np.arctan2(corr[1, 0], corr[0, 0])))
+    moved = apply_transform(corr, pts)
+    move = float(np.max(np.linalg.norm(moved - pts, axis=1)))
+    if move > cfg.max_correction_mm or angle > cfg.max_correction_deg or res.n_inliers < cfg.min_edge_points:
+        return ProfileAlignment(k, corr, res.rmse, res.n_inliers, False,
+                                f"correction {move:.2f} mm / {angle:.1f} deg too large")
+    resid, _ = tree.query(moved, k=1)
+    keep = resid <= cfg.max_residual_mm
+    if keep.sum() < cfg.min_edge_points:
+        return ProfileAlignment(k, corr, res.rmse, int(keep.sum()), False, "too few inliers")
+    return corr, res, keep
+
+
+def _bounded_alignment(k: int, pts: np.ndarray, visual: np.ndarray, tree: cKDTree,
+                       cfg: FusionConfig) -> ProfileAlignment | tuple[np.ndarray, IcpResult, np.ndarray]:
+    """Trust the tactile pose: ICP from the pose itself (no centroid shift), correction clamped.
+
+    No centroid registration here: shifting the edge onto the visual arc's centroid is itself an
+    unbounded pull onto the silhouette. When the ICP finds too few correspondences (silhouette
+    farther than its gate) the pose is kept as is, because vision cannot tell us better there.
+    """
+    assert cfg.pose_uncertainty_mm is not None and cfg.pose_uncertainty_deg is not None
+    res = icp_2d(pts, visual, max_iter=cfg.icp_max_iter, max_dist=cfg.icp_max_dist_mm, target_tree=tree)
+    corr = np.eye(3)
+    if res.n_inliers >= cfg.min_edge_points:
+        corr = clamp_correction(res.transform, pts.mean(axis=0), cfg.pose_uncertainty_mm, cfg.pose_uncertainty_deg)
+    moved = apply_transform(corr, pts)
+    resid, _ = tree.query(moved, k=1)
+    # A profile whose edge is nowhere near the outline has a wrong pose (or touched something else).
+    near = resid <= cfg.max_silhouette_gap_mm
+    if near.sum() < cfg.min_edge_points:
+        return ProfileAlignment(k, corr, res.rmse, int(near.sum()), False,
+                                f"edge {float(np.median(resid)):.2f} mm from the visual outline")
+    # Outliers relative to the profile's own gap to the silhouette, which the slant makes non-zero.
+    keep = near & (np.abs(resid - np.median(resid[near])) <= cfg.max_residual_mm)
+    if keep.sum() < max(cfg.min_edge_points, cfg.min_inlier_fraction * len(pts)):
+        return ProfileAlignment(k, corr, res.rmse, int(keep.sum()), False, "too few inliers")
+    return corr, res, keep

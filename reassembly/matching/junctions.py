@@ -131,9 +131,36 @@ def _extend_on_curve(pts: np.ndarray, lab: np.ndarray, run: np.ndarray, max_radi
     return np.asarray(idx)
 
 
+def corner_positions(pts: np.ndarray, cum: np.ndarray, window_mm: float, corner_deg: float) -> list[int]:
+    """Positions (into ``pts``, an open polyline with arc lengths ``cum``) of sharp corners.
+
+    The turn at a point is the angle between the chords ``window_mm`` behind and ahead of it; a
+    chord, not the local step, so a rasterised straight side (0.25 mm px) is not mistaken for a
+    corner. Contiguous points over ``corner_deg`` are one corner, placed at their largest turn.
+    """
+    behind = np.searchsorted(cum, cum - window_mm, side="right") - 1
+    ahead = np.searchsorted(cum, cum + window_mm, side="left")
+    valid = (behind >= 0) & (ahead < len(pts))
+    turn = np.zeros(len(pts))
+    j = np.nonzero(valid)[0]
+    if len(j) == 0:
+        return []
+    d1 = pts[j] - pts[behind[j]]
+    d2 = pts[ahead[j]] - pts[j]
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    turn[j] = np.degrees(np.abs(np.arctan2(cross, np.sum(d1 * d2, axis=1))))
+    sharp = turn > corner_deg
+    out: list[int] = []
+    for group in np.split(np.nonzero(sharp)[0], np.nonzero(np.diff(np.nonzero(sharp)[0]) > 1)[0] + 1):
+        if len(group):
+            out.append(int(group[np.argmax(turn[group])]))
+    return out
+
+
 def find_junctions(points: np.ndarray, fracture: np.ndarray, min_intact_mm: float = 8.0, fit_mm: float = 25.0,
                    min_run_mm: float = 3.0, max_radius_mm: float = 2000.0, snap_mm: float = 0.25,
-                   max_extend_mm: float = 4.0) -> tuple[list[Junction], np.ndarray]:
+                   max_extend_mm: float = 4.0, corner_deg: float = 45.0,
+                   corner_window_mm: float = 2.0) -> tuple[list[Junction], np.ndarray]:
     """Junctions of a closed CCW contour with per-point fracture labels; returns (junctions, cleaned labels).
 
     The tangent is fitted on up to ``fit_mm`` of the intact run next to the junction; runs shorter
@@ -141,7 +168,16 @@ def find_junctions(points: np.ndarray, fracture: np.ndarray, min_intact_mm: floa
     corner where the outline leaves the intact curve, not where the labels switch: labels from a
     projected fracture face (or a dilated ground truth) eat up to ~2 mm into the intact outline,
     and the two mates' labels do so on both sides of the true corner.
+
+    An intact run can turn a corner of the object (a pane's 90 deg corners): a tangent fitted across
+    it points along neither side, so each junction uses only the piece of its run between the
+    junction and the nearest corner (turn > ``corner_deg``), less ``corner_window_mm`` of rounding.
+    The corner itself is no junction: both sides there are intact.
     """
+    if not corner_window_mm > 0:
+        raise ValueError(f"find_junctions: corner_window_mm must be > 0, got {corner_window_mm!r}")
+    if not 0 < corner_deg <= 180:
+        raise ValueError(f"find_junctions: corner_deg must lie in (0, 180], got {corner_deg!r}")
     pts = np.asarray(points, dtype=float)
     step = np.diff(arc_lengths(pts))  # step[i]: length of segment i -> i + 1
     lab = _clean_labels(step, np.asarray(fracture, dtype=bool), min_run_mm)
@@ -156,13 +192,28 @@ def find_junctions(points: np.ndarray, fracture: np.ndarray, min_intact_mm: floa
         # at a RUN_END junction (previous point is fracture). Tangents are fitted on the labelled run
         # (the grown ends bend into the corner) and evaluated at the grown ends.
         cum = np.concatenate([[0.0], np.cumsum(step[run[:-1]])])
-        tail = run[cum >= cum[-1] - fit_mm]
-        head = run[cum <= fit_mm]
-        grown = _extend_on_curve(pts, lab, run, max_radius_mm, snap_mm, max_extend_mm)
-        end, start = pts[grown[-1]].copy(), pts[grown[0]].copy()
-        out.append(Junction(end, _tangent(pts[tail], max_radius_mm, end), RUN_START, length))
-        # fitted backwards from the run's first point, then turned to the direction of travel
-        out.append(Junction(start, -_tangent(pts[head][::-1], max_radius_mm, start), RUN_END, length))
+        corners = corner_positions(pts[run], cum, corner_window_mm, corner_deg) if len(run) < len(pts) else []
+        # The run's last side (after its last corner) ends at the RUN_START junction, its first side
+        # (before its first corner) starts at the RUN_END one; without corners both are the whole run.
+        last = run[cum >= cum[corners[-1]] + corner_window_mm] if corners else run
+        first = run[cum <= cum[corners[0]] - corner_window_mm] if corners else run
+        for side, kind in ((last, RUN_START), (first, RUN_END)):
+            if len(side) < 3:
+                continue
+            side_cum = np.concatenate([[0.0], np.cumsum(step[side[:-1]])])
+            side_mm = float(side_cum[-1])
+            if side_mm < min_intact_mm:  # a short side between a corner and the break: tangent is noise
+                continue
+            grown = _extend_on_curve(pts, lab, side, max_radius_mm, snap_mm, max_extend_mm)
+            if kind == RUN_START:
+                end = pts[grown[-1]].copy()
+                tail = side[side_cum >= side_mm - fit_mm]
+                out.append(Junction(end, _tangent(pts[tail], max_radius_mm, end), RUN_START, side_mm))
+            else:
+                start = pts[grown[0]].copy()
+                head = side[side_cum <= fit_mm]
+                # fitted backwards from the run's first point, then turned to the direction of travel
+                out.append(Junction(start, -_tangent(pts[head][::-1], max_radius_mm, start), RUN_END, side_mm))
     return out, lab
 
 

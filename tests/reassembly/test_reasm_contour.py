@@ -4,7 +4,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from reassembly.contour import SOURCE_TOUCH, SOURCE_VISION, fuse_contour
+from reassembly.contour import SOURCE_TOUCH, SOURCE_VISION, FusionConfig, fuse_contour
 from reassembly.geometry import make_transform, nn_distances, polygon_area, resample_polyline
 from reassembly.synth import edge_profile, jagged_line, polygon_mask
 
@@ -30,7 +30,9 @@ def test_fusion_refines_edge_and_records_provenance(rng: np.random.Generator) ->
         # The robot's pose is only approximate: 0.4 mm off across the edge, 2 degrees rotated.
         err = make_transform(np.radians(2.0), 0.2, 0.4)
         profiles.append(type(p)(**{**p.__dict__, "pose": err @ p.pose}))
-    fused = fuse_contour(coarse, mm_per_px, profiles)
+    # A 2 degree pose error is beyond the default 1 degree bound: this case needs the free ICP.
+    free = FusionConfig(pose_uncertainty_mm=None, pose_uncertainty_deg=None)
+    fused = fuse_contour(coarse, mm_per_px, profiles, free)
     assert all(a.accepted for a in fused.alignments)
     touch = fused.source == SOURCE_TOUCH
     assert touch.sum() > 50 and (fused.source == SOURCE_VISION).sum() > 50
