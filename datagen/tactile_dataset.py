@@ -103,6 +103,9 @@ class TactileSettings:
     finalize: bool
     preview_max_frames: int
     preview_cols: int
+    # Material-dependent contact geometry (datagen.tactile_sim.material) from each fragment's material label.
+    # Off unless asked for, so existing configs, content hashes and frames stay as they were.
+    material_model: bool = False
     content: dict = field(default_factory=dict)  # the frame-changing part of the config, for the hash
 
 
@@ -129,6 +132,12 @@ def _bool(cfg: Mapping[str, Any], path: str) -> bool:
     if not isinstance(v, bool):
         raise ConfigError(f"{path}: expected true or false, got {v!r}")
     return v
+
+
+def _optional_bool(cfg: Mapping[str, Any], path: str) -> bool:
+    """A top-level true/false key that may be missing (then false)."""
+    # Absent from older configs (conf/tactile_dataset.yaml may not list it; `+material_model=true` on the CLI).
+    return False if cfg.get(path) is None else _bool(cfg, path)
 
 
 def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
@@ -183,7 +192,10 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
         finalize=_bool(cfg, "finalize"),
         preview_max_frames=_int(cfg, "preview.max_frames", 1),
         preview_cols=_int(cfg, "preview.cols", 1),
-        content={k: v for k, v in cfg.items() if k not in _RUN_ONLY_KEYS},
+        material_model=_optional_bool(cfg, "material_model"),
+        # An explicit material_model=false is the old behaviour: leave it out so the content hash is unchanged.
+        content={k: v for k, v in cfg.items()
+                 if k not in _RUN_ONLY_KEYS and not (k == "material_model" and v is False)},
     )
     if settings.marker_radius_mm[1] * 2 >= settings.marker_spacing_mm[0]:
         raise ConfigError("markers.radius_mm: dots would touch (2 x max radius >= min spacing_mm)")
@@ -322,9 +334,10 @@ def _optics_for_frame(settings: TactileSettings, rng: np.random.Generator) -> tu
 
 
 def simulate_frame(mesh: trimesh.Trimesh, contact: Contact, seed: int,
-                   settings: TactileSettings) -> tuple[TactileSample, dict]:
+                   settings: TactileSettings, material: str | None = None) -> tuple[TactileSample, dict]:
     """Render one press with every per-frame variation drawn from ``seed``; returns the sample and
-    the sensor part of its meta."""
+    the sensor part of its meta.  ``material`` (used only with ``settings.material_model``) selects the
+    material-dependent contact geometry."""
     rng = np.random.default_rng(seed)
     optics, sensor_meta = _optics_for_frame(settings, rng)
     bg_frames = integer(rng, settings.background_frames)
@@ -332,7 +345,8 @@ def simulate_frame(mesh: trimesh.Trimesh, contact: Contact, seed: int,
                         radius_mm=uniform(rng, settings.marker_radius_mm))
     config = SimConfig(sensor=settings.sensor, gel_sigma_mm=settings.gel_sigma_mm, noise_dn=settings.noise_dn,
                        background_frames=bg_frames, optics_variation=settings.optics_variation,
-                       markers=settings.markers, marker=marker, shear_mm=settings.shear_mm)
+                       markers=settings.markers, marker=marker, shear_mm=settings.shear_mm,
+                       material=material if settings.material_model else None)
     sample = simulate_press(mesh, contact, rng, config, optics)
     m = sample.meta
     sensor_meta.update(
@@ -340,6 +354,8 @@ def simulate_frame(mesh: trimesh.Trimesh, contact: Contact, seed: int,
         mm_per_px=settings.sensor.mm_per_px, gel_sigma_mm=m["gel_sigma_mm"], noise_dn=m["noise_dn"],
         background_frames=bg_frames, markers=settings.markers,
     )
+    if "material_draw" in m:
+        sensor_meta.update(material_model=m["material"], material_draw=m["material_draw"])
     if settings.markers:
         sensor_meta.update(marker_spacing_mm=marker.spacing_mm, marker_radius_mm=marker.radius_mm,
                            markers_rest_mm=m["markers_rest_mm"], markers_mm=m["markers_mm"], shear_mm=m["shear_mm"])
@@ -405,7 +421,7 @@ def process_fragment(job: FragmentJob, settings: TactileSettings,
         seed = frame_seed(settings.seed, job.fragment_id, k)
         t0 = time.perf_counter()
         try:
-            sample, sensor_meta = simulate_frame(mesh, contact, seed, settings)
+            sample, sensor_meta = simulate_frame(mesh, contact, seed, settings, _sim_material(job, settings))
         except ValueError as exc:  # e.g. the mesh misses the field of view: deterministic, so record it
             res.failed.append(f"{fid}: {exc}")
             continue
@@ -426,6 +442,16 @@ def process_fragment(job: FragmentJob, settings: TactileSettings,
         if after_frame is not None:
             after_frame(fid)
     return res
+
+
+def _sim_material(job: FragmentJob, settings: TactileSettings) -> str | None:
+    """The fragment's material label for the simulator, when the material model is on."""
+    if not settings.material_model:
+        return None
+    material = job.labels.get("material")
+    if material is None:
+        raise DatasetFileError(f"fragment {job.fragment_id}: no material label (material_model=true needs one)")
+    return str(material)
 
 
 def _process_in_worker(job: FragmentJob, settings: TactileSettings) -> FragmentResult:

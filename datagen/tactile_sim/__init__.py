@@ -7,6 +7,7 @@ from datagen.tactile_sim.contact import Contact, fracture_patches, sample_edge_c
 from datagen.tactile_sim.depth import penetration_from_mesh, rasterize_depth
 from datagen.tactile_sim.gel import contact_mask, gel_height, height_gradient, normals_from_gradient
 from datagen.tactile_sim.markers import MarkerSpec
+from datagen.tactile_sim.material import MATERIAL_TACTILE, MaterialTactile, apply_material, material_params
 from datagen.tactile_sim.optics import (
     LambertianOptics,
     LambertianParams,
@@ -19,21 +20,25 @@ from datagen.tactile_sim.simulate import SimConfig, TactileSample, simulate_from
 from datagen.tactile_sim.taxim_optics import TaximTableOptics, find_taxim_calibration
 
 __all__ = [
+    "MATERIAL_TACTILE",
     "MINI",
     "Contact",
     "LambertianOptics",
     "LambertianParams",
     "MarkerSpec",
+    "MaterialTactile",
     "Optics",
     "SensorSpec",
     "SimConfig",
     "TactileSample",
     "TaximTableOptics",
+    "apply_material",
     "contact_mask",
     "find_taxim_calibration",
     "fracture_patches",
     "gel_height",
     "height_gradient",
+    "material_params",
     "normals_from_gradient",
     "penetration_from_mesh",
     "rasterize_depth",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -18,6 +19,7 @@ from datagen.tactile_sim.gel import (
     height_gradient,
 )
 from datagen.tactile_sim.markers import MarkerSpec, displaced_markers, marker_attenuation, marker_grid_mm
+from datagen.tactile_sim.material import MaterialTactile, apply_material, material_params
 from datagen.tactile_sim.optics import LambertianOptics, Optics, sample_lambertian_params
 from datagen.tactile_sim.sensor import MINI, SensorSpec
 from reassembly.tactile.masks import edge_mask
@@ -37,6 +39,10 @@ class SimConfig:
     marker: MarkerSpec = field(default_factory=MarkerSpec)
     shear_mm: float = 0.25  # maximum in-plane shear of the touched region
     contact_threshold_mm: float = CONTACT_THRESHOLD_MM
+    # None = the geometry-only simulator (bit-identical to before materials existed); otherwise a key of
+    # material_table (default datagen.tactile_sim.material.MATERIAL_TACTILE), see docs/tactile.md.
+    material: str | None = None
+    material_table: Mapping[str, MaterialTactile] | None = None
 
 
 @dataclass
@@ -91,6 +97,12 @@ def simulate_from_penetration(
             f"simulate_from_penetration.penetration_mm: shape {pen.shape} != sensor {sensor.shape}"
         )
     t0 = time.perf_counter()
+    material = material_params(config.material, config.material_table)
+    material_draw = None
+    if material is not None:
+        # A spawned child stream: the material draws do not shift the gel/optics/noise draws, so the same
+        # seed gives the same sensor for every material and frames differ by material only.
+        pen, material_draw = apply_material(pen, material, sensor.mm_per_px, rng.spawn(1)[0])
     sigma = _draw(rng, config.gel_sigma_mm)
     height = gel_height(pen, sensor.mm_per_px, sigma)
     grad = height_gradient(height, sensor.mm_per_px)
@@ -116,6 +128,8 @@ def simulate_from_penetration(
     meta.update(noise_dn=noise, sim_ms=(time.perf_counter() - t0) * 1e3)
     if params is not None:
         meta["lambertian_params"] = asdict(params)
+    if material_draw is not None:
+        meta.update(material=config.material, material_draw=material_draw)
     return TactileSample(rgb, bg, height, grad, mask, pen, light_matrix, sensor.mm_per_px, meta)
 
 
