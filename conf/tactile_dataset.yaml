@@ -11,6 +11,7 @@ max_frames_per_fragment: 24   # cap on contacts per fragment (a seeded subset wh
 tilt_deg: 8.0                 # finger tilt away from the patch normal (a gripper never lands square)
 rotation_jitter_deg: 20.0     # sensor rotation about the press axis around the patch's long axis
 fallback_detection: true      # meshes without per-face labels: guess fracture faces geometrically (else error)
+material_model: false         # true: edge rounding, break ripple, stiffness and roughness depend on the material
 
 sensor:                       # processed GelSight Mini output
   width_px: 320
