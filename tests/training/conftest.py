@@ -56,3 +56,25 @@ def train_cfg(tmp_path: Path):  # noqa: ANN201 - returns a factory
         return compose_train([*base, *overrides], tmp_path / "run")
 
     return make
+
+
+def _save_tiny_checkpoint(path: Path, seed: int) -> Path:
+    """An untrained 1-block TransFragNet at 32x32 in Lightning checkpoint format."""
+    import torch
+
+    from training.lit.segmentation import SegmentationModule
+
+    torch.manual_seed(0)
+    tiny = {"embed_dim": 16, "depths": [1, 1, 1, 1], "num_heads": [1, 1, 1, 1]}
+    model = {"name": "transfragnet", "img_size": 32, "fpn_dim": 16, "decoder_dims": [8, 8], "weights": None,
+             "backbone": "swin_tiny_patch4_window7_224", "deform_impl": "torchvision", "backbone_kwargs": tiny}
+    mod = SegmentationModule(model, {"name": "tversky"}, {"name": "adam", "lr": 1e-4},
+                             postprocess={"min_fragment_area": 10}, data_meta={"img_size": 32}, seed=seed)
+    torch.save({"state_dict": mod.state_dict(), "hyper_parameters": dict(mod.hparams)}, path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def save_tiny_checkpoint():  # noqa: ANN201 - returns the writer
+    """``save_tiny_checkpoint(path, seed)``: export, evaluate and loading tests need no trained model."""
+    return _save_tiny_checkpoint

@@ -7,26 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from training import evaluate
 from training.datamodules.toy import make_toy_dataset
-from training.lit.segmentation import SegmentationModule
-
-TINY = {"embed_dim": 16, "depths": [1, 1, 1, 1], "num_heads": [1, 1, 1, 1]}
 
 
 @pytest.fixture(scope="module")
-def tiny_ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def tiny_ckpt(tmp_path_factory: pytest.TempPathFactory, save_tiny_checkpoint) -> Path:
     """An untrained 1-block TransFragNet at 32x32: the report's plumbing does not need a good model."""
-    torch.manual_seed(0)
-    model = {"name": "transfragnet", "img_size": 32, "fpn_dim": 16, "decoder_dims": [8, 8], "weights": None,
-             "backbone": "swin_tiny_patch4_window7_224", "deform_impl": "torchvision", "backbone_kwargs": TINY}
-    mod = SegmentationModule(model, {"name": "tversky"}, {"name": "adam", "lr": 1e-4},
-                             postprocess={"min_fragment_area": 10}, data_meta={"img_size": 32}, seed=7)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.ckpt"
-    torch.save({"state_dict": mod.state_dict(), "hyper_parameters": dict(mod.hparams)}, path)
-    return path
+    return save_tiny_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny.ckpt", seed=7)
 
 
 @pytest.fixture(scope="module")

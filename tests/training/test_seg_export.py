@@ -12,22 +12,12 @@ import torch
 
 from training.checkpoint_io import load_checkpoint, model_from_checkpoint
 from training.errors import UnsafeCheckpointError
-from training.lit.segmentation import SegmentationModule
-
-TINY = {"embed_dim": 16, "depths": [1, 1, 1, 1], "num_heads": [1, 1, 1, 1]}
 
 
 @pytest.fixture(scope="module")
-def tiny_ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def tiny_ckpt(tmp_path_factory: pytest.TempPathFactory, save_tiny_checkpoint) -> Path:
     """A Lightning-format checkpoint of an untrained tiny TransFragNet (export needs no training)."""
-    torch.manual_seed(0)
-    model = {"name": "transfragnet", "img_size": 32, "fpn_dim": 16, "decoder_dims": [8, 8], "weights": None,
-             "backbone": "swin_tiny_patch4_window7_224", "deform_impl": "torchvision", "backbone_kwargs": TINY}
-    mod = SegmentationModule(model, {"name": "tversky"}, {"name": "adam", "lr": 1e-4},
-                             postprocess={"min_fragment_area": 10}, data_meta={"img_size": 32}, seed=5)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.ckpt"
-    torch.save({"state_dict": mod.state_dict(), "hyper_parameters": dict(mod.hparams)}, path)
-    return path
+    return save_tiny_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny.ckpt", seed=5)
 
 
 class _Evil:
