@@ -9,7 +9,7 @@ import numpy as np
 
 from reassembly.tactile.calibration import Calibration, default_calibration, normalised_difference
 from reassembly.tactile.errors import TactileInputError
-from reassembly.tactile.masks import edge_mask, threshold_contact
+from reassembly.tactile.masks import edge_mask, level_edge_mask, threshold_contact
 from reassembly.tactile.photometric import photometric_stereo
 from reassembly.tactile.poisson import poisson_dct
 from reassembly.types import TactileProfile
@@ -43,11 +43,14 @@ def reconstruct(
     denoise_sigma_px: float = 0.7,
     suppress_markers: bool = False,
     threshold: float | None = None,
+    edge_level: float | None = 0.5,
 ) -> TactileProfile:
     """Reconstruct one GelSight frame (paper IV.B) into a TactileProfile.
 
     ``contact_mask`` is the learned segmentation when available; otherwise the difference image is
     thresholded.  Heights are zero on the untouched gel (the median outside the contact).
+    ``edge_level`` places the edge mask on that fraction of the press depth (``level_edge_mask``:
+    the top-face edge, which both sides of a break share); None keeps the contact boundary.
     """
     cal = calibration if calibration is not None else default_calibration()
     timings: dict[str, float] = {}
@@ -85,7 +88,7 @@ def reconstruct(
     timings["poisson_ms"] = (time.perf_counter() - t) * 1e3
     return TactileProfile(
         contact_mask=mask,
-        edge_mask=edge_mask(mask),
+        edge_mask=edge_mask(mask) if edge_level is None else level_edge_mask(height, mask, edge_level),
         gradient=grad,
         height_mm=height,
         mm_per_px=cal.mm_per_px,
