@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).resolve().parent / "results"
+# TRANSFRAG_BENCH_RESULTS redirects every output (tests use it so they never touch the committed results).
+RESULTS = Path(os.environ.get("TRANSFRAG_BENCH_RESULTS") or Path(__file__).resolve().parent / "results")
 
 
 def machine() -> dict[str, Any]:
