@@ -208,7 +208,18 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     log.info("4/5 rig (%s): observe, detect, grasp, sample, reconstruct, classify, database, plan, execute", kind)
     initial = {fid: f.pose.copy() for fid, f in rig.world.scene.fragments.items()} if sim else {}
     t = time.perf_counter()
-    summary = run(rig, segmenter, classifier, db, contact=contact)
+    planner = None
+    if a.plan == "oracle":
+        if not sim:
+            raise RigConfigError("--plan oracle: only the simulated rig knows the true placements")
+        import cv2
+
+        from hardware.sim.oracle import OraclePlanner
+
+        inst = cv2.imread(str(dataset / "instances" / f"{rig.world.scene.stem}.png"), cv2.IMREAD_UNCHANGED)
+        planner = OraclePlanner(rig.world.scene, inst)
+        log.warning("4/5 %s", planner.note)
+    summary = run(rig, segmenter, classifier, db, contact=contact, planner=planner)
     times["rig_loop"] = time.perf_counter() - t
 
     # 5. report
@@ -218,7 +229,9 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         "segmenter": seg_info, "classifier": cfg.models.classifier, "contact_unet": cfg.models.contact_unet,
         "generator": generator_args(dataset, a.seed, tuple(a.resolution), a.samples, tuple(a.fragments), a.kinds)
         if sim and not a.dataset else None,
-        "reference_scan": scan, "loop_summary": summary}
+        "reference_scan": scan, "loop_summary": summary,
+        "planner": {"kind": a.plan, "note": "ORACLE plan: ground-truth placements and faces, not the matcher"
+                    if a.plan == "oracle" else "reassembly matcher (vision contours in table mm)"}}
     from hardware.sim.report import load_steps, step_times
 
     steps = load_steps(out / "rig")
@@ -250,9 +263,13 @@ def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: 
     rgb = cv2.cvtColor(cv2.imread(str(out / "rig" / "images" / "observe_rgb.png")), cv2.COLOR_BGR2RGB)
     anchors = res["placement"]["anchors"]
     p = res["placement"]
-    title = [f"segmenter: {seg_info['kind']}", f"placed {p['placed']}/{p['expected_placements']}, "
-             f"within 1 mm & 2 deg: {p['within_1mm_2deg']}"]
-    rep.render_report(out / "report.png", rgb, instances, dets, scene, anchors[0] if anchors else None, title)
+    plan_kind = "oracle" if steps.get("plan", {}).get("result", {}).get("note") else "matcher"
+    title = [f"segmenter: {seg_info['kind']}, plan: {plan_kind}",
+             f"placed {p['placed']}/{p['expected_placements']}, within 1 mm & 2 deg: {p['within_1mm_2deg']}",
+             f"median error {p['median_translation_mm']} mm / {p['median_rotation_deg']} deg",
+             f"turned over: {len(p['turned_over'])}; rig vs own plan {res['execution']['median_rms_mm']} mm RMS"]
+    rep.render_report(out / "report.png", rgb, instances, dets, scene, anchors[0] if anchors else None, title,
+                      errors=p["per_fragment"])
     res["picture"] = str(out / "report.png")
     return res
 
@@ -262,6 +279,7 @@ def format_summary(r: dict[str, Any]) -> str:
     seg = r["segmenter"]
     lines = ["=" * 78, f"transfrag demo  rig={r['rig']}  seed={r['seed']}  -> {r['out_dir']}",
              f"segmenter: {seg['kind'].upper()} - " + (seg.get("note") or str(seg.get("path"))),
+             f"plan: {r['planner']['kind'].upper()} - {r['planner']['note']}",
              f"classifier: {r['classifier'] or 'none'}   contact U-Net: {r['contact_unet'] or 'none (threshold)'}"]
     s = r["loop_summary"]
     lines.append(f"loop: {s['fragments']} fragments, {s['placed']} placed, {len(s['unplaced'])} unplaced by the "
@@ -278,6 +296,11 @@ def format_summary(r: dict[str, Any]) -> str:
         lines.append(f"  within 1 mm & 2 deg: {p['within_1mm_2deg']} (share {p['share_within_1mm_2deg']}); "
                      f"{len(p['mirrored_fragments'])} lie mirrored vs the anchor, share of the other "
                      f"{p['reachable_placements']}: {p['share_within_1mm_2deg_of_reachable']}")
+        for row in p["per_fragment"]:
+            lines.append(f"    {row['id']} (true {row['true']}): {row['translation_mm']:.2f} mm, "
+                         f"{row['rotation_deg']:.2f} deg{', turned over' if row.get('turn_over') else ''}"
+                         f"{', mirrored vs anchor' if row['mirrored_vs_anchor'] else ''}"
+                         f" -> {'within' if row['within_tol'] else 'miss'}")
         e = r["execution"]
         lines.append(f"execution (rig vs its own plan): median RMS {e['median_rms_mm']} mm over {e['n']} placements")
     st = r["step_times"]
@@ -301,6 +324,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--material-model", help="exported material classifier .onnx (training/export_material.py)")
     p.add_argument("--contact-model", help="exported tactile contact U-Net .onnx (training/train_tactile.py)")
     p.add_argument("--dataset", help="use this dataset root instead of rendering a scene")
+    p.add_argument("--plan", choices=("match", "oracle"), default="match",
+                   help="oracle: ground-truth plan (sim only) to test frames, turn-over and execution apart "
+                   "from matching")
     p.add_argument("--resolution", type=int, nargs=2, default=[640, 480], metavar=("W", "H"))
     p.add_argument("--samples", type=int, default=16, help="Cycles samples of the scene render")
     p.add_argument("--fragments", type=int, nargs=2, default=[4, 6], metavar=("MIN", "MAX"))

@@ -81,6 +81,21 @@ class Gripper(Protocol):
 
 
 @runtime_checkable
+class TurnOver(Protocol):
+    """Optional gripper capability: turn the held fragment upside down.
+
+    The fragment is rotated 180 deg about the closing axis through the TCP, so on release its
+    footprint is the old one reflected about the grasp line (the line through the TCP along the
+    closing axis, in the table plane).  A face-down pane fragment needs it before it can be placed
+    against a face-up mate.  The simulated gripper does it kinematically; the AG-95 alone cannot
+    (a real rig needs a regrasp fixture or a second gripper), so the runtime checks for it with
+    ``isinstance(gripper, TurnOver)`` / ``supports_turn_over`` and reports the fragment instead.
+    """
+
+    def turn_over(self) -> None: ...
+
+
+@runtime_checkable
 class TactileSensor(Protocol):
     """A GelSight-style sensor: processed frames (H, W, 3) uint8 and a no-contact reference."""
 

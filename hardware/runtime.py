@@ -23,6 +23,7 @@ from hardware.transforms import invert, make_pose, vector_to_pose
 
 log = logging.getLogger(__name__)
 TABLE_Z = 0.0  # table top in the robot base frame (conf: safety.workspace_min z is just above it)
+PAD_HALF_WIDTH_MM = 9.3  # half the GelSight Mini's sensing area across the closing axis (18.6 x 14 mm)
 
 
 @dataclass
@@ -75,6 +76,70 @@ def sampling_pose(p1: np.ndarray, p2: np.ndarray, z_tcp: float) -> np.ndarray:
     x = np.cross(y, z)
     mid = (np.asarray(p1) + np.asarray(p2)) / 2
     return make_pose(np.stack([x, y, z], axis=1), [mid[0], mid[1], z_tcp])
+
+
+# --- the table frame the planner works in ----------------------------------------------------------
+# Contours, placements and database masks are in TABLE MM: (x, y) of the robot base frame in mm on the
+# table plane.  The camera image is a perspective view whose (column, row) axes are mirrored relative
+# to (x, y) (a camera looking down: det d(uv)/d(xy) < 0), and one mm/px scale does not make it metric
+# (the overhead camera tilts up to 8 deg: ~0.9 mm RMS non-rigidity per placement).  Every mask point is
+# therefore mapped through its own pixel ray onto the table before any matching.
+GRASP_SEARCH_MM = 60.0  # half-length of the closing-axis strip searched for the fragment's extent
+
+
+def table_contour_mm(mask: np.ndarray, K: np.ndarray, cam_in_base: np.ndarray, spacing_mm: float = 0.5) -> np.ndarray:
+    """The mask's outer boundary on the table, (x, y) mm in the base frame, CCW in (x, y), resampled."""
+    from reassembly.geometry import ensure_ccw, mask_to_contour, resample_polyline
+
+    px = mask_to_contour(mask)
+    pts = np.array([pixel_to_table(p, K, cam_in_base)[:2] for p in px]) * 1000.0
+    return ensure_ccw(resample_polyline(pts, spacing=spacing_mm))
+
+
+def rasterize_table(contour_mm: np.ndarray, mm_per_px: float, pad_px: int = 4) -> np.ndarray:
+    """A top-down (column = x, row = y) mask of a table-mm contour: the database / reference-scan frame."""
+    import cv2
+
+    lo = contour_mm.min(axis=0) - pad_px * mm_per_px
+    size = np.ceil((contour_mm.max(axis=0) - lo) / mm_per_px).astype(int) + pad_px + 1
+    img = np.zeros((int(size[1]), int(size[0])), np.uint8)
+    px = np.round((contour_mm - lo) / mm_per_px * 16).astype(np.int32)
+    cv2.fillPoly(img, [px.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
+    return img
+
+
+def grasp_line(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(TCP foot on the table in mm, unit closing direction) of a tool-down TCP pose."""
+    d = np.asarray(pose)[:2, 1]
+    return np.asarray(pose)[:2, 3] * 1000.0, d / np.linalg.norm(d)
+
+
+def centring_shift_mm(contour_mm: np.ndarray, pose: np.ndarray, pad_half_mm: float) -> np.ndarray:
+    """Where a self-centring parallel gripper closing at ``pose`` pushes the fragment (mm, table).
+
+    Both fingers close symmetrically, so the first to touch slides the fragment until both touch:
+    the fragment's extent along the closing axis inside the pad strip ends centred on the TCP.  The
+    image the plan uses was taken before the sampling grasp, so this shift is applied to the outline.
+    """
+    foot, d = grasp_line(pose)
+    side = np.array([-d[1], d[0]])
+    rel = np.asarray(contour_mm) - foot
+    along, lateral = rel @ d, rel @ side
+    near = (np.abs(lateral) < pad_half_mm) & (np.abs(along) < GRASP_SEARCH_MM)
+    if near.sum() < 2:
+        return np.zeros(2)
+    return -0.5 * (along[near].min() + along[near].max()) * d
+
+
+def reflect_about_grasp(contour_mm: np.ndarray, pose: np.ndarray, keep_order: bool = False) -> np.ndarray:
+    """The footprint after ``TurnOver.turn_over`` at ``pose``: reflected about the grasp line (a
+    contour comes back CCW again unless ``keep_order``, for point sets that must stay paired)."""
+    from reassembly.geometry import ensure_ccw
+
+    foot, d = grasp_line(pose)
+    R = 2.0 * np.outer(d, d) - np.eye(2)
+    out = (np.asarray(contour_mm) - foot) @ R.T + foot
+    return out if keep_order else ensure_ccw(out)
 
 
 # --- steps ------------------------------------------------------------------------------------------
@@ -177,61 +242,137 @@ def classify(classifier: Any, rgb: np.ndarray, det: Detection, tactile: np.ndarr
 
 
 def register(db: Any, det: Detection, mm_per_px: float, material: str | None, rgb: np.ndarray,
-             source: str = "sim") -> dict[str, Any]:
-    """Query the database with the visual mask (paper's fallback rule inside Retriever); insert when unknown."""
+             source: str = "sim", contour_mm: np.ndarray | None = None) -> dict[str, Any]:
+    """Query the database with the visual mask (paper's fallback rule inside Retriever); insert when unknown.
+
+    With ``contour_mm`` (the outline in table mm, ``table_contour_mm``) the query mask is that outline
+    rasterised top-down at ``mm_per_px`` (column = x, row = y): the frame the reference scan and every
+    record inserted here use.  The raw camera mask is mirrored relative to it (image rows run against
+    table y), which made every correct candidate come back ``mirrored``."""
     from reassembly.database import FragmentRecord, SamplingInfo
     from reassembly.retrieval import RetrievalConfig, Retriever
     from reassembly.shape_align import AlignConfig
 
+    mask = det.mask.astype(np.uint8) if contour_mm is None else rasterize_table(contour_mm, mm_per_px)
     # 480 contour points as in reassembly's exp. 6: with the default 160 the Chamfer between two
     # samplings of one outline (~0.6 mm) pushes true matches under the rejection score (docs/reassembly.md).
     cfg = RetrievalConfig(align=AlignConfig(n_points=480))
-    result = Retriever(db, cfg).identify(det.mask.astype(np.uint8), mm_per_px,
-                                         classify_material=(lambda: material) if material else None) \
+    result = Retriever(db, cfg).identify(mask, mm_per_px, classify_material=(lambda: material) if material else None) \
         if len(db) else None
     # The ranked candidates are logged whatever the status, so Top-1/Top-3 can be scored afterwards.
-    top = [] if result is None else [{"id": c.id, "score": float(c.score), "iou": float(c.iou)}
+    top = [] if result is None else [{"id": c.id, "score": float(c.score), "iou": float(c.iou),
+                                      "mirrored": bool(c.mirrored), "angle_deg": float(c.angle_deg)}
                                      for c in result.candidates[:3]]
     fallback = bool(result is not None and result.fallback_used)
+    frame = "camera_px" if contour_mm is None else "table_mm"
     if result is not None and result.status == "match":
         return {"status": "match", "id": result.best.id, "score": result.best.score, "candidates": top,
-                "fallback_used": fallback}
-    db.insert(FragmentRecord(det.id, det.mask.astype(np.uint8), mm_per_px, material,
+                "mirrored": bool(result.best.mirrored), "fallback_used": fallback, "frame": frame}
+    db.insert(FragmentRecord(det.id, mask, mm_per_px, material,
                              sampling=SamplingInfo(source=source)))  # "sim" | "real": the rig kind
     return {"status": "inserted", "id": det.id, "query": None if result is None else result.status,
-            "candidates": top, "fallback_used": fallback}
+            "candidates": top, "fallback_used": fallback, "frame": frame}
 
 
-def plan(detections: list[Detection], mm_per_px: float) -> dict[str, Any]:
-    """Contours (vision; tactile fusion when profiles carry poses) -> pairwise matches -> assembly plan."""
+def _contour(pts: np.ndarray) -> Any:
+    from reassembly.contour import FusedContour
+
+    return FusedContour.from_points(np.asarray(pts, dtype=np.float64))
+
+
+def choose_turn_over(contours: dict[str, np.ndarray], flipped: dict[str, np.ndarray]) -> tuple[dict[str, bool],
+                                                                                             list[dict[str, Any]]]:
+    """Which fragments to turn over so that all lie the same face up (a pane's two faces both rest).
+
+    Each pair is matched twice, as it lies and with the second fragment turned over
+    (``reflect_about_grasp``); the better accepted match gives the pair's relative face.  A maximum
+    spanning tree over those (weight S(T) x coverage) from the best-connected fragment fixes every
+    fragment's face relative to it (the root is never turned; turning all over is the same
+    assembly, mirrored).  Fragments in no accepted match are not turned."""
+    from reassembly.matching.pairwise import match_pair
+
+    ids = sorted(contours)
+    base = {i: _contour(contours[i]) for i in ids}
+    edges: list[dict[str, Any]] = []
+    for k, a in enumerate(ids):
+        for b in ids[k + 1:]:
+            best = None
+            for opposite, cb in ((False, contours[b]), (True, flipped[b])):
+                m = match_pair(base[a], _contour(cb))
+                if m.accepted and (best is None or m.confidence > best["confidence"]):
+                    best = {"a": a, "b": b, "opposite": opposite, "confidence": float(m.confidence),
+                            "total": float(m.scores.total)}
+            if best is not None:
+                edges.append(best)
+    edges.sort(key=lambda e: -e["confidence"])
+    if not edges:
+        return dict.fromkeys(ids, False), edges
+    root = max(ids, key=lambda i: (sum(e["confidence"] for e in edges if i in (e["a"], e["b"])), i))
+    face = {root: False}
+    while True:
+        e = next((e for e in edges if (e["a"] in face) != (e["b"] in face)), None)
+        if e is None:
+            break
+        known, new = (e["a"], e["b"]) if e["a"] in face else (e["b"], e["a"])
+        face[new] = face[known] ^ e["opposite"]
+        e["tree"] = True
+    return {i: face.get(i, False) for i in ids}, edges
+
+
+def plan(detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,
+         grasps: dict[str, dict[str, Any]], pad_half_mm: float, turn_over: bool = True) -> dict[str, Any]:
+    """Table-mm contours (vision; the sampling grasp's centring applied) -> faces (turn-over) ->
+    pairwise matches -> assembly plan.  Transforms map table mm (base x, y) to table mm."""
     from reassembly.assembly import plan_assembly
-    from reassembly.contour import fuse_contour
 
-    fused = {d.id: fuse_contour(d.mask.astype(np.uint8), mm_per_px, []) for d in detections}
-    return plan_assembly(fused).to_json()
+    contours, shifts = {}, {}
+    for d in detections:
+        c = table_contour_mm(d.mask, K, cam_in_base)
+        sh = centring_shift_mm(c, np.asarray(grasps[d.id]["pose"]), pad_half_mm) if d.id in grasps else np.zeros(2)
+        contours[d.id], shifts[d.id] = c + sh, sh
+    flipped = {i: reflect_about_grasp(c, np.asarray(grasps[i]["pose"])) for i, c in contours.items() if i in grasps}
+    if turn_over and len(flipped) == len(contours) > 1:
+        faces, face_pairs = choose_turn_over(contours, flipped)
+    else:
+        faces, face_pairs = dict.fromkeys(contours, False), []
+    final = {i: _contour(flipped[i] if faces[i] else c) for i, c in contours.items()}
+    out = plan_assembly(final).to_json()
+    out.update({"frame": "table_mm", "turn_over": faces, "face_pairs": face_pairs,
+                "centring_shift_mm": {i: np.round(v, 3).tolist() for i, v in shifts.items()}})
+    return out
 
 
-def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, dict[str, Any]], K: np.ndarray,
-                       cam_in_base: np.ndarray, mm_per_px: float) -> list[dict[str, Any]]:
-    """Move every planned fragment by its placement transform (image-mm frame), anchor left in place."""
+def placement_target(pose: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """The TCP pose that puts the fragment held at ``pose`` where table-mm transform ``P`` moves it.
+
+    The TCP's foot on the table and the closing direction are moved by P (both are fixed by a
+    turn-over about the closing axis, so the same holds for a turned fragment); height is kept."""
+    foot, d = grasp_line(pose)
+    q = (P @ np.array([*foot, 1.0]))[:2] / 1000.0
+    dq = P[:2, :2] @ d
+    half = 0.01 * dq / np.linalg.norm(dq)
+    return sampling_pose(np.array([*(q - half), TABLE_Z]), np.array([*(q + half), TABLE_Z]), pose[2, 3])
+
+
+def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """Move every planned fragment by its placement transform (table mm), turning it over first when
+    the plan says so; the anchor stays in place (it is turned over in place when it must be)."""
     m = rig.config.motion
+    faces = plan_json.get("turn_over", {})
+    can_turn = bool(getattr(rig.gripper, "supports_turn_over", False))
     done = []
     for asm in plan_json["assemblies"]:
         for p in asm["placements"]:
-            if p["order"] == 0:
+            turn = bool(faces.get(p["id"], False))
+            if p["order"] == 0 and not turn:
+                continue
+            if turn and not can_turn:
+                done.append({"id": p["id"], "skipped": "needs turn-over; this gripper has none (turn it by hand)",
+                             "turn_over": True})
                 continue
             g = grasps[p["id"]]
             pose = np.asarray(g["pose"])
-            P = np.asarray(p["transform"])  # fragment mm -> anchor mm, both in the image-mm frame
-            # P moves table-plane (mask) points: map the TCP's foot on the table, not the TCP itself,
-            # which sits pad_centre_height above it (projecting that adds parallax, mm at the image edge).
-            # Two points symmetric about the foot, because sampling_pose puts the TCP at their midpoint.
-            foot = np.array([pose[0, 3], pose[1, 3], TABLE_Z])
-            y = 0.01 * np.array([pose[0, 1], pose[1, 1], 0.0])
-            uv0, uv1 = table_to_pixel(foot - y, K, cam_in_base), table_to_pixel(foot + y, K, cam_in_base)
-            moved = [(P @ np.array([*(uv * mm_per_px), 1.0]))[:2] / mm_per_px for uv in (uv0, uv1)]
-            q0, q1 = (pixel_to_table(uv, K, cam_in_base) for uv in moved)
-            target = sampling_pose(q0, q1, pose[2, 3])
+            target = placement_target(pose, np.asarray(p["transform"]))
             width = g["width"]
             above_src, above_dst = pose.copy(), target.copy()
             above_src[2, 3] += m.approach_height
@@ -249,6 +390,8 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
                 done.append({"id": p["id"], "grip_state": GripState(state).name, "skipped": "not caught at pick"})
                 continue
             rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
+            if turn:
+                rig.gripper.turn_over()
             rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
             place = target.copy()
             place[2, 3] += m.place_clearance
@@ -256,14 +399,17 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
             rig.gripper.move_to(opening)
             rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
             done.append({"id": p["id"], "grip_state": GripState(state).name if state is not None else None,
-                         "target_pose": target.tolist()})
+                         "target_pose": target.tolist(), "turn_over": turn})
     return done
 
 
 # --- the loop ---------------------------------------------------------------------------------------
 def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog: RunLog | None = None,
-        execute: bool = True, contact: Any = None) -> dict[str, Any]:
-    """One reassembly run on ``rig``; returns the summary also written as the last step."""
+        execute: bool = True, contact: Any = None, planner: Any = None) -> dict[str, Any]:
+    """One reassembly run on ``rig``; returns the summary also written as the last step.
+
+    ``planner(detections, K, cam_in_base, grasps) -> plan json`` replaces ``plan`` (the demo's
+    ``--plan oracle`` passes hardware.sim.oracle.OraclePlanner to test everything after matching)."""
     cfg = rig.config
     runlog = runlog or RunLog(cfg.run.out_dir, cfg.run.resume)
     runlog.write_run_info({"kind": cfg.kind, "seed": cfg.run.seed, "dry_run": cfg.run.dry_run})
@@ -282,7 +428,6 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
 
         obs = runlog.step("observe", _observe)
         rgb, K, cam = runlog.load_image(obs["rgb"]), np.asarray(obs["K"]), np.asarray(obs["cam_in_base"])
-        mmpp = mm_per_px_on_table(K, cam, np.array([K[0, 2], K[1, 2]]))
 
         def _detect() -> dict[str, Any]:
             dets = detect(segmenter, rgb, cfg.run.max_fragments)
@@ -310,12 +455,13 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
             # mm, and with a tilted camera the centre's scale is off by a few % at the image edge.
             runlog.step(f"database/{d.id}", lambda d=d, m=material: register(
                 db, d, mm_per_px_on_table(K, cam, np.asarray(d.centroid_px)), m, rgb,
-                "sim" if cfg.kind == "sim" else "real"))
-        plan_json = runlog.step("plan", lambda: plan(dets, mmpp))
-        placed = runlog.step("execute", lambda: execute_placements(rig, plan_json, grasps, K, cam, mmpp)) \
-            if execute else []
+                "sim" if cfg.kind == "sim" else "real", table_contour_mm(d.mask, K, cam)))
+        plan_json = runlog.step("plan", lambda: plan(dets, K, cam, grasps, PAD_HALF_WIDTH_MM) if planner is None
+                                else planner(dets, K, cam, grasps))
+        placed = runlog.step("execute", lambda: execute_placements(rig, plan_json, grasps)) if execute else []
         rig.arm.move_j(rig.observe_joints, cfg.motion.joint_speed, cfg.motion.joint_accel)
     summary = {"fragments": len(dets), "placed": sum(not e.get("skipped") for e in placed),
+               "turned_over": [e["id"] for e in placed if e.get("turn_over") and not e.get("skipped")],
                "not_caught": [e["id"] for e in placed if e.get("skipped")], "unplaced": plan_json.get("unplaced", []),
                "refused_commands": len(rig.commands.refused()), "dry_run": cfg.run.dry_run}
     return runlog.step("summary", lambda: summary)

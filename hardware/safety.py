@@ -249,6 +249,17 @@ class SafeGripper:
     def state(self) -> GripState:
         return GripState.REACHED if self.dry_run else self._g.state()
 
+    @property
+    def supports_turn_over(self) -> bool:
+        return callable(getattr(self._g, "turn_over", None))
+
+    def turn_over(self) -> None:
+        """Pass the optional turn-over (interfaces.TurnOver) on; refused when the driver has none."""
+        if not self.supports_turn_over:
+            self._refuse(f"gripper: turn_over is not supported by {type(self._g).__name__} (no regrasp fixture)",
+                         cmd="gripper.turn_over")
+        self._run({"cmd": "gripper.turn_over"}, self._g.turn_over)
+
     def stop(self) -> None:
         self.log.add(status="sent", cmd="gripper.stop")
         self._g.stop()

@@ -93,3 +93,63 @@ def reference_scan(scene: SimScene, rng: np.random.Generator, mm_per_px: float =
         out.append({"id": fid, "mask": mask, "mm_per_px": mm_per_px, "material": f.material,
                     "parent_object": f.object_id, "yaw_deg": float(np.degrees(a))})
     return out
+
+
+@dataclass
+class OraclePlanner:
+    """Ground-truth stand-in for matching + planning (``runtime.run(planner=...)``), labelled as such.
+
+    Per detection: its true fragment (majority instance under the mask), turned over when it lies
+    mirrored relative to the anchor (the largest detection), and the table-mm transform that takes
+    its footprint as it lies now (after the sampling grasp centred it, and after the turn-over about
+    its grasp line) onto where the intact object re-posed on the anchor puts it.  Everything after
+    the plan (frames, turn-over, pick and place) is then tested against the same truth."""
+
+    scene: SimScene
+    instances: np.ndarray
+    kind: str = "oracle"
+    note: str = "ORACLE plan: ground-truth placements and faces, not the matcher"
+
+    def truth_of(self, mask: np.ndarray) -> str | None:
+        by_instance = {f.instance_id: fid for fid, f in self.scene.fragments.items()}
+        k = np.bincount(self.instances[mask].ravel()).argmax() if mask.any() else 0
+        return by_instance.get(int(k))
+
+    def __call__(self, detections: list[Any], K: np.ndarray, cam_in_base: np.ndarray,
+                 grasps: dict[str, dict[str, Any]]) -> dict[str, Any]:
+        from hardware.runtime import reflect_about_grasp
+        from hardware.transforms import invert
+
+        gt = {d.id: self.truth_of(d.mask) for d in detections}
+        dets = [d for d in sorted(detections, key=lambda d: -d.area) if gt[d.id] is not None]
+        if len(dets) < 2:
+            return {"assemblies": [], "unplaced": [], "frame": "table_mm", "turn_over": {}, "note": self.note}
+        A = self.scene.fragments[gt[dets[0].id]]
+        placements, faces = [], {}
+        for order, d in enumerate(dets):
+            f = self.scene.fragments[gt[d.id]]
+            rel = invert(invert(A.to_parent) @ f.to_parent) @ (invert(A.pose) @ f.pose)
+            faces[d.id] = bool(rel[2, 2] < 0.0)
+            v = np.asarray(f.mesh.vertices)
+            G = A.pose @ invert(A.to_parent) @ f.to_parent
+            cur = (v @ f.pose[:3, :3].T + f.pose[:3, 3])[:, :2] * 1000.0
+            if faces[d.id]:
+                cur = reflect_about_grasp(cur, np.asarray(grasps[d.id]["pose"]), keep_order=True)
+            goal = (v @ G[:3, :3].T + G[:3, 3])[:, :2] * 1000.0
+            P = np.eye(3) if order == 0 else rigid_fit_2d(cur, goal)
+            placements.append({"id": d.id, "order": order, "attached_to": None if order == 0 else dets[0].id,
+                               "score": 1.0, "transform": np.round(P, 6).tolist()})
+        return {"assemblies": [{"parent_object": A.object_id, "anchor": dets[0].id, "placements": placements,
+                                "loop_closures": []}], "unplaced": [], "frame": "table_mm", "turn_over": faces,
+                "note": self.note}
+
+
+def rigid_fit_2d(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Least-squares proper rigid 3x3 transform taking points ``src`` onto ``dst`` (Kabsch)."""
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
+    D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    T = np.eye(3)
+    T[:2, :2], T[:2, 2] = R, cd - R @ cs
+    return T

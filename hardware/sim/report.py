@@ -9,8 +9,8 @@ works on a resumed run.  Metrics (docs/hardware.md, "Demo"):
 * retrieval: Top-1 / Top-3 of the database query against the reference scan (true ids);
 * placement: each placed fragment's pose relative to its assembly's anchor vs the intact
   object's (``hardware.sim.evaluate``), share within 1 mm and 2 deg over every fragment that
-  should have been placed; fragments lying mirrored relative to the anchor are flagged (a
-  planar pick-and-place cannot turn a fragment over);
+  should have been placed; fragments still lying mirrored relative to the anchor are flagged
+  (not turned over, or turned when they should not have been);
 * time per step from the run log.
 """
 
@@ -126,6 +126,7 @@ def _mirrored(scene: SimScene, anchor: str, fid: str) -> bool:
 def placement_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene) -> dict[str, Any]:
     plan = steps.get("plan", {}).get("result", {"assemblies": [], "unplaced": []})
     executed = {p["id"] for p in steps.get("execute", {}).get("result", []) if not p.get("skipped")}
+    turned = plan.get("turn_over", {})
     rows, anchors = [], []
     for asm in plan["assemblies"]:
         anchor = det_to_gt.get(asm["anchor"])
@@ -139,6 +140,7 @@ def placement_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
                 continue
             e = errs[gid]
             rows.append({"id": p["id"], "true": gid, "anchor": anchor, "executed": p["id"] in executed,
+                         "turn_over": bool(turned.get(p["id"], False)),
                          "translation_mm": round(e["translation_mm"], 3), "rotation_deg": round(e["rotation_deg"], 3),
                          "mirrored_vs_anchor": _mirrored(scene, anchor, gid),
                          "within_tol": e["translation_mm"] < TOL_MM and e["rotation_deg"] < TOL_DEG})
@@ -160,6 +162,9 @@ def placement_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
             "share_within_1mm_2deg_of_reachable": round(ok_reach / reachable, 4) if reachable > 0 else None,
             "median_translation_mm": round(float(np.median([r["translation_mm"] for r in rows])), 3) if rows else None,
             "median_rotation_deg": round(float(np.median([r["rotation_deg"] for r in rows])), 3) if rows else None,
+            "max_translation_mm": round(float(max(r["translation_mm"] for r in rows)), 3) if rows else None,
+            "max_rotation_deg": round(float(max(r["rotation_deg"] for r in rows)), 3) if rows else None,
+            "turned_over": sorted(k for k, v in turned.items() if v),
             "mirrored_vs_anchor": int(sum(r["mirrored_vs_anchor"] for r in rows)), "per_fragment": rows}
 
 
@@ -167,35 +172,34 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
                       initial_poses: dict[str, np.ndarray]) -> dict[str, Any]:
     """How faithfully the rig carried out the plan, separately from whether the plan was right.
 
-    Each planned transform (image-mm frame) is applied to the fragment's true vertices where they
-    lay before the run (through table -> pixel -> mm -> pixel -> table, as the runtime maps it);
-    the RMS distance to the same vertices after execution is the execution error."""
-    from hardware.runtime import mm_per_px_on_table, pixel_to_table, table_to_pixel
+    Each fragment's true vertices where they lay before the run are moved the way the plan models
+    it (``runtime.plan``: the sampling grasp's centring shift, the turn-over reflection about the
+    grasp line, then the table-mm placement transform); the RMS (x, y) distance to the same vertices
+    after execution is the execution error."""
+    from hardware.runtime import reflect_about_grasp
 
-    obs = steps["observe"]["result"]
-    K, cam = np.asarray(obs["K"]), np.asarray(obs["cam_in_base"])
-    mmpp = mm_per_px_on_table(K, cam, np.array([K[0, 2], K[1, 2]]))
+    plan = steps.get("plan", {}).get("result", {})
+    shifts, faces = plan.get("centring_shift_mm", {}), plan.get("turn_over", {})
     executed = {p["id"] for p in steps.get("execute", {}).get("result", []) if not p.get("skipped")}
     rows = []
-    for asm in steps.get("plan", {}).get("result", {}).get("assemblies", []):
+    for asm in plan.get("assemblies", []):
         for p in asm["placements"]:
             gid = det_to_gt.get(p["id"])
-            if p["order"] == 0 or gid is None or p["id"] not in executed:
+            if gid is None or p["id"] not in executed:
                 continue
             f = scene.fragments[gid]
             v = np.asarray(f.mesh.vertices)[:: max(1, len(f.mesh.vertices) // 200)]
             T0 = initial_poses[gid]
-            before = v @ T0[:3, :3].T + T0[:3, 3]
-            after = v @ f.pose[:3, :3].T + f.pose[:3, 3]
+            before = (v @ T0[:3, :3].T + T0[:3, 3])[:, :2] * 1000.0 + np.asarray(shifts.get(p["id"], [0.0, 0.0]))
+            if faces.get(p["id"]):
+                before = reflect_about_grasp(before, np.asarray(steps[f"grasp/{p['id']}"]["result"]["pose"]),
+                                             keep_order=True)
+            after = (v @ f.pose[:3, :3].T + f.pose[:3, 3])[:, :2] * 1000.0
             P = np.asarray(p["transform"])
-            planned = []
-            for q in before:
-                uv = table_to_pixel(np.array([q[0], q[1], 0.0]), K, cam)
-                uv2 = (P @ np.array([*(uv * mmpp), 1.0]))[:2] / mmpp
-                planned.append(pixel_to_table(uv2, K, cam)[:2])
-            d = np.linalg.norm(np.asarray(planned) - after[:, :2], axis=1) * 1000.0
+            planned = before @ P[:2, :2].T + P[:2, 2]
+            d = np.linalg.norm(planned - after, axis=1)
             rows.append({"id": p["id"], "rms_mm": round(float(np.sqrt(np.mean(d ** 2))), 3),
-                         "max_mm": round(float(d.max()), 3)})
+                         "max_mm": round(float(d.max()), 3), "turn_over": bool(faces.get(p["id"]))})
     return {"n": len(rows), "median_rms_mm": round(float(np.median([r["rms_mm"] for r in rows])), 3) if rows
             else None, "per_fragment": rows}
 
@@ -212,10 +216,13 @@ def _text(img: np.ndarray, lines: list[str], colour: tuple[int, int, int] = (0, 
 
 
 def render_report(path: str | Path, rgb: np.ndarray, instances: np.ndarray, dets: dict[str, np.ndarray],
-                  scene: SimScene, anchor: str | None, title: list[str], size: int = 480) -> None:
+                  scene: SimScene, anchor: str | None, title: list[str], size: int = 480,
+                  errors: list[dict[str, Any]] | None = None) -> None:
     """Left: the camera image, true outlines green, detections red.  Right: top-down, the intact
     object re-posed on the final anchor (grey, filled) under the final fragment footprints
-    (coloured outlines).  Written as RGB PNG."""
+    (coloured outlines), each labelled with its detection id and placement error (``errors``: the
+    per-fragment rows of ``placement_metrics``; T = turned over).  Written as RGB PNG."""
+    by_true = {r["true"]: r for r in errors or []}
     h = size
     left = cv2.resize(rgb, (int(rgb.shape[1] * h / rgb.shape[0]), h), interpolation=cv2.INTER_AREA).copy()
     sx = left.shape[1] / rgb.shape[1]
@@ -248,9 +255,25 @@ def render_report(path: str | Path, rgb: np.ndarray, instances: np.ndarray, dets
         for f, t in zip(frags, truths, strict=True):
             m = footprint(t[:, :2] * 1000.0, np.asarray(f.mesh.faces), mmpp, off, (h, h))
             right[m] = (205, 205, 205)
+        lines = []
         for i, (f, fv) in enumerate(zip(frags, finals, strict=True)):
             m = footprint(fv[:, :2] * 1000.0, np.asarray(f.mesh.faces), mmpp, off, (h, h))
-            _outline(right, m, _COLOURS[i % len(_COLOURS)] if f.id != anchor else (0, 0, 0), 2)
+            colour = _COLOURS[i % len(_COLOURS)] if f.id != anchor else (0, 0, 0)
+            _outline(right, m, colour, 2)
+            ys, xs = np.nonzero(m)
+            r = by_true.get(f.id)
+            label = "anchor" if f.id == anchor else (r["id"][-2:] if r else "unplaced")
+            if xs.size:
+                cv2.putText(right, label, (int(xs.mean()) - 10, int(ys.mean()) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                            colour, 1, cv2.LINE_AA)
+            if r is not None:
+                ok = "ok" if r["within_tol"] else "miss"
+                lines.append((f"{r['id'][-2:]}: {r['translation_mm']:.1f} mm {r['rotation_deg']:.1f} deg"
+                              f"{' T' if r.get('turn_over') else ''} {ok}", colour))
+        for k, (txt, colour) in enumerate(lines):
+            (tw, _), _ = cv2.getTextSize(txt, cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1)
+            cv2.putText(right, txt, (h - 6 - tw, h - 14 - 16 * (len(lines) - 1 - k)), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                        colour, 1, cv2.LINE_AA)
         bar = 10.0 / mmpp  # a 10 mm scale bar
         cv2.line(right, (10, h - 12), (10 + int(bar), h - 12), (0, 0, 0), 2)
         cv2.putText(right, "10 mm", (14 + int(bar), h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)

@@ -162,6 +162,24 @@ class SimGripper:
         self._state = GripState.REACHED
         return self._state
 
+    def turn_over(self) -> None:
+        """Kinematic turn-over (interfaces.TurnOver): the held fragment turns 180 deg about the closing
+        axis through the TCP.  Refused unless a fragment is held and lifted clear of the table."""
+        w = self.world
+        if w.grasped is None:
+            raise DriverError("sim gripper: turn_over with nothing caught")
+        fid, T = w.grasped
+        tcp = w.tcp_pose()
+        if tcp[2, 3] < 0.03:
+            raise DriverError(f"sim gripper: turn_over at TCP z {tcp[2, 3]:.3f} m: lift the fragment first")
+        ax = np.asarray(w.closing_axis, dtype=np.float64)
+        ax /= np.linalg.norm(ax)
+        flip = np.eye(4)
+        flip[:3, :3] = cv2.Rodrigues(ax * np.pi)[0]  # in the TCP frame: about the closing axis through the TCP
+        w.grasped = (fid, flip @ T)
+        w.scene.fragments[fid].pose = tcp @ flip @ T
+        w.log.append({"cmd": "turn_over", "fragment": fid})
+
     def _release(self) -> None:
         fid, _ = self.world.grasped
         self.world.grasped = None
