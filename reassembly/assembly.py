@@ -19,7 +19,7 @@ import numpy as np
 
 from reassembly import _validate as v
 from reassembly.contour import FusedContour
-from reassembly.geometry import invert_transform, make_transform, transform_error
+from reassembly.geometry import apply_transform, invert_transform, make_transform, outline_overlap, transform_error
 from reassembly.matching.config import MatchConfig
 from reassembly.matching.junctions import find_junctions
 from reassembly.matching.pairwise import PairMatch, match_pair
@@ -41,12 +41,18 @@ class AssemblyConfig:
     # resort in the tree: on rim pieces they are the ambiguous fits the junctions exist to avoid.
     segment_weight_rim: float = 0.1
     exclusive_junctions: bool = True  # a junction mates with one fragment only (greedy, best first)
+    # A fragment may not be placed where it interpenetrates any fragment already placed (the pairwise
+    # check only sees its partner): overlap area / smaller area above this rejects the tree edge, and
+    # the next-best edge is tried. None disables the check.
+    max_global_overlap: float | None = 0.05
     match: MatchConfig = field(default_factory=MatchConfig)
 
     def __post_init__(self) -> None:
         v.unit_interval(self, "min_total", "min_total_junction")
         v.positive(self, "loop_rot_tol_deg", "loop_trans_tol_mm", "junction_weight", "segment_weight_rim")
         v.non_negative(self, "relax_iterations")
+        if self.max_global_overlap is not None:
+            v.unit_interval(self, "max_global_overlap")
 
 
 @dataclass
@@ -151,6 +157,17 @@ def exclusive_junction_matches(good: Mapping[tuple[str, str], PairMatch]) -> dic
     return out
 
 
+def _collides(fragments: Mapping[str, FusedContour], poses: Mapping[str, np.ndarray], w: str, pose_w: np.ndarray,
+              cfg: AssemblyConfig) -> bool:
+    """Does fragment ``w`` at ``pose_w`` interpenetrate any fragment already placed?"""
+    if cfg.max_global_overlap is None:
+        return False
+    ow = apply_transform(pose_w, fragments[w].points_mm)
+    raster = cfg.match.overlap_raster_mm
+    return any(outline_overlap(apply_transform(T, fragments[p].points_mm), ow, raster) > cfg.max_global_overlap
+               for p, T in poses.items())
+
+
 def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[str, str], PairMatch] | None = None,
                   parents: Mapping[str, str | None] | None = None, config: AssemblyConfig | None = None,
                   fracture: Mapping[str, np.ndarray] | None = None) -> AssemblyPlan:
@@ -188,16 +205,22 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
             poses = {anchor: np.eye(3)}
             placements = [Placement(anchor, np.eye(3), 0, None, 1.0)]
             tree_edges = set()
+            blocked: set[tuple[str, str]] = set()
             while True:
                 best = None
                 for u in poses:
                     for w, wt in adj[u].items():
-                        if w in remaining and w not in poses and (best is None or wt > best[0]):
+                        if (w in remaining and w not in poses and (u, w) not in blocked
+                                and (best is None or wt > best[0])):
                             best = (wt, u, w)
                 if best is None:
                     break
                 _, u, w = best
-                poses[w] = poses[u] @ _edge(good, u, w)
+                pose_w = poses[u] @ _edge(good, u, w)
+                if _collides(fragments, poses, w, pose_w, cfg):
+                    blocked.add((u, w))
+                    continue
+                poses[w] = pose_w
                 tree_edges.add(frozenset((u, w)))
                 key = (u, w) if (u, w) in good else (w, u)
                 placements.append(Placement(w, poses[w], len(placements), u, good[key].scores.total))

@@ -136,6 +136,24 @@ def rasterize(points: np.ndarray, shape: tuple[int, int], origin: np.ndarray | t
     return grid.astype(bool)
 
 
+def outline_overlap(a: np.ndarray, b: np.ndarray, raster_mm: float) -> float:
+    """Interpenetration of two closed outlines (same frame): overlap area / the smaller outline's area.
+
+    Both rasters are eroded by one pixel first: touching outlines share a rasterised boundary band
+    that is contact, not interpenetration.
+    """
+    lo = np.minimum(a.min(axis=0), b.min(axis=0)) - raster_mm
+    hi = np.maximum(a.max(axis=0), b.max(axis=0)) + raster_mm
+    if np.any(np.maximum(a.min(axis=0), b.min(axis=0)) > np.minimum(a.max(axis=0), b.max(axis=0))):
+        return 0.0  # bounding boxes apart
+    shape = tuple(int(np.ceil(x)) + 1 for x in ((hi - lo) / raster_mm)[::-1])
+    k = np.ones((3, 3), np.uint8)
+    ra = cv2.erode(rasterize(a, shape, lo, raster_mm).astype(np.uint8), k)
+    rb = cv2.erode(rasterize(b, shape, lo, raster_mm).astype(np.uint8), k)
+    inter = int(np.count_nonzero(ra & rb))
+    return float(inter * raster_mm**2 / max(min(polygon_area(a), polygon_area(b)), 1e-12))
+
+
 def nn_distances(a: np.ndarray, b: np.ndarray | cKDTree) -> np.ndarray:
     tree = b if isinstance(b, cKDTree) else cKDTree(np.asarray(b, dtype=float))
     d, _ = tree.query(np.asarray(a, dtype=float), k=1)

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
-import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from reassembly.contour import FusedContour
-from reassembly.geometry import apply_transform, polygon_area, rasterize, rotation_part
+from reassembly.geometry import apply_transform, outline_overlap, rotation_part
 from reassembly.icp import icp_2d
 from reassembly.matching.candidates import hypotheses
 from reassembly.matching.config import MatchConfig
@@ -76,17 +75,7 @@ def _run_extrema(es: EdgeSet, sel: np.ndarray, cfg: MatchConfig) -> tuple[np.nda
 def _overlap(A: EdgeSet, B: EdgeSet, T: np.ndarray, raster_mm: float) -> float:
     if A.outline is None or B.outline is None:
         return 0.0
-    a, b = A.outline, apply_transform(T, B.outline)
-    lo = np.minimum(a.min(axis=0), b.min(axis=0)) - raster_mm
-    hi = np.maximum(a.max(axis=0), b.max(axis=0)) + raster_mm
-    shape = tuple(int(np.ceil(x)) + 1 for x in ((hi - lo) / raster_mm)[::-1])
-    # Erode by one pixel first: touching outlines share a rasterised boundary band that is contact,
-    # not interpenetration.
-    k = np.ones((3, 3), np.uint8)
-    ra = cv2.erode(rasterize(a, shape, lo, raster_mm).astype(np.uint8), k)
-    rb = cv2.erode(rasterize(b, shape, lo, raster_mm).astype(np.uint8), k)
-    inter = int(np.count_nonzero(ra & rb))
-    return float(inter * raster_mm**2 / min(polygon_area(a), polygon_area(b)))
+    return outline_overlap(A.outline, apply_transform(T, B.outline), raster_mm)
 
 
 def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> ScoreBreakdown:

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly
+from reassembly.assembly import AssemblyConfig, assembly_errors, compute_pair_matches, plan_assembly
 from reassembly.assembly_render import render_assembly
 from reassembly.contour import FusedContour
 from reassembly.geometry import make_transform
+from reassembly.matching.pairwise import PairMatch, ScoreBreakdown
 from reassembly.synth import cut_disc, random_polygon
 
 
@@ -67,3 +68,32 @@ def test_groups_by_parent_and_reports_unplaceable(rng: np.random.Generator) -> N
     # A moved copy of the same stray is still unknown to the plan: no forced placement.
     frags["stray2"] = FusedContour.from_points(stray @ make_transform(0.3)[:2, :2].T)
     assert "stray2" in plan_assembly(frags, parents={**parents, "stray2": "mug"}).unplaced
+
+
+def _square(x0: float) -> FusedContour:
+    s = np.linspace(0.0, 20.0, 41)[:-1]
+    edge = [np.column_stack([s, np.zeros_like(s)]), np.column_stack([np.full_like(s, 20.0), s]),
+            np.column_stack([20.0 - s, np.full_like(s, 20.0)]), np.column_stack([np.zeros_like(s), 20.0 - s])]
+    return FusedContour.from_points(np.concatenate(edge) + [x0, 0.0])
+
+
+def _pair(T: np.ndarray, total: float) -> PairMatch:
+    return PairMatch(T, ScoreBreakdown(total, None, None, total, 1.0, 20.0, 0.0, 40), True, "", 1)
+
+
+@pytest.mark.parametrize("check", [True, False])
+def test_a_placement_that_interpenetrates_an_earlier_one_is_not_taken(check: bool) -> None:
+    # Three squares side by side, each in its own frame at the origin: a | b | c. The a-c match is
+    # the strongest but wrong: it puts c exactly where b already is.
+    frags = {k: _square(0.0) for k in "abc"}
+    pairs = {("a", "b"): _pair(make_transform(0.0, 20.0, 0.0), 0.95),
+             ("b", "c"): _pair(make_transform(0.0, 20.0, 0.0), 0.80),
+             ("a", "c"): _pair(make_transform(0.0, 20.0, 0.0), 0.90)}
+    cfg = AssemblyConfig(max_global_overlap=0.05 if check else None)
+    (asm,) = plan_assembly(frags, pairs=pairs, config=cfg).assemblies
+    poses = {p.id: p.transform for p in asm.placements}
+    rel = np.linalg.inv(poses["a"]) @ poses["c"]
+    if check:
+        assert np.allclose(rel[:2, 2], [40.0, 0.0], atol=1e-6)  # through b, beside it
+    else:
+        assert np.allclose(rel[:2, 2], [20.0, 0.0], atol=1e-6)  # the wrong match, on top of b
