@@ -9,6 +9,10 @@ object give the paper's edge / gradient / height / total scores; the recovered t
 compared with the ground truth, and the assembly plan gives the share of fragments placed within
 1 mm and 2 degrees. A vision-only run (ground-truth broken-outline labels, no touch) is the baseline.
 
+The rendered silhouettes are exact, which no segmentation network delivers; a second pass
+(``--mask-noise-mm``, default 0.75 mm = exp4's 1.5 px at 2 px/mm, fixed a priori) degrades every
+visual mask with smooth boundary noise (``degrade_mask``) and repeats both runs on the same presses.
+
 Usage: python benchmarks/bench_exp5_complete.py [--quick] [--seed S]
 Writes benchmarks/results/exp5_complete.json and exp5_complete.png (``_quick`` with --quick).
 """
@@ -32,6 +36,7 @@ from reassembly.sim_scenes import (  # noqa: E402
     SimObject,
     TactileSampling,
     break_object,
+    degrade_mask,
     fused_contour,
     gt_pair_transform,
     pose_error,
@@ -95,12 +100,30 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None) -> dict:
     }, plan, best
 
 
+def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.random.Generator) -> dict:
+    """Both runs again with segmentation-like visual masks; the presses (and their pose errors) are kept."""
+    from dataclasses import replace
+
+    frags = [replace(f, mask=degrade_mask(f.mask, rng, noise_px)) for f in obj.fragments]
+    tol = 2 + int(np.ceil(2 * noise_px))  # the noisy outline wanders off the true broken outline
+    fused = {f.id: fused_contour(f, profiles[f.id]) for f in frags}
+    fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm, tol) for f in frags}
+    vis = {f.id: vision_contour(f)[0] for f in frags}
+    vis_use = {f.id: f.fracture_flags(vis[f.id].points_mm, tol) for f in frags}
+    out = {}
+    for run, contours, use in (("visual_tactile", fused, fused_use), ("vision_only", vis, vis_use)):
+        res, _, _ = evaluate_object(obj, contours, use)  # ground truth (neighbours, poses) from the clean object
+        out[run] = {k: v for k, v in res.items() if k not in ("pairs", "placement_errors")}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="2 materials, 4 pieces (< 1 min)")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--mm-per-px", type=float, default=0.25)
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--mask-noise-mm", type=float, default=0.75, help="boundary noise of the degraded pass (0: skip)")
     args = ap.parse_args(argv)
     materials = MATERIALS[:2] if args.quick else MATERIALS
     pieces = (4, 4) if args.quick else (5, 5)
@@ -121,6 +144,10 @@ def main(argv: list[str] | None = None) -> int:
         fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm) for f in obj.fragments}
         fused_res, plan, best = evaluate_object(obj, fused, fused_use)
         vis_res, _, _ = evaluate_object(obj, {i: v[0] for i, v in vis.items()}, {i: v[1] for i, v in vis.items()})
+        degraded = None
+        if args.mask_noise_mm > 0:
+            degraded = degraded_pass(obj, profiles, args.mask_noise_mm / args.mm_per_px,
+                                     np.random.default_rng([args.seed, k, 99]))
         n_prof = sum(len(p) for p in profiles.values())
         accepted = sum(a.accepted for c in fused.values() for a in c.alignments)
         per_material[material] = {
@@ -134,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
                         "seconds": t_tactile},
             "visual_tactile": fused_res, "vision_only": vis_res,
         }
+        if degraded is not None:
+            per_material[material]["degraded_masks"] = degraded
         path = args.out / f"exp5_{material}.png"
         gt = {f.id: f.gt_pose for f in obj.fragments}
         if best is not None:
@@ -168,9 +197,18 @@ def main(argv: list[str] | None = None) -> int:
             "seconds_per_pair": _mean([r["seconds_per_pair"] for r in vo]),
         },
     }
+    if args.mask_noise_mm > 0:
+        summary["degraded_masks"] = {"mask_noise_mm": args.mask_noise_mm, **{
+            run: {key: _mean([m["degraded_masks"][run][key] for m in per_material.values()])
+                  for key in ("true_pairs_correct_transform", "placed_within_1mm_2deg",
+                              "placed_within_1mm_2deg_excluding_anchor")}
+            for run in ("vision_only", "visual_tactile")}}
+        for run in ("vision_only", "visual_tactile"):
+            summary["degraded_masks"][run]["mean_total_true_pairs"] = _mean(
+                [m["degraded_masks"][run]["mean_scores_true_pairs"]["total"] for m in per_material.values()])
     figures = {
-        "seed": args.seed, "quick": args.quick, "mm_per_px": args.mm_per_px, "tolerance": {"rot_deg": ROT_TOL,
-                                                                                            "trans_mm": TRANS_TOL},
+        "seed": args.seed, "mask_noise_mm": args.mask_noise_mm, "quick": args.quick, "mm_per_px": args.mm_per_px,
+        "tolerance": {"rot_deg": ROT_TOL, "trans_mm": TRANS_TOL},
         "tactile_sampling": {k: v for k, v in vars(sampling).items() if k != "sim"},
         "notes": ("The GelSight simulator models a rigid indenter: material enters only through the fracture "
                   "geometry (jag amplitude / scale, thickness; MATERIAL_MODELS, an assumption). Scores are "
@@ -187,6 +225,11 @@ def main(argv: list[str] | None = None) -> int:
               f"correct pairs {s['true_pairs_correct_transform']:.2f} placed {s['placed_within_1mm_2deg']:.2f} | "
               f"vision-only correct {r['vision_only']['true_pairs_correct_transform']:.2f} "
               f"placed {r['vision_only']['placed_within_1mm_2deg']:.2f}")
+        if "degraded_masks" in r:
+            d = r["degraded_masks"]
+            print(f"{'':18s} degraded masks: visual-tactile placed "
+                  f"{d['visual_tactile']['placed_within_1mm_2deg']:.2f}, "
+                  f"vision-only placed {d['vision_only']['placed_within_1mm_2deg']:.2f}")
     return 0
 
 
