@@ -43,8 +43,10 @@ class AssemblyConfig:
     exclusive_junctions: bool = True  # a junction mates with one fragment only (greedy, best first)
     # A fragment may not be placed where it interpenetrates any fragment already placed (the pairwise
     # check only sees its partner): overlap area / smaller area above this rejects the tree edge, and
-    # the next-best edge is tried. None disables the check.
-    max_global_overlap: float | None = 0.05
+    # the next-best edge is tried. Looser than the pairwise 5 %: true neighbours' silhouettes of slanted
+    # breaks overlap by their band (at 5 % exp. 5 vision-only placements fell 72 % -> 60 %); a wrong
+    # placement on top of a piece overlaps by far more. None disables the check.
+    max_global_overlap: float | None = 0.2
     match: MatchConfig = field(default_factory=MatchConfig)
 
     def __post_init__(self) -> None:

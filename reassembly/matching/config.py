@@ -22,6 +22,7 @@ class MatchConfig:
     sigma_h: float = 0.5  # histogram L2 term of s_grad
     n_bins: int = 16  # orientation histogram bins
     window_mm: float = 1.5  # radius of the window around an edge point for its histogram
+    gradient_one_sided_as_mismatch: bool = True  # False: S_grad over windows with touch on both sides only
     alpha: float = 0.5  # S_height = alpha / (1 + d / delta) + (1 - alpha) * rho
     delta: float = 1.0  # mm
     extrema_k: int = 3  # strongest local maxima / minima used per side

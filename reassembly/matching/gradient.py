@@ -69,7 +69,8 @@ def window_histograms(points: np.ndarray, gradients: np.ndarray, centres: np.nda
 
 
 def gradient_score(P1: np.ndarray, G1: np.ndarray, P2: np.ndarray, G2: np.ndarray, pairs: np.ndarray,
-                   radius: float, sigma_phi: float, sigma_h: float, n_bins: int = 16) -> float | None:
+                   radius: float, sigma_phi: float, sigma_h: float, n_bins: int = 16,
+                   one_sided_as_mismatch: bool = True) -> float | None:
     """S_grad over corresponding edge points: mean of s_grad over ``pairs`` (k, 2) = (index in P1, index in P2).
 
     P2/G2 must already be in P1's frame (points moved by T, gradients rotated by T). Returns None
@@ -84,5 +85,8 @@ def gradient_score(P1: np.ndarray, G1: np.ndarray, P2: np.ndarray, G2: np.ndarra
         return None
     dphi = angle_difference(f1[ok], f2[ok])
     dh = np.linalg.norm(h1[ok] - h2[ok], axis=1)
-    # Windows valid on one side only count as a mismatch (score 0), not as missing.
-    return float(np.sum(np.exp(-dphi / sigma_phi - dh / sigma_h)) / max((v1 | v2).sum(), 1))
+    # Windows valid on one side only count as a mismatch (score 0) by default: touched edge against an
+    # untouched one is evidence against the pose. False averages over the two-sided windows only, the
+    # paper's reading (its E1, E2 are both tactile, so every correspondence has data on both sides).
+    n = (v1 | v2).sum() if one_sided_as_mismatch else ok.sum()
+    return float(np.sum(np.exp(-dphi / sigma_phi - dh / sigma_h)) / max(n, 1))

@@ -91,7 +91,7 @@ def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> 
     edge = edge_score_from_distances(d[contact], cfg.edge_scale_mm)
     pairs = np.column_stack([np.nonzero(contact)[0], j[contact]])
     grad = gradient_score(A.points, A.gradient, Bp, Bg, pairs, cfg.window_mm, cfg.sigma_phi, cfg.sigma_h,
-                          cfg.n_bins)
+                          cfg.n_bins, cfg.gradient_one_sided_as_mismatch)
     # Height: extrema along A's contact part and along B's matched part.
     height = None
     b_sel = np.zeros(len(B.points), dtype=bool)
