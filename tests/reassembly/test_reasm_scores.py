@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from reassembly.geometry import apply_transform, make_transform
 from reassembly.matching import (
@@ -86,3 +87,14 @@ def test_flip_profile_keeps_pose_consistent(rng: np.random.Generator) -> None:
                        apply_transform(p.pose, np.array([[W - 1 - 3.0, 7.0]])))
     back = flip_profile(f)
     assert np.allclose(back.gradient, p.gradient) and np.allclose(back.pose, p.pose)
+
+
+def test_gradient_score_one_sided_windows() -> None:
+    # Matching fields on the first half of the edge; the second half is touched on one side only.
+    P = np.column_stack([np.arange(20.0), np.zeros(20)])
+    G = np.tile([[0.0, 1.0]], (20, 1))
+    G2 = G.copy()
+    G2[10:] = np.nan
+    pairs = np.column_stack([np.arange(20), np.arange(20)])
+    assert gradient_score(P, G, P, G2, pairs, 0.5, 0.5, 0.5) == pytest.approx(0.5)  # one-sided = mismatch
+    assert gradient_score(P, G, P, G2, pairs, 0.5, 0.5, 0.5, one_sided_as_mismatch=False) == pytest.approx(1.0)
