@@ -219,7 +219,9 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         inst = cv2.imread(str(dataset / "instances" / f"{rig.world.scene.stem}.png"), cv2.IMREAD_UNCHANGED)
         planner = OraclePlanner(rig.world.scene, inst)
         log.warning("4/5 %s", planner.note)
-    summary = run(rig, segmenter, classifier, db, contact=contact, planner=planner)
+    summary = run(rig, segmenter, classifier, db, contact=contact, planner=planner, use_touch=a.touch != "off",
+                  plan_options={"selection": a.match_points, "register": a.touch != "fuse-noreg",
+                                "anchor_vision": a.touch == "fuse-anchor"})
     times["rig_loop"] = time.perf_counter() - t
 
     # 5. report
@@ -231,7 +233,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         if sim and not a.dataset else None,
         "reference_scan": scan, "loop_summary": summary,
         "planner": {"kind": a.plan, "note": "ORACLE plan: ground-truth placements and faces, not the matcher"
-                    if a.plan == "oracle" else "reassembly matcher (vision contours in table mm)"}}
+                    if a.plan == "oracle" else f"reassembly matcher (table-mm contours, touch: {a.touch}, "
+                    f"matched points: {a.match_points or 'default'})"}}
     from hardware.sim.report import load_steps, step_times
 
     steps = load_steps(out / "rig")
@@ -259,7 +262,8 @@ def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: 
            "material": rep.material_metrics(steps, det_to_gt, scene),
            "retrieval": rep.retrieval_metrics(steps, det_to_gt),
            "placement": rep.placement_metrics(steps, det_to_gt, scene),
-           "execution": rep.execution_metrics(steps, det_to_gt, scene, initial)}
+           "execution": rep.execution_metrics(steps, det_to_gt, scene, initial),
+           "contour": rep.contour_metrics(steps, det_to_gt, scene)}
     rgb = cv2.cvtColor(cv2.imread(str(out / "rig" / "images" / "observe_rgb.png")), cv2.COLOR_BGR2RGB)
     anchors = res["placement"]["anchors"]
     p = res["placement"]
@@ -303,6 +307,11 @@ def format_summary(r: dict[str, Any]) -> str:
                          f" -> {'within' if row['within_tol'] else 'miss'}")
         e = r["execution"]
         lines.append(f"execution (rig vs its own plan): median RMS {e['median_rms_mm']} mm over {e['n']} placements")
+        c = r.get("contour", {})
+        if c.get("evaluated"):
+            lines.append(f"contour vs true outline (median mm): touch {c['median_touch_mm']} vs vision "
+                         f"{c['median_vision_on_touched_arc_mm']} on the touched arcs ({c['touch_length_mm']} of "
+                         f"{c['outline_length_mm']} mm touched); whole vision outline {c['median_vision_mm']}")
     st = r["step_times"]
     lines.append("step seconds (total/count): " + ", ".join(f"{k} {v['total_s']:.1f}/{v['count']}"
                                                             for k, v in st.items() if k != "summary"))
@@ -327,6 +336,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--plan", choices=("match", "oracle"), default="match",
                    help="oracle: ground-truth plan (sim only) to test frames, turn-over and execution apart "
                    "from matching")
+    p.add_argument("--touch", choices=("fuse", "fuse-noreg", "fuse-anchor", "off"), default="fuse",
+                   help="side-press touch points in the contours: fused with the bounded pose correction "
+                        "(default), fused as posed, fused and the vision outline shifted onto the touches, "
+                        "or vision only")
+    p.add_argument("--match-points", choices=("outline", "touch"), default=None,
+                   help="points the matcher uses (default: runtime.MATCH_SELECTION)")
     p.add_argument("--resolution", type=int, nargs=2, default=[640, 480], metavar=("W", "H"))
     p.add_argument("--samples", type=int, default=16, help="Cycles samples of the scene render")
     p.add_argument("--fragments", type=int, nargs=2, default=[4, 6], metavar=("MIN", "MAX"))

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from hardware.geometry import SIDES
+from hardware.geometry import SIDES, nominal_finger_in_tcp
 from hardware.interfaces import GripState, RGBDFrame
 from hardware.rig import Rig
 from hardware.runlog import RunLog
@@ -182,6 +182,17 @@ def plan_sampling(det: Detection, K: np.ndarray, cam_in_base: np.ndarray, rig: R
     return sampling_pose(pts[0], pts[1], z), width
 
 
+def sensor_pose_now(rig: Rig, side: str) -> np.ndarray:
+    """Where the ``side`` gel is now (sensor -> base, metres): TCP pose, the nominal pad frame at the
+    gripper's reported opening (``hardware.geometry``), then the calibrated ``sensor_to_finger``.
+
+    The same on both rigs; on the simulated one it equals ``rig.world.sensor_pose(side, s2f)``, the
+    pose the GelSight simulator pressed at (tests/hardware/test_hw_side_press.py checks it)."""
+    g = rig.config.geometry
+    F = nominal_finger_in_tcp(side, float(rig.gripper.position()), g.stroke_m, g.closing_axis)
+    return rig.arm.tcp_pose() @ F @ np.asarray(rig.calibration.tactile[side].sensor_to_finger, dtype=np.float64)
+
+
 def sample_edges(rig: Rig, pose: np.ndarray, width: float, log_: RunLog, key: str) -> dict[str, Any]:
     """Press both Minis on the fracture edges across ``pose``: approach, close with the capped
     force, read both sensors, open, retreat.  Returns image paths and the grip state."""
@@ -200,8 +211,11 @@ def sample_edges(rig: Rig, pose: np.ndarray, width: float, log_: RunLog, key: st
     for s in SIDES:
         out["frames"][s] = log_.save_image(f"{key}_{s}.png", rig.tactile[s].read())
         out["references"][s] = log_.save_image(f"{key}_{s}_ref.png", refs[s])
-    if rig.world is not None:  # the simulator knows where the gel is (used to pose the profile)
-        out["sensor_poses"] = {s: rig.world.sensor_pose(s).tolist() for s in SIDES}
+    # Where each gel was during the press: poses the side-press profile in the table frame.
+    out["sensor_poses"] = {s: sensor_pose_now(rig, s).tolist() for s in SIDES}
+    if rig.world is not None and rig.world.grasped is not None:  # sim ground truth, for the report only
+        fid = rig.world.grasped[0]
+        out["sim_truth"] = {"fragment": fid, "pose": rig.world.scene.fragments[fid].pose.tolist()}
     rig.gripper.move_to(opening)
     rig.arm.move_l(above, m.linear_speed, m.linear_accel)
     return out
@@ -212,7 +226,10 @@ def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog, contact
 
     ``contact`` is the optional exported contact U-Net (``models.contact_unet``, an
     OnnxContactSegmenter: (frame, reference) -> bool mask); None thresholds the difference image.
+    With the press's sensor pose (``sample["sensor_poses"]``) each profile also gives its side-press
+    touch points in table mm (``reassembly.side_press``, key ``touch``), which ``plan`` fuses.
     """
+    from reassembly.side_press import side_press_points
     from reassembly.tactile import TactileInputError, reconstruct
 
     out = {}
@@ -225,10 +242,23 @@ def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog, contact
             continue
         out[s] = {"ok": True, "contact_px": int(prof.contact_mask.sum()),
                   "mask_source": "threshold" if contact is None else "model",
-                  "height_max_mm": float(np.nanmax(prof.height_mm)),
+                  "height_max_mm": float(np.nanmax(prof.height_mm)), "mm_per_px": float(prof.mm_per_px),
                   "height": log_.save_image(f"{sample['frames'][s].split('/')[-1][:-4]}_height.npy", prof.height_mm),
                   "contact": log_.save_image(f"{sample['frames'][s].split('/')[-1][:-4]}_contact.png",
                                              (prof.contact_mask * 255).astype(np.uint8))}
+        pose = sample.get("sensor_poses", {}).get(s)
+        if pose is None:
+            out[s]["touch_reason"] = "no sensor pose logged"
+            continue
+        try:
+            sp = side_press_points(prof, np.asarray(pose))
+        except ValueError as e:
+            out[s]["touch_reason"] = str(e)
+            continue
+        out[s]["touch"] = sp.to_json()
+        if len(sp) == 0:
+            log.info("%s %s: contact but no column above the touch threshold: vision only there",
+                     sample["frames"][s], s)
     return out
 
 
@@ -274,31 +304,70 @@ def register(db: Any, det: Detection, mm_per_px: float, material: str | None, rg
             "candidates": top, "fallback_used": fallback, "frame": frame}
 
 
-def _contour(pts: np.ndarray) -> Any:
+def _contour(pts: Any) -> Any:
     from reassembly.contour import FusedContour
 
+    if isinstance(pts, FusedContour):
+        return pts
     return FusedContour.from_points(np.asarray(pts, dtype=np.float64))
 
 
-def choose_turn_over(contours: dict[str, np.ndarray], flipped: dict[str, np.ndarray]) -> tuple[dict[str, bool],
-                                                                                             list[dict[str, Any]]]:
+def reflect_fused_about_grasp(fc: Any, pose: np.ndarray) -> Any:
+    """``reflect_about_grasp`` for a FusedContour: points and gradients reflected, order reversed so
+    it stays CCW, per-point provenance kept."""
+    from reassembly.contour import FusedContour
+
+    foot, d = grasp_line(pose)
+    R = 2.0 * np.outer(d, d) - np.eye(2)
+    pts = (fc.points_mm - foot) @ R.T + foot
+    return FusedContour(pts[::-1].copy(), fc.source[::-1].copy(), fc.height_mm[::-1].copy(),
+                        (fc.gradient @ R.T)[::-1].copy(), fc.profile_index[::-1].copy(), list(fc.alignments))
+
+
+# Which contour points the pairwise matcher uses once touch points are fused in: "outline" (the whole
+# fused outline, touch where it was pressed) or "touch" (only the touched arcs: the reassembly default
+# of ``edge_set_from_contour``). Measured on the demo, seeds 0-2 (docs/hardware.md): the presses cover
+# ~1-20 mm of edge per side, too little for touch-only matching, so the outline is the default.
+MATCH_SELECTION = "outline"
+
+
+def fuse_touches(contour_mm: np.ndarray, touches: list[dict[str, Any]] | None, register: bool = True,
+                 anchor_vision: bool = False) -> Any:
+    """The fragment's table-mm contour with its side-press touch points spliced in (a FusedContour).
+
+    ``touches``: the ``touch`` records of ``reconstruct_profiles`` (``SidePress.to_json``); None or
+    empty gives the vision-only contour. The pose correction is bounded by the rig's uncertainty
+    (0.5 mm / 1 deg, ``SidePressFusionConfig``); ``register=False`` trusts the press pose as it is;
+    ``anchor_vision`` also shifts the vision points onto the touches (``vision_shift_to_touch``)."""
+    from reassembly.side_press import SidePress, SidePressFusionConfig, fuse_side_presses
+
+    presses = [SidePress.from_json(t) for t in (touches or [])]
+    return fuse_side_presses(contour_mm, presses, SidePressFusionConfig(register=register,
+                                                                        anchor_vision=anchor_vision))
+
+
+def choose_turn_over(contours: dict[str, Any], flipped: dict[str, Any],
+                     fracture: dict[str, np.ndarray] | None = None) -> tuple[dict[str, bool], list[dict[str, Any]]]:
     """Which fragments to turn over so that all lie the same face up (a pane's two faces both rest).
 
     Each pair is matched twice, as it lies and with the second fragment turned over
     (``reflect_about_grasp``); the better accepted match gives the pair's relative face.  A maximum
     spanning tree over those (weight S(T) x coverage) from the best-connected fragment fixes every
     fragment's face relative to it (the root is never turned; turning all over is the same
-    assembly, mirrored).  Fragments in no accepted match are not turned."""
+    assembly, mirrored).  Fragments in no accepted match are not turned.  Contours are point arrays or
+    FusedContours; ``fracture`` (per id, a bool per point) selects the points matched (default: the
+    matcher's own, touch points when present)."""
     from reassembly.matching.pairwise import match_pair
 
     ids = sorted(contours)
     base = {i: _contour(contours[i]) for i in ids}
+    use = fracture or {}
     edges: list[dict[str, Any]] = []
     for k, a in enumerate(ids):
         for b in ids[k + 1:]:
             best = None
             for opposite, cb in ((False, contours[b]), (True, flipped[b])):
-                m = match_pair(base[a], _contour(cb))
+                m = match_pair(base[a], _contour(cb), a_use=use.get(a), b_use=use.get(b))
                 if m.accepted and (best is None or m.confidence > best["confidence"]):
                     best = {"a": a, "b": b, "opposite": opposite, "confidence": float(m.confidence),
                             "total": float(m.scores.total)}
@@ -319,27 +388,75 @@ def choose_turn_over(contours: dict[str, np.ndarray], flipped: dict[str, np.ndar
     return {i: face.get(i, False) for i in ids}, edges
 
 
+def _fusion_record(fc: Any, touches: list[dict[str, Any]] | None) -> dict[str, Any]:
+    """Per press: accepted or why not, and the pose correction as the shift of its points' centroid."""
+    from reassembly.geometry import apply_transform, invert_transform
+
+    presses = []
+    for a in fc.alignments:
+        rec = {"accepted": bool(a.accepted), "reason": a.reason, "n_points": int(a.n_points)}
+        mine = fc.points_mm[fc.touch & (fc.profile_index == a.index)]
+        if a.accepted and len(mine):
+            c = mine.mean(axis=0)
+            before = apply_transform(invert_transform(a.correction), c[None])[0]
+            rec.update({"correction_mm": round(float(np.linalg.norm(c - before)), 4),
+                        "correction_deg": round(float(np.degrees(np.arctan2(a.correction[1, 0],
+                                                                            a.correction[0, 0]))), 4)})
+        presses.append(rec)
+    return {"presses": presses, "touch_points": int(fc.touch.sum()), "n_touch_records": len(touches or []),
+            "vision_shift_mm": np.round(getattr(fc, "vision_shift_mm", np.zeros(2)), 4).tolist()}
+
+
 def plan(detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,
-         grasps: dict[str, dict[str, Any]], pad_half_mm: float, turn_over: bool = True) -> dict[str, Any]:
-    """Table-mm contours (vision; the sampling grasp's centring applied) -> faces (turn-over) ->
-    pairwise matches -> assembly plan.  Transforms map table mm (base x, y) to table mm."""
+         grasps: dict[str, dict[str, Any]], pad_half_mm: float, turn_over: bool = True,
+         touches: dict[str, list[dict[str, Any]]] | None = None, selection: str | None = None,
+         register: bool = True, anchor_vision: bool = False) -> dict[str, Any]:
+    """Table-mm contours (vision; the sampling grasp's centring applied), with each fragment's
+    side-press touch points fused in (``touches``: id -> ``touch`` records, see ``fuse_touches``) ->
+    faces (turn-over) -> pairwise matches -> assembly plan.  Transforms map table mm (base x, y) to
+    table mm.  ``selection`` ("outline" | "touch", default ``MATCH_SELECTION``) picks the points matched.
+    A fragment without touch points (no contact on either pad, or no pose) is matched on vision alone,
+    and the log says so."""
     from reassembly.assembly import plan_assembly
 
-    contours, shifts = {}, {}
+    selection = selection or MATCH_SELECTION
+    if selection not in ("outline", "touch"):
+        raise ValueError(f"plan.selection: must be 'outline' or 'touch', got {selection!r}")
+    touches = touches or {}
+    contours, shifts, fused, fusion = {}, {}, {}, {}
     for d in detections:
         c = table_contour_mm(d.mask, K, cam_in_base)
         sh = centring_shift_mm(c, np.asarray(grasps[d.id]["pose"]), pad_half_mm) if d.id in grasps else np.zeros(2)
         contours[d.id], shifts[d.id] = c + sh, sh
-    flipped = {i: reflect_about_grasp(c, np.asarray(grasps[i]["pose"])) for i, c in contours.items() if i in grasps}
-    if turn_over and len(flipped) == len(contours) > 1:
-        faces, face_pairs = choose_turn_over(contours, flipped)
+        fused[d.id] = fuse_touches(contours[d.id], touches.get(d.id), register, anchor_vision)
+        fusion[d.id] = _fusion_record(fused[d.id], touches.get(d.id))
+        if not fused[d.id].touch.any():
+            why = "; ".join(p["reason"] for p in fusion[d.id]["presses"]) or "no touch records"
+            log.info("plan: %s has no accepted touch points (%s): vision-only contour", d.id, why)
+    flipped = {i: reflect_fused_about_grasp(c, np.asarray(grasps[i]["pose"])) for i, c in fused.items() if i in grasps}
+    fracture = {i: np.ones(len(c.points_mm), dtype=bool) for i, c in fused.items()} if selection == "outline" \
+        else None
+    if turn_over and len(flipped) == len(fused) > 1:
+        faces, face_pairs = choose_turn_over(fused, flipped, fracture)
     else:
-        faces, face_pairs = dict.fromkeys(contours, False), []
-    final = {i: _contour(flipped[i] if faces[i] else c) for i, c in contours.items()}
-    out = plan_assembly(final).to_json()
-    out.update({"frame": "table_mm", "turn_over": faces, "face_pairs": face_pairs,
-                "centring_shift_mm": {i: np.round(v, 3).tolist() for i, v in shifts.items()}})
+        faces, face_pairs = dict.fromkeys(fused, False), []
+    final = {i: flipped[i] if faces[i] else c for i, c in fused.items()}
+    out = plan_assembly(final, fracture=fracture).to_json()
+    out.update({"frame": "table_mm", "turn_over": faces, "face_pairs": face_pairs, "selection": selection,
+                "centring_shift_mm": {i: np.round(v, 3).tolist() for i, v in shifts.items()},
+                "fusion": fusion,
+                # As the fragments lay before any turn-over: what the report scores against the truth.
+                "contours": {i: {"vision_mm": np.round(contours[i], 3).tolist(),
+                                 "fused_mm": np.round(fused[i].points_mm, 3).tolist(),
+                                 "touch": fused[i].touch.astype(int).tolist()} for i in fused}})
     return out
+
+
+def touches_from_log(recon: dict[str, Any]) -> list[dict[str, Any]]:
+    """The side-press touch records of one fragment's ``reconstruct`` step (sides without contact,
+    pose or touch points are left out: that side stays vision)."""
+    return [recon[s]["touch"] for s in SIDES
+            if recon.get(s, {}).get("ok") and recon[s].get("touch", {}).get("points_mm")]
 
 
 def placement_target(pose: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -405,8 +522,12 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
 
 # --- the loop ---------------------------------------------------------------------------------------
 def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog: RunLog | None = None,
-        execute: bool = True, contact: Any = None, planner: Any = None) -> dict[str, Any]:
+        execute: bool = True, contact: Any = None, planner: Any = None, use_touch: bool = True,
+        plan_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """One reassembly run on ``rig``; returns the summary also written as the last step.
+
+    ``use_touch=False`` plans on vision alone (the side-press points are still computed and logged);
+    ``plan_options`` go to ``plan`` (``selection``, ``register``).
 
     ``planner(detections, K, cam_in_base, grasps) -> plan json`` replaces ``plan`` (the demo's
     ``--plan oracle`` passes hardware.sim.oracle.OraclePlanner to test everything after matching)."""
@@ -440,6 +561,7 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
         dets = [Detection(f["id"], runlog.load_image(f["mask"]) > 0, np.asarray(f["points_px"]),
                           tuple(f["centroid_px"]), f["area"]) for f in det_json["fragments"]]
         grasps: dict[str, dict[str, Any]] = {}
+        touches: dict[str, list[dict[str, Any]]] = {}
         for d in dets:
             def _grasp(d: Detection = d) -> dict[str, Any]:
                 pose, width = plan_sampling(d, K, cam, rig)
@@ -448,7 +570,8 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
             grasps[d.id] = runlog.step(f"grasp/{d.id}", _grasp)
             sample = runlog.step(f"sample/{d.id}", lambda d=d: sample_edges(rig, np.asarray(grasps[d.id]["pose"]),
                                                                             grasps[d.id]["width"], runlog, d.id))
-            runlog.step(f"reconstruct/{d.id}", lambda s=sample: reconstruct_profiles(rig, s, runlog, contact))
+            recon = runlog.step(f"reconstruct/{d.id}", lambda s=sample: reconstruct_profiles(rig, s, runlog, contact))
+            touches[d.id] = touches_from_log(recon)
             material = runlog.step(f"classify/{d.id}", lambda d=d, s=sample: {
                 "material": classify(classifier, rgb, d, runlog.load_image(s["frames"]["left"]))})["material"]
             # The scale at the fragment itself, not at the image centre: retrieval compares outlines in
@@ -456,8 +579,9 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
             runlog.step(f"database/{d.id}", lambda d=d, m=material: register(
                 db, d, mm_per_px_on_table(K, cam, np.asarray(d.centroid_px)), m, rgb,
                 "sim" if cfg.kind == "sim" else "real", table_contour_mm(d.mask, K, cam)))
-        plan_json = runlog.step("plan", lambda: plan(dets, K, cam, grasps, PAD_HALF_WIDTH_MM) if planner is None
-                                else planner(dets, K, cam, grasps))
+        plan_json = runlog.step("plan", lambda: plan(dets, K, cam, grasps, PAD_HALF_WIDTH_MM,
+                                                     touches=touches if use_touch else None, **(plan_options or {}))
+                                if planner is None else planner(dets, K, cam, grasps))
         placed = runlog.step("execute", lambda: execute_placements(rig, plan_json, grasps)) if execute else []
         rig.arm.move_j(rig.observe_joints, cfg.motion.joint_speed, cfg.motion.joint_accel)
     summary = {"fragments": len(dets), "placed": sum(not e.get("skipped") for e in placed),

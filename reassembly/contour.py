@@ -171,7 +171,7 @@ def profile_edge_samples(p: TactileProfile, half: int) -> tuple[np.ndarray, np.n
     return px, h[rows, cols], np.column_stack([gx[rows, cols], gy[rows, cols]])
 
 
-def _project_to_contour(points: np.ndarray, contour: np.ndarray, cum: np.ndarray,
+def project_to_contour(points: np.ndarray, contour: np.ndarray, cum: np.ndarray,
                         tree: cKDTree) -> np.ndarray:
     """Arc-length parameter of each point's projection onto the closed contour."""
     n = len(contour)
@@ -255,7 +255,7 @@ def fuse_contour(visual_mask: np.ndarray, mm_per_px: float, profiles: Sequence[T
         corr, res, keep = found
         moved = apply_transform(corr, pts)
         R = rotation_part(corr) @ rotation_part(prof.pose)
-        touch_s.append(_project_to_contour(moved[keep], visual, cum, tree))
+        touch_s.append(project_to_contour(moved[keep], visual, cum, tree))
         touch_pts.append(moved[keep])
         touch_h.append(h[keep])
         touch_g.append(g[keep] @ R.T)  # sensor-frame gradient rotated into the fragment frame

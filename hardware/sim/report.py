@@ -204,6 +204,72 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
             else None, "per_fragment": rows}
 
 
+def true_outline_mm(f: Any, pose: np.ndarray, mm_per_px: float = 0.05) -> np.ndarray:
+    """The fragment's top-down footprint outline (table mm) at ``pose``: the silhouette of every
+    triangle projected on the table, rasterised at ``mm_per_px``."""
+    xy = (np.asarray(f.mesh.vertices) @ pose[:3, :3].T + pose[:3, 3])[:, :2] * 1000.0
+    off = xy.min(axis=0) - 1.0
+    shape = tuple(int(v) for v in np.ceil((xy.max(axis=0) - off + 1.0) / mm_per_px)[::-1] + 1)
+    m = footprint(xy, np.asarray(f.mesh.faces), mm_per_px, off, shape)
+    cs, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    c = max(cs, key=cv2.contourArea)[:, 0, :].astype(np.float64)
+    return c * mm_per_px + off
+
+
+def _stats(d: np.ndarray) -> dict[str, float] | None:
+    if len(d) == 0:
+        return None
+    return {"n": int(len(d)), "median_mm": round(float(np.median(d)), 3), "mean_mm": round(float(np.mean(d)), 3),
+            "p90_mm": round(float(np.quantile(d, 0.9)), 3), "max_mm": round(float(np.max(d)), 3)}
+
+
+def contour_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene) -> dict[str, Any]:
+    """Per fragment: distance (mm) of the plan's contour points to the true footprint outline where the
+    fragment lay when it was pressed (``sample/<id>`` ``sim_truth``): the side-press touch points, the
+    vision points they replaced (vision points whose nearest fused point is a touch point) and the
+    whole vision outline."""
+    from scipy.spatial import cKDTree
+
+    from reassembly.geometry import resample_polyline
+
+    contours = steps.get("plan", {}).get("result", {}).get("contours")
+    if not contours:
+        return {"evaluated": False, "reason": "the plan logged no contours (oracle plan or an older run)"}
+    rows = []
+    for did, c in sorted(contours.items()):
+        truth = steps.get(f"sample/{did}", {}).get("result", {}).get("sim_truth")
+        if truth is None or det_to_gt.get(did) is None:
+            continue
+        f = scene.fragments[truth["fragment"]]
+        tree = cKDTree(resample_polyline(true_outline_mm(f, np.asarray(truth["pose"])), spacing=0.02))
+        vision, fused = np.asarray(c["vision_mm"]), np.asarray(c["fused_mm"])
+        touch = np.asarray(c["touch"], dtype=bool)
+        dv = tree.query(vision)[0]
+        seg = np.linalg.norm(np.diff(fused[touch], axis=0), axis=1) if touch.sum() > 1 else np.zeros(0)
+        row = {"id": did, "true": det_to_gt[did], "pressed": truth["fragment"], "vision": _stats(dv),
+               "touch": _stats(tree.query(fused[touch])[0]) if touch.any() else None,
+               "touch_length_mm": round(float(seg[seg < 0.5].sum()), 2),
+               "outline_length_mm": round(float(np.linalg.norm(np.diff(vision, axis=0), axis=1).sum()), 1),
+               "vision_on_touched_arc": None, "fused_vision": _stats(tree.query(fused[~touch])[0]),
+               "fused": _stats(tree.query(fused)[0])}
+        if touch.any():
+            dn, j = cKDTree(fused).query(vision)
+            on_arc = touch[j] & (dn < 2.0)
+            row["vision_on_touched_arc"] = _stats(dv[on_arc])
+        rows.append(row)
+
+    def med(key: str) -> float | None:
+        vals = [r[key]["median_mm"] for r in rows if r[key] is not None]
+        return round(float(np.median(vals)), 3) if vals else None
+
+    return {"evaluated": True, "n": len(rows), "fragments_with_touch": sum(r["touch"] is not None for r in rows),
+            "median_touch_mm": med("touch"), "median_vision_on_touched_arc_mm": med("vision_on_touched_arc"),
+            "median_vision_mm": med("vision"), "median_fused_vision_mm": med("fused_vision"),
+            "median_fused_mm": med("fused"),
+            "touch_length_mm": round(float(sum(r["touch_length_mm"] for r in rows)), 1),
+            "outline_length_mm": round(float(sum(r["outline_length_mm"] for r in rows)), 1), "per_fragment": rows}
+
+
 # --- picture -------------------------------------------------------------------------------------
 def _outline(img: np.ndarray, mask: np.ndarray, colour: tuple[int, int, int], thickness: int = 2) -> None:
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
