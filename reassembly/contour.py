@@ -298,15 +298,20 @@ def fuse_contour(visual_mask: np.ndarray, mm_per_px: float, profiles: Sequence[T
     for k in np.unique(t_i):
         start, length = circular_interval(t_s[t_i == k], period)
         drop |= _covered_mask(s_visual, start, length, period)
-    keep_v = ~drop
-    s_merged = np.concatenate([s_visual[keep_v], t_s])
-    order = np.argsort(s_merged, kind="stable")
-    nv = int(keep_v.sum())
-    pts = np.vstack([visual[keep_v], t_pts])[order]
-    src = np.concatenate([np.full(nv, SOURCE_VISION), np.full(len(t_s), SOURCE_TOUCH)]).astype(np.uint8)[order]
-    hh = np.concatenate([np.full(nv, np.nan), t_h])[order]
-    gg = np.vstack([np.full((nv, 2), np.nan), t_g])[order]
-    ii = np.concatenate([np.full(nv, -1), t_i]).astype(np.int32)[order]
+    return splice_touch(visual, s_visual, ~drop, t_s, t_pts, t_h, t_g, t_i, alignments)
+
+
+def splice_touch(visual: np.ndarray, s_visual: np.ndarray, keep_visual: np.ndarray, s_touch: np.ndarray,
+                 touch_pts: np.ndarray, touch_h: np.ndarray, touch_g: np.ndarray, touch_idx: np.ndarray,
+                 alignments: list[ProfileAlignment]) -> FusedContour:
+    """Merge the kept visual points and the touch points by arc parameter into one FusedContour."""
+    order = np.argsort(np.concatenate([s_visual[keep_visual], s_touch]), kind="stable")
+    nv = int(keep_visual.sum())
+    pts = np.vstack([visual[keep_visual], touch_pts])[order]
+    src = np.concatenate([np.full(nv, SOURCE_VISION), np.full(len(s_touch), SOURCE_TOUCH)]).astype(np.uint8)[order]
+    hh = np.concatenate([np.full(nv, np.nan), touch_h])[order]
+    gg = np.vstack([np.full((nv, 2), np.nan), touch_g])[order]
+    ii = np.concatenate([np.full(nv, -1), touch_idx]).astype(np.int32)[order]
     return FusedContour(pts, src, hh, gg, ii, alignments)
 
 

@@ -35,12 +35,11 @@ from scipy.spatial import cKDTree
 
 from reassembly import _validate as v
 from reassembly.contour import (
-    SOURCE_TOUCH,
-    SOURCE_VISION,
     FusedContour,
     ProfileAlignment,
     clamp_correction,
     project_to_contour,
+    splice_touch,
 )
 from reassembly.geometry import apply_transform, arc_lengths, circular_interval, ensure_ccw
 from reassembly.icp import icp_2d
@@ -330,16 +329,7 @@ def fuse_side_presses(contour_mm: np.ndarray, presses: Sequence[SidePress | None
     for r in np.unique(t_r):
         start, length = circular_interval(t_s[t_r == r], period)
         drop |= np.mod(s_visual - start, period) <= length
-    keep_v = ~drop
-    s_merged = np.concatenate([s_visual[keep_v], t_s])
-    order = np.argsort(s_merged, kind="stable")
-    nv = int(keep_v.sum())
-    pts = np.vstack([visual[keep_v], t_pts])[order]
-    src = np.concatenate([np.full(nv, SOURCE_VISION), np.full(len(t_s), SOURCE_TOUCH)]).astype(np.uint8)[order]
-    hh = np.concatenate([np.full(nv, np.nan), t_h])[order]
-    gg = np.vstack([np.full((nv, 2), np.nan), t_g])[order]
-    ii = np.concatenate([np.full(nv, -1), t_k]).astype(np.int32)[order]
-    out = FusedContour(pts, src, hh, gg, ii, alignments)
+    out = splice_touch(visual, s_visual, ~drop, t_s, t_pts, t_h, t_g, t_k, alignments)
     out.vision_shift_mm = vision_shift  # what ``anchor_vision`` moved the vision points by (zeros when off)
     return out
 
