@@ -404,7 +404,7 @@ def _fusion_record(fc: Any, touches: list[dict[str, Any]] | None) -> dict[str, A
                                                                             a.correction[0, 0]))), 4)})
         presses.append(rec)
     return {"presses": presses, "touch_points": int(fc.touch.sum()), "n_touch_records": len(touches or []),
-            "vision_shift_mm": np.round(getattr(fc, "vision_shift_mm", np.zeros(2)), 4).tolist()}
+            "vision_shift_mm": np.round(fc.vision_shift_mm, 4).tolist()}
 
 
 def plan(detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,

@@ -50,6 +50,9 @@ class FusedContour:
     gradient: np.ndarray
     profile_index: np.ndarray
     alignments: list[ProfileAlignment] = field(default_factory=list)
+    # Rigid shift the side-press fusion applied to the vision points (reassembly/side_press.py
+    # ``anchor_vision``); zeros when nothing moved them.
+    vision_shift_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         n = len(self.points_mm)
