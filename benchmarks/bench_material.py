@@ -3,6 +3,7 @@ the same code and configs (``training.train_material.run`` on conf/train_materia
 fragment on the shared test split.
 
     python benchmarks/bench_material.py --data DIR [--tactile-root DIR] [--epochs 30] [--visual-size 112]
+        [--experiment material_scratch]
 
 Writes benchmarks/results/material.json (accuracy, per-class precision/recall, confusion matrices, data
 counts, seeds, timings) and benchmarks/results/material_confusion.png.
@@ -10,7 +11,11 @@ counts, seeds, timings) and benchmarks/results/material_confusion.png.
 Scoring: one prediction per test fragment, as the fragment database's fallback would make it (the probabilities
 of every tactile frame of the fragment are averaged). ``paired`` = test fragments with a crop and at least one
 frame, where all three variants can answer (the fair comparison); ``all`` = every test fragment the variant
-can classify (fused falls back to has_tactile=0 without a frame).
+can classify (fused falls back to has_tactile=0 without a frame); ``train_paired`` = the same scoring on the
+training fragments (eval mode, no augmentation): whether each variant fits its own training data at all.
+
+``--experiment material_scratch`` (default) is the paper network with the two from-scratch options measured in
+docs/training.md (per-part lr 1e-3, per-frame tactile standardisation); ``material_paper`` is the paper as written.
 """
 from __future__ import annotations
 
@@ -50,7 +55,7 @@ def compose(args: argparse.Namespace, variant: str, out_dir: Path) -> Any:
     from hydra import initialize_config_dir
 
     overrides = [
-        "experiment=material_paper", "trainer=cpu", "logger=csv", f"model.variant={variant}",
+        f"experiment={args.experiment}", "trainer=cpu", "logger=csv", f"model.variant={variant}",
         f"data.root={args.data}", f"visual_size={args.visual_size}", f"tactile_size={args.tactile_size}",
         f"trainer.max_epochs={args.epochs}", f"data.batch_size={args.batch}", "data.num_workers=0",
         f"seed={args.seed}", f"data.split=[{','.join(str(f) for f in args.split)}]", "export.after_fit=false",
@@ -138,6 +143,7 @@ def main() -> None:
     ap.add_argument("--weights", default=None, help="local ImageNet ResNet-18 weights (random init otherwise)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--experiment", default="material_scratch", help="conf/experiment/<name>.yaml")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from training.train_material import run
@@ -161,15 +167,17 @@ def main() -> None:
         ids = [r.fragment_id for r in test]
         assert test_ids is None or ids == test_ids, "variants must share the test split"
         test_ids = ids
-        rows: dict[str, list[tuple[int, int]]] = {"paired": [], "all": []}
-        for rec in test:
-            p = fragment_probs(net, variant, rec, dm)
-            if p is None:
-                continue
-            pred = (rec.label, int(np.argmax(p)))
-            rows["all"].append(pred)
-            if rec.visual and rec.tactile:
-                rows["paired"].append(pred)
+        rows: dict[str, list[tuple[int, int]]] = {"paired": [], "all": [], "train_paired": []}
+        for key, recs in (("all", test), ("train_paired", dm.splits["train"])):
+            for rec in recs:
+                p = fragment_probs(net, variant, rec, dm)
+                if p is None:
+                    continue
+                pred = (rec.label, int(np.argmax(p)))
+                if key == "all":
+                    rows["all"].append(pred)
+                if rec.visual and rec.tactile:
+                    rows["paired" if key == "all" else key].append(pred)
         res: dict[str, Any] = {"train_seconds": round(train_s, 1), "checkpoint": ckpts[-1].name,
                                "best_val_acc_items": metrics.get("val/acc_best"), "seed": hp.get("seed")}
         for key, pairs in rows.items():
@@ -179,7 +187,8 @@ def main() -> None:
         figures.setdefault("data", hp["data_meta"]["splits"])
         reports_png[variant] = res["paired"]
         print(f"{variant:8s} paired acc {res['paired']['accuracy']}  all acc {res['all']['accuracy']} "
-              f"(n={res['paired']['n']}/{res['all']['n']}, {train_s:.0f} s)", flush=True)
+              f"(n={res['paired']['n']}/{res['all']['n']}, {train_s:.0f} s); "
+              f"train fit {res['train_paired']['accuracy']} (n={res['train_paired']['n']})", flush=True)
     accs = {v: figures["variants"][v]["paired"]["accuracy"] for v in figures["variants"]}
     if {"fused", "visual", "tactile"} <= set(accs):
         figures["fusion_beats_both_on_paired"] = bool(accs["fused"] > max(accs["visual"], accs["tactile"]))

@@ -28,11 +28,13 @@ optim:                        # paper: Adam lr 1e-4, weight decay 1e-4, ReduceLR
   name: adam
   lr: 1.0e-4
   weight_decay: 1.0e-4
+  lr_scale: {visual: 1.0, tactile: 1.0, head: 1.0}   # per-part lr = lr * scale (paper: one lr); see material_scratch
   scheduler: plateau
   plateau:
     monitor: val/loss
     factor: 0.5
-    patience: 5
+    patience: 10              # the paper gives none; 5 halved the lr every 6 epochs on a noisy small val set
+    min_lr_fraction: 0.0625   # floor per group = initial lr / 16 (at most four halvings); null = no floor
 
 callbacks:
   model_checkpoint:

@@ -8,3 +8,5 @@ tactile_dim: 128              # tactile CNN: 3 blocks (conv3x3, ReLU, max-pool, 
 tactile_channels: [16, 32, 64]
 hidden: [256, 128]            # fused classifier 640 -> 256 -> 128 -> 5
 dropout: [0.5, 0.3]
+tactile_norm: none            # paper. frame: standardise each GelSight frame per channel in the graph (the
+                              # no-contact background varies per sensor draw and swamps the imprint); ONNX-safe

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import lightning as L
 import numpy as np
 import torch
@@ -290,13 +291,35 @@ def visual_transform(train: bool, hflip: float = 0.5, rotation_deg: float = 15.0
     return v2.Compose([*ops, v2.ToDtype(torch.float32, scale=True), v2.Normalize(list(mean), list(std))])
 
 
+class ReflectRotation:
+    """Rotation by a uniform angle in [-degrees, degrees] of a (3, H, W) uint8 tensor, borders reflected.
+
+    ``v2.RandomRotation`` fills the corners with black: on a GelSight frame (a bright, nearly uniform gel) that
+    is a large artefact which never occurs at test time, and with ``model.tactile_norm=frame`` it would also
+    skew each frame's own mean and scale. Reflection keeps the corners gel-like."""
+
+    def __init__(self, degrees: float) -> None:
+        self.degrees = float(degrees)
+
+    def __call__(self, img: torch.Tensor) -> torch.Tensor:
+        if self.degrees <= 0:
+            return img
+        angle = float(torch.empty(()).uniform_(-self.degrees, self.degrees))
+        hwc = np.ascontiguousarray(img.permute(1, 2, 0).numpy())
+        h, w = hwc.shape[:2]
+        m = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), angle, 1.0)
+        out = cv2.warpAffine(hwc, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+        return torch.from_numpy(out.reshape(hwc.shape)).permute(2, 0, 1)
+
+
 def tactile_transform(train: bool, hflip: float = 0.5, rotation_deg: float = 10.0, brightness: float = 0.2,
                       contrast: float = 0.2, mean: Sequence[float] = TACTILE_MEAN,
                       std: Sequence[float] = TACTILE_STD) -> v2.Compose:
-    """Paper IV.C tactile augmentation, deliberately milder: h-flip, +-10 deg, brightness/contrast only."""
+    """Paper IV.C tactile augmentation, deliberately milder: h-flip, +-10 deg (reflected borders, see
+    :class:`ReflectRotation`), brightness/contrast only."""
     ops: list[v2.Transform] = []
     if train:
-        ops = [v2.RandomHorizontalFlip(hflip), v2.RandomRotation(rotation_deg),
+        ops = [v2.RandomHorizontalFlip(hflip), ReflectRotation(rotation_deg),
                v2.ColorJitter(brightness=brightness, contrast=contrast)]
     return v2.Compose([*ops, v2.ToDtype(torch.float32, scale=True), v2.Normalize(list(mean), list(std))])
 

@@ -117,6 +117,28 @@ class MaterialModule(L.LightningModule):
                 if v["recall"] is not None:
                     self.log(f"test/recall_{name}", v["recall"])
 
+    def param_groups(self, lr: float, lr_scale: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+        """One Adam group per part of the network (visual, tactile, head), at ``lr * lr_scale[part]``.
+
+        The paper uses one lr (1e-4) for everything, which suits fine-tuning an ImageNet ResNet-18; the tactile
+        CNN and the head start from random init, and on small data 1e-4 leaves them far from fitting even their
+        training set within the epochs a CPU run affords (docs/training.md). ``lr_scale`` raises them alone."""
+        scales = {k: float(v) for k, v in dict(lr_scale or {}).items()}
+        parts = ("visual", "tactile", "head")
+        unknown = sorted(set(scales) - set(parts))
+        if unknown:
+            raise ValueError(f"optim.lr_scale: unknown parts {unknown}; use {list(parts)}")
+        groups = []
+        for part in parts:
+            mod = getattr(self.net, part, None)
+            if mod is None:
+                continue
+            groups.append({"params": list(mod.parameters()), "lr": lr * scales.get(part, 1.0), "name": part})
+        n_grouped = sum(len(g["params"]) for g in groups)
+        if n_grouped != len(list(self.net.parameters())):
+            raise RuntimeError("material model has parameters outside visual/tactile/head")
+        return groups
+
     def configure_optimizers(self) -> Any:
         cfg = dict(self.hparams.optim)
         name = str(cfg.pop("name", "adam")).lower()
@@ -124,13 +146,18 @@ class MaterialModule(L.LightningModule):
         plateau = dict(cfg.pop("plateau", None) or {})
         if name != "adam":
             raise ValueError(f"optim.name={name!r}: the material classifier uses adam (paper IV.C)")
-        opt = torch.optim.Adam(self.parameters(), lr=float(cfg.get("lr", 1e-4)),
-                               weight_decay=float(cfg.get("weight_decay", 1e-4)))
+        groups = self.param_groups(float(cfg.get("lr", 1e-4)), cfg.get("lr_scale"))
+        opt = torch.optim.Adam(groups, weight_decay=float(cfg.get("weight_decay", 1e-4)))
         if sched in (None, "none"):
             return opt
         if sched != "plateau":
             raise ValueError(f"optim.scheduler={sched!r} must be null or plateau")
         monitor = plateau.pop("monitor", "val/loss")
+        # Without a floor, halving on every plateau of a noisy small-val loss drove the lr from 1e-4 to 1e-8
+        # within 70 epochs (training stopped); min_lr_fraction caps the number of halvings per group.
+        fraction = plateau.pop("min_lr_fraction", None)
+        if fraction is not None and "min_lr" not in plateau:
+            plateau["min_lr"] = [g["lr"] * float(fraction) for g in groups]
         rop = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, mode="min", factor=float(plateau.pop("factor", 0.5)),
                                                          **plateau)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": rop, "monitor": monitor, "interval": "epoch"}}

@@ -8,6 +8,12 @@
 ``variant`` picks the ablation from the same code: ``fused`` (both branches, 640 in), ``visual``
 (512 in) or ``tactile`` (128 in); the classifier keeps its 256 -> 128 -> C shape in all three.
 
+``tactile_norm`` (default ``none``, the paper): ``frame`` standardises every tactile frame per channel inside the
+graph before the first conv. A GelSight frame is mostly no-contact background whose level, tint and vignetting
+change with each sensor draw (LED gain, optics) and swamp the few-DN contact signal; removing each frame's own
+mean and scale keeps the 3x128x128 input and the ONNX contract (inference code is unchanged) and lets the small
+CNN spend its capacity on the imprint. Measured in docs/training.md ("Material classifier: can it fit?").
+
 Missing tactile (the paper has ~300 visual vs ~100 tactile samples): the fused model takes a per-sample
 ``has_tactile`` flag and zeroes F_t where it is 0, so one graph (and one ONNX file) serves both cases.
 """
@@ -48,11 +54,34 @@ class VisualBranch(nn.Module):
         return self.proj(self.body(x))
 
 
-class TactileBranch(nn.Module):
-    """The paper's lightweight CNN; the block order (conv, ReLU, max-pool, BN) is as written there."""
+TACTILE_NORMS = ("none", "frame")
 
-    def __init__(self, channels: Sequence[int] = (16, 32, 64), out_dim: int = 128, in_channels: int = 3) -> None:
+
+class FrameStandardize(nn.Module):
+    """(x - mean) / std over each sample's own H x W, per channel; an all-constant frame (the fused model's
+    missing-tactile placeholder) maps to zeros. ``eps`` floors the variance of a nearly flat frame."""
+
+    def __init__(self, eps: float = 1e-4) -> None:
         super().__init__()
+        self.eps = float(eps)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        mean = x.mean(dim=(2, 3), keepdim=True)
+        centred = x - mean
+        return centred / torch.sqrt(centred.pow(2).mean(dim=(2, 3), keepdim=True) + self.eps)
+
+
+class TactileBranch(nn.Module):
+    """The paper's lightweight CNN; the block order (conv, ReLU, max-pool, BN) is as written there.
+
+    ``norm="frame"`` prepends :class:`FrameStandardize` (an option, not the paper; see the module docstring)."""
+
+    def __init__(self, channels: Sequence[int] = (16, 32, 64), out_dim: int = 128, in_channels: int = 3,
+                 norm: str = "none") -> None:
+        super().__init__()
+        if norm not in TACTILE_NORMS:
+            raise ValueError(f"model.tactile_norm={norm!r} must be one of {list(TACTILE_NORMS)}")
+        self.input_norm = FrameStandardize() if norm == "frame" else nn.Identity()
         layers: list[nn.Module] = []
         c_in = in_channels
         for c in channels:
@@ -64,7 +93,7 @@ class TactileBranch(nn.Module):
         self.out_dim = out_dim
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.proj(self.pool(self.features(x)).flatten(1))
+        return self.proj(self.pool(self.features(self.input_norm(x))).flatten(1))
 
 
 def classifier_head(in_dim: int, hidden: Sequence[int], dropout: Sequence[float], num_classes: int) -> nn.Sequential:
@@ -91,13 +120,14 @@ class MaterialFusionNet(nn.Module):
         tactile_channels: Sequence[int] = (16, 32, 64),
         hidden: Sequence[int] = (256, 128),
         dropout: Sequence[float] = (0.5, 0.3),
+        tactile_norm: str = "none",
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
             raise ValueError(f"model.variant={variant!r} must be one of {list(VARIANTS)}")
         self.variant = variant
         self.visual = VisualBranch(backbone, weights, visual_dim) if variant != "tactile" else None
-        self.tactile = TactileBranch(tactile_channels, tactile_dim) if variant != "visual" else None
+        self.tactile = TactileBranch(tactile_channels, tactile_dim, norm=tactile_norm) if variant != "visual" else None
         in_dim = (visual_dim if self.visual else 0) + (tactile_dim if self.tactile else 0)
         self.head = classifier_head(in_dim, hidden, dropout, num_classes)
         self.in_dim = in_dim
