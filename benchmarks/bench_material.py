@@ -46,16 +46,22 @@ from training.datamodules.material import (  # noqa: E402
 )
 from training.lit.material import classification_report, confusion_matrix  # noqa: E402
 
-VARIANTS = ("visual", "tactile", "fused")
+VARIANTS = ("visual", "tactile", "fused", "fused_staged")
+# fused_staged: the fused network started from the visual-only and tactile-only runs' best checkpoints, branches
+# frozen, only the fusion head trained (needs both single-modality variants earlier in --variants).
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
-def compose(args: argparse.Namespace, variant: str, out_dir: Path) -> Any:
+def _net_variant(variant: str) -> str:
+    return "fused" if variant == "fused_staged" else variant
+
+
+def compose(args: argparse.Namespace, variant: str, out_dir: Path, extra: list[str] | None = None) -> Any:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
     overrides = [
-        f"experiment={args.experiment}", "trainer=cpu", "logger=csv", f"model.variant={variant}",
+        f"experiment={args.experiment}", "trainer=cpu", "logger=csv", f"model.variant={_net_variant(variant)}",
         f"data.root={args.data}", f"visual_size={args.visual_size}", f"tactile_size={args.tactile_size}",
         f"trainer.max_epochs={args.epochs}", f"data.batch_size={args.batch}", "data.num_workers=0",
         f"seed={args.seed}", f"data.split=[{','.join(str(f) for f in args.split)}]", "export.after_fit=false",
@@ -67,6 +73,7 @@ def compose(args: argparse.Namespace, variant: str, out_dir: Path) -> Any:
         overrides.append(f"data.tactile_keep_fraction={args.tactile_keep_fraction}")
     if args.weights:
         overrides.append(f"model.weights={args.weights}")
+    overrides += extra or []
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name="train_material", overrides=overrides)
 
@@ -143,6 +150,7 @@ def main() -> None:
     ap.add_argument("--weights", default=None, help="local ImageNet ResNet-18 weights (random init otherwise)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--staged-epochs", type=int, default=None, help="epochs of fused_staged (default --epochs)")
     ap.add_argument("--experiment", default="material_scratch", help="conf/experiment/<name>.yaml")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -152,12 +160,23 @@ def main() -> None:
     figures: dict[str, Any] = {"config": {**vars(args), "work_dir": str(work)}, "variants": {}}
     reports_png: dict[str, dict[str, Any]] = {}
     test_ids: list[str] | None = None
+    if "fused_staged" in args.variants and not {"visual", "tactile"} <= set(
+            args.variants[: args.variants.index("fused_staged")]):
+        ap.error("--variants: fused_staged needs visual and tactile before it")
+    best: dict[str, Path] = {}
     for variant in args.variants:
-        cfg = compose(args, variant, work / variant)
+        extra = None
+        if variant == "fused_staged":
+            extra = [f"model.visual_init={best['visual']}", f"model.tactile_init={best['tactile']}",
+                     "model.freeze_init=true"]
+            if args.staged_epochs:
+                extra.append(f"trainer.max_epochs={args.staged_epochs}")
+        cfg = compose(args, variant, work / variant, extra)
         t0 = time.perf_counter()
         metrics = run(cfg)
         train_s = time.perf_counter() - t0
         ckpts = sorted((work / variant / "checkpoints").glob("epoch*.ckpt"))
+        best[variant] = ckpts[-1]
         net, hp = model_from_checkpoint(ckpts[-1])
         from hydra.utils import instantiate
 
@@ -170,7 +189,7 @@ def main() -> None:
         rows: dict[str, list[tuple[int, int]]] = {"paired": [], "all": [], "train_paired": []}
         for key, recs in (("all", test), ("train_paired", dm.splits["train"])):
             for rec in recs:
-                p = fragment_probs(net, variant, rec, dm)
+                p = fragment_probs(net, _net_variant(variant), rec, dm)
                 if p is None:
                     continue
                 pred = (rec.label, int(np.argmax(p)))
@@ -190,8 +209,10 @@ def main() -> None:
               f"(n={res['paired']['n']}/{res['all']['n']}, {train_s:.0f} s); "
               f"train fit {res['train_paired']['accuracy']} (n={res['train_paired']['n']})", flush=True)
     accs = {v: figures["variants"][v]["paired"]["accuracy"] for v in figures["variants"]}
-    if {"fused", "visual", "tactile"} <= set(accs):
-        figures["fusion_beats_both_on_paired"] = bool(accs["fused"] > max(accs["visual"], accs["tactile"]))
+    for fused in ("fused", "fused_staged"):
+        if {fused, "visual", "tactile"} <= set(accs):
+            key = "fusion_beats_both_on_paired" + ("" if fused == "fused" else "_staged")
+            figures[key] = bool(accs[fused] > max(accs["visual"], accs["tactile"]))
     figures["confusion_png"] = str(draw_confusions(reports_png, RESULTS / "material_confusion.png").name)
     out = write_result("material", figures)
     print(f"wrote {out}")

@@ -72,6 +72,9 @@ def model_from_checkpoint(
         raise TransFragInputError(f"checkpoint={path}: hyper_parameters has no 'model' field")
     model_cfg = dict(hp["model"])
     model_cfg["weights"] = None  # the checkpoint already carries the trained backbone
+    for key in ("visual_init", "tactile_init"):  # staged fusion: the branches are in the checkpoint too
+        if key in model_cfg:
+            model_cfg[key] = None
     # Only construction options the model already has (e.g. deform_impl) can be overridden.
     model_cfg.update({k: v for k, v in (model_overrides or {}).items() if k in model_cfg})
     net = build_model(model_cfg)

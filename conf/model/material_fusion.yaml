@@ -10,3 +10,6 @@ hidden: [256, 128]            # fused classifier 640 -> 256 -> 128 -> 5
 dropout: [0.5, 0.3]
 tactile_norm: none            # paper. frame: standardise each GelSight frame per channel in the graph (the
                               # no-contact background varies per sensor draw and swamps the imprint); ONNX-safe
+visual_init: null             # staged fusion: load the visual branch from a trained material checkpoint
+tactile_init: null            # ... and the tactile branch (e.g. the visual-only and tactile-only runs)
+freeze_init: false            # true: loaded branches stay fixed, only the rest (the head) trains

@@ -97,3 +97,21 @@ def test_weights_from_a_user_path(tmp_path: Path) -> None:
     net = build_model({"name": "material_fusion", "variant": "visual", "weights": str(path)})
     assert torch.equal(net.visual.body.conv1.weight, src.conv1.weight)
     assert torch.equal(net.visual.body.layer4[1].bn2.running_var, src.layer4[1].bn2.running_var)
+
+
+def test_staged_fusion_loads_and_freezes_branches(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    tac = MaterialFusionNet(variant="tactile")
+    path = tmp_path / "tactile.ckpt"
+    torch.save({"state_dict": {f"net.{k}": v for k, v in tac.state_dict().items()}, "hyper_parameters": {}}, path)
+    fused = MaterialFusionNet(variant="fused", tactile_init=str(path), freeze_init=True)
+    for k, v in tac.tactile.state_dict().items():
+        assert torch.equal(fused.tactile.state_dict()[k], v)
+    assert not any(p.requires_grad for p in fused.tactile.parameters())
+    assert all(p.requires_grad for p in fused.head.parameters())
+    fused.train()
+    assert not fused.tactile.training and fused.head.training  # frozen BN statistics stay fixed
+    with pytest.raises(ValueError, match="visual_init"):
+        MaterialFusionNet(variant="tactile", visual_init=str(path))
+    with pytest.raises(ValueError, match="no visual branch weights"):
+        MaterialFusionNet(variant="fused", visual_init=str(path))

@@ -121,6 +121,9 @@ class MaterialFusionNet(nn.Module):
         hidden: Sequence[int] = (256, 128),
         dropout: Sequence[float] = (0.5, 0.3),
         tactile_norm: str = "none",
+        visual_init: str | None = None,
+        tactile_init: str | None = None,
+        freeze_init: bool = False,
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
@@ -131,6 +134,38 @@ class MaterialFusionNet(nn.Module):
         in_dim = (visual_dim if self.visual else 0) + (tactile_dim if self.tactile else 0)
         self.head = classifier_head(in_dim, hidden, dropout, num_classes)
         self.in_dim = in_dim
+        self.frozen: list[str] = []
+        for part, path in (("visual", visual_init), ("tactile", tactile_init)):
+            if path:
+                self._init_branch(part, path, freeze_init)
+
+    def _init_branch(self, part: str, path: str, freeze: bool) -> None:
+        """Load one branch from a trained material checkpoint (any variant that has it): staged fusion.
+
+        Late fusion of two randomly initialised branches lets the branch that learns slower (here the
+        visual one without ImageNet weights) add noise to the head; starting from the single-modality
+        runs and (``freeze``) training only the head makes the fused model a learned combination of
+        them.
+        """
+        from training.checkpoint_io import load_checkpoint
+
+        branch = getattr(self, part)
+        if branch is None:
+            raise ValueError(f"model.{part}_init: the {self.variant} variant has no {part} branch")
+        sd = load_checkpoint(path)["state_dict"]
+        prefix = next((p for p in (f"net.{part}.", f"{part}.") if any(k.startswith(p) for k in sd)), None)
+        if prefix is None:
+            raise ValueError(f"model.{part}_init: {path} holds no {part} branch weights")
+        branch.load_state_dict({k[len(prefix):]: v for k, v in sd.items() if k.startswith(prefix)})
+        if freeze:
+            branch.requires_grad_(False)
+            self.frozen.append(part)
+
+    def train(self, mode: bool = True) -> MaterialFusionNet:
+        super().train(mode)
+        for part in self.frozen:  # a frozen branch keeps its batch-norm statistics too
+            getattr(self, part).eval()
+        return self
 
     def tactile_features(self, tactile: torch.Tensor, has_tactile: torch.Tensor | None) -> torch.Tensor:
         assert self.tactile is not None
