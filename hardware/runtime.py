@@ -471,52 +471,105 @@ def placement_target(pose: np.ndarray, P: np.ndarray) -> np.ndarray:
     return sampling_pose(np.array([*(q - half), TABLE_Z]), np.array([*(q + half), TABLE_Z]), pose[2, 3])
 
 
+PLACE_CLEARANCE_MM = 8.0  # a target this close to a piece still lying there: the fingers would hit or grab it
+
+
+def placement_order(plan_json: dict[str, Any], grasps: dict[str, dict[str, Any]],
+                    clearance_mm: float = PLACE_CLEARANCE_MM) -> tuple[list[dict[str, Any]], list[str]]:
+    """The plan's moves in an order that never puts a piece onto (or within ``clearance_mm`` of) a piece
+    that has not moved yet; returns (placements, warnings).
+
+    The planned order (Prim's) ignores where the pieces lie now: a target can sit on a piece that is
+    moved later, which the gripper then cannot pick alone. Moves whose targets are clear go first, in
+    plan order; a move that stays blocked after every clear one is done anyway, with a warning (no
+    parking spot is planned). Footprints: the plan's fused table-mm contours (``contours``) or
+    ``footprints_mm`` (id -> outline as it lies); without them the plan order is kept."""
+    from reassembly.geometry import apply_transform, outline_overlap
+
+    faces = plan_json.get("turn_over", {})
+    moves = [p for asm in plan_json["assemblies"] for p in asm["placements"]
+             if p["order"] != 0 or faces.get(p["id"], False)]
+    lying = {i: np.asarray(c["fused_mm"], dtype=float) for i, c in (plan_json.get("contours") or {}).items()}
+    lying.update({i: np.asarray(c, dtype=float) for i, c in (plan_json.get("footprints_mm") or {}).items()})
+    if not all(p["id"] in lying for p in moves):
+        return moves, []
+
+    def target(p: dict[str, Any]) -> np.ndarray:
+        c = lying[p["id"]]
+        if faces.get(p["id"], False) and p["id"] in grasps:
+            c = reflect_about_grasp(c, np.asarray(grasps[p["id"]]["pose"]))
+        return apply_transform(np.asarray(p["transform"]), c)
+
+    def blockers(p: dict[str, Any], unmoved: set[str]) -> list[str]:
+        t = target(p)
+        out = []
+        for q in sorted(unmoved - {p["id"]}):
+            d = np.min(np.linalg.norm(t[:, None, :] - lying[q][None, ::4, :], axis=2))
+            if d < clearance_mm or outline_overlap(t, lying[q], 0.5) > 0:
+                out.append(q)
+        return out
+
+    pending, unmoved = list(moves), {p["id"] for p in moves}
+    ordered, warnings = [], []
+    while pending:
+        nxt = next((p for p in pending if not blockers(p, unmoved)), None)
+        if nxt is None:
+            nxt = pending[0]
+            warnings.append(f"{nxt['id']}: target within {clearance_mm:g} mm of {', '.join(blockers(nxt, unmoved))}, "
+                            "which still lie there; placed anyway")
+        pending.remove(nxt)
+        unmoved.discard(nxt["id"])
+        ordered.append(nxt)
+    return ordered, warnings
+
+
 def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
     """Move every planned fragment by its placement transform (table mm), turning it over first when
-    the plan says so; the anchor stays in place (it is turned over in place when it must be)."""
+    the plan says so; the anchor stays in place (it is turned over in place when it must be). Moves run
+    in ``placement_order``: none lands on a piece that has not moved yet when that can be avoided."""
     m = rig.config.motion
     faces = plan_json.get("turn_over", {})
     can_turn = bool(getattr(rig.gripper, "supports_turn_over", False))
     done = []
-    for asm in plan_json["assemblies"]:
-        for p in asm["placements"]:
-            turn = bool(faces.get(p["id"], False))
-            if p["order"] == 0 and not turn:
-                continue
-            if turn and not can_turn:
-                done.append({"id": p["id"], "skipped": "needs turn-over; this gripper has none (turn it by hand)",
-                             "turn_over": True})
-                continue
-            g = grasps[p["id"]]
-            pose = np.asarray(g["pose"])
-            target = placement_target(pose, np.asarray(p["transform"]))
-            width = g["width"]
-            above_src, above_dst = pose.copy(), target.copy()
-            above_src[2, 3] += m.approach_height
-            above_dst[2, 3] += m.approach_height
-            opening = min(1.0, (width + 0.02) / rig.config.geometry.stroke_m)
+    ordered, warnings = placement_order(plan_json, grasps)
+    for w in warnings:
+        log.warning("execute: %s", w)
+    for p in ordered:
+        turn = bool(faces.get(p["id"], False))
+        if turn and not can_turn:
+            done.append({"id": p["id"], "skipped": "needs turn-over; this gripper has none (turn it by hand)",
+                         "turn_over": True})
+            continue
+        g = grasps[p["id"]]
+        pose = np.asarray(g["pose"])
+        target = placement_target(pose, np.asarray(p["transform"]))
+        width = g["width"]
+        above_src, above_dst = pose.copy(), target.copy()
+        above_src[2, 3] += m.approach_height
+        above_dst[2, 3] += m.approach_height
+        opening = min(1.0, (width + 0.02) / rig.config.geometry.stroke_m)
+        rig.gripper.move_to(opening)
+        rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
+        rig.arm.move_l(pose, m.linear_speed, m.linear_accel)
+        state = rig.gripper.move_to(0.0)
+        if state is not None and GripState(state) != GripState.CAUGHT:  # None: dry run
+            # Nothing between the fingers: carrying an empty gripper to the target would log a
+            # placement that never happened.  Open, retreat, report it.
             rig.gripper.move_to(opening)
             rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
-            rig.arm.move_l(pose, m.linear_speed, m.linear_accel)
-            state = rig.gripper.move_to(0.0)
-            if state is not None and GripState(state) != GripState.CAUGHT:  # None: dry run
-                # Nothing between the fingers: carrying an empty gripper to the target would log a
-                # placement that never happened.  Open, retreat, report it.
-                rig.gripper.move_to(opening)
-                rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
-                done.append({"id": p["id"], "grip_state": GripState(state).name, "skipped": "not caught at pick"})
-                continue
-            rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
-            if turn:
-                rig.gripper.turn_over()
-            rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
-            place = target.copy()
-            place[2, 3] += m.place_clearance
-            rig.arm.move_l(place, m.linear_speed, m.linear_accel)
-            rig.gripper.move_to(opening)
-            rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
-            done.append({"id": p["id"], "grip_state": GripState(state).name if state is not None else None,
-                         "target_pose": target.tolist(), "turn_over": turn})
+            done.append({"id": p["id"], "grip_state": GripState(state).name, "skipped": "not caught at pick"})
+            continue
+        rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
+        if turn:
+            rig.gripper.turn_over()
+        rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
+        place = target.copy()
+        place[2, 3] += m.place_clearance
+        rig.arm.move_l(place, m.linear_speed, m.linear_accel)
+        rig.gripper.move_to(opening)
+        rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
+        done.append({"id": p["id"], "grip_state": GripState(state).name if state is not None else None,
+                     "target_pose": target.tolist(), "turn_over": turn})
     return done
 
 

@@ -125,7 +125,7 @@ class OraclePlanner:
         if len(dets) < 2:
             return {"assemblies": [], "unplaced": [], "frame": "table_mm", "turn_over": {}, "note": self.note}
         A = self.scene.fragments[gt[dets[0].id]]
-        placements, faces = [], {}
+        placements, faces, lying = [], {}, {}
         for order, d in enumerate(dets):
             f = self.scene.fragments[gt[d.id]]
             rel = invert(invert(A.to_parent) @ f.to_parent) @ (invert(A.pose) @ f.pose)
@@ -133,6 +133,9 @@ class OraclePlanner:
             v = np.asarray(f.mesh.vertices)
             G = A.pose @ invert(A.to_parent) @ f.to_parent
             cur = (v @ f.pose[:3, :3].T + f.pose[:3, 3])[:, :2] * 1000.0
+            # The footprint as it lies now (its 2D hull), for runtime.placement_order's clearance check.
+            hull = cv2.convexHull(cur.astype(np.float32)).reshape(-1, 2).astype(float)
+            lying[d.id] = np.round(hull, 3).tolist()
             if faces[d.id]:
                 cur = reflect_about_grasp(cur, np.asarray(grasps[d.id]["pose"]), keep_order=True)
             goal = (v @ G[:3, :3].T + G[:3, 3])[:, :2] * 1000.0
@@ -141,7 +144,7 @@ class OraclePlanner:
                                "score": 1.0, "transform": np.round(P, 6).tolist()})
         return {"assemblies": [{"parent_object": A.object_id, "anchor": dets[0].id, "placements": placements,
                                 "loop_closures": []}], "unplaced": [], "frame": "table_mm", "turn_over": faces,
-                "note": self.note}
+                "footprints_mm": lying, "note": self.note}
 
 
 def rigid_fit_2d(src: np.ndarray, dst: np.ndarray) -> np.ndarray:

@@ -153,3 +153,32 @@ def test_turn_over_refused_without_the_capability(spy_gripper) -> None:
     with pytest.raises(SafetyViolation, match="turn_over"):
         g.turn_over()
     assert spy.calls == []
+
+
+def _square_mm(x0: float, y0: float, side: float = 20.0) -> list[list[float]]:
+    s = np.linspace(0.0, side, 21)[:-1]
+    pts = np.concatenate([np.column_stack([s, 0 * s]), np.column_stack([0 * s + side, s]),
+                          np.column_stack([side - s, 0 * s + side]), np.column_stack([0 * s, side - s])])
+    return (pts + [x0, y0]).tolist()
+
+
+def test_placement_order_never_lands_on_a_piece_still_lying_there() -> None:
+    """Plan order a, b: a's target is where b lies now. b must move first; a blocked-both-ways plan is
+    still executed, with a warning."""
+    from hardware.runtime import placement_order
+
+    def move(dx: float) -> list[list[float]]:
+        return [[1.0, 0.0, dx], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+
+    contours = {"anchor": {"fused_mm": _square_mm(0, 0)}, "a": {"fused_mm": _square_mm(100, 0)},
+                "b": {"fused_mm": _square_mm(50, 0)}}
+    plan = {"assemblies": [{"placements": [{"id": "anchor", "order": 0, "transform": move(0)},
+                                           {"id": "a", "order": 1, "transform": move(-50.0)},  # onto b
+                                           {"id": "b", "order": 2, "transform": move(-30.0)}]}],
+            "turn_over": {}, "contours": contours}
+    order, warnings = placement_order(plan, {})
+    assert [p["id"] for p in order] == ["b", "a"] and warnings == []
+    # a onto b and b onto a: nothing is clear, the plan order is kept and both are reported.
+    plan["assemblies"][0]["placements"][2]["transform"] = move(50.0)
+    order, warnings = placement_order(plan, {})
+    assert [p["id"] for p in order] == ["a", "b"] and len(warnings) == 1 and warnings[0].startswith("a:")
