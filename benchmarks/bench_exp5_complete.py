@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         "paper": PAPER, "summary": summary, "per_material": per_material,
         "wall_seconds": time.perf_counter() - t_start,
     }
-    out = write_result(name, figures)
+    out = write_result(name, figures, args.out)
     print(out)
     for m, r in per_material.items():
         s = r["visual_tactile"]

@@ -30,9 +30,11 @@ def machine() -> dict[str, Any]:
             "cpu_count": os.cpu_count(), "commit": commit}
 
 
-def write_result(name: str, figures: dict[str, Any]) -> Path:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / f"{name}.json"
+def write_result(name: str, figures: dict[str, Any], out_dir: Path | None = None) -> Path:
+    """``<out_dir or RESULTS>/<name>.json`` with the machine, the command and the figures."""
+    out_dir = Path(out_dir) if out_dir is not None else RESULTS
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = out_dir / f"{name}.json"
     payload = {"benchmark": name, "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                "command": " ".join([Path(sys.executable).name, *sys.argv]), "machine": machine(),
                "figures": figures}
