@@ -475,24 +475,30 @@ PLACE_CLEARANCE_MM = 8.0  # a target this close to a piece still lying there: th
 
 
 def placement_order(plan_json: dict[str, Any], grasps: dict[str, dict[str, Any]],
-                    clearance_mm: float = PLACE_CLEARANCE_MM) -> tuple[list[dict[str, Any]], list[str]]:
+                    clearance_mm: float = PLACE_CLEARANCE_MM,
+                    area_mm: tuple[np.ndarray, np.ndarray] | None = None
+                    ) -> tuple[list[dict[str, Any]], list[str], dict[str, dict[str, Any]]]:
     """The plan's moves in an order that never puts a piece onto (or within ``clearance_mm`` of) a piece
-    that has not moved yet; returns (placements, warnings).
+    that has not moved yet; returns (moves, warnings, grasps after the moves).
 
     The planned order (Prim's) ignores where the pieces lie now: a target can sit on a piece that is
     moved later, which the gripper then cannot pick alone. Moves whose targets are clear go first, in
-    plan order; a move that stays blocked after every clear one is done anyway, with a warning (no
-    parking spot is planned). Footprints: the plan's fused table-mm contours (``contours``) or
-    ``footprints_mm`` (id -> outline as it lies); without them the plan order is kept."""
+    plan order. When every remaining move is blocked, the piece blocking most of them is first moved
+    to a free spot inside ``area_mm`` (table-mm (min, max) corners; a ``park`` move, a pure
+    translation), and its own move then starts from there (its transform composed with the park's
+    inverse, its grasp moved with it). With no free spot the first blocked move is done anyway, with a
+    warning. Footprints: the plan's fused table-mm contours (``contours``) or ``footprints_mm``
+    (id -> outline as it lies); without them the plan order is kept."""
     from reassembly.geometry import apply_transform, outline_overlap
 
     faces = plan_json.get("turn_over", {})
-    moves = [p for asm in plan_json["assemblies"] for p in asm["placements"]
+    moves = [dict(p) for asm in plan_json["assemblies"] for p in asm["placements"]
              if p["order"] != 0 or faces.get(p["id"], False)]
     lying = {i: np.asarray(c["fused_mm"], dtype=float) for i, c in (plan_json.get("contours") or {}).items()}
     lying.update({i: np.asarray(c, dtype=float) for i, c in (plan_json.get("footprints_mm") or {}).items()})
+    grasps = dict(grasps)
     if not all(p["id"] in lying for p in moves):
-        return moves, []
+        return moves, [], grasps
 
     def target(p: dict[str, Any]) -> np.ndarray:
         c = lying[p["id"]]
@@ -500,27 +506,62 @@ def placement_order(plan_json: dict[str, Any], grasps: dict[str, dict[str, Any]]
             c = reflect_about_grasp(c, np.asarray(grasps[p["id"]]["pose"]))
         return apply_transform(np.asarray(p["transform"]), c)
 
+    def near(a: np.ndarray, b: np.ndarray) -> bool:
+        d = np.min(np.linalg.norm(a[:, None, :] - b[None, ::4, :], axis=2))
+        return bool(d < clearance_mm or outline_overlap(a, b, 0.5) > 0)
+
     def blockers(p: dict[str, Any], unmoved: set[str]) -> list[str]:
         t = target(p)
-        out = []
-        for q in sorted(unmoved - {p["id"]}):
-            d = np.min(np.linalg.norm(t[:, None, :] - lying[q][None, ::4, :], axis=2))
-            if d < clearance_mm or outline_overlap(t, lying[q], 0.5) > 0:
-                out.append(q)
-        return out
+        return [q for q in sorted(unmoved - {p["id"]}) if near(t, lying[q])]
+
+    def park_spot(q: str, pending: list[dict[str, Any]], placed: list[np.ndarray]) -> np.ndarray | None:
+        """A translation putting q clear of every piece lying, placed or still to be placed."""
+        if area_mm is None:
+            return None
+        lo, hi = np.asarray(area_mm[0], float), np.asarray(area_mm[1], float)
+        keep_out = [lying[i] for i in lying if i != q] + placed + [target(p) for p in pending]
+        for r in np.arange(60.0, 301.0, 30.0):
+            for a in np.radians(np.arange(0.0, 360.0, 45.0)):
+                T = np.eye(3)
+                T[:2, 2] = r * np.array([np.cos(a), np.sin(a)])
+                fp = apply_transform(T, lying[q])
+                if np.all(fp.min(axis=0) >= lo) and np.all(fp.max(axis=0) <= hi) and \
+                        not any(near(fp, k) for k in keep_out):
+                    return T
+        return None
 
     pending, unmoved = list(moves), {p["id"] for p in moves}
-    ordered, warnings = [], []
+    ordered, warnings, placed = [], [], []
+    parked: set[str] = set()
     while pending:
         nxt = next((p for p in pending if not blockers(p, unmoved)), None)
         if nxt is None:
+            counts: dict[str, int] = {}
+            for p in pending:
+                for q in blockers(p, unmoved):
+                    counts[q] = counts.get(q, 0) + 1
+            q = max(sorted(counts), key=lambda i: counts[i])
+            T = park_spot(q, pending, placed) if q not in parked else None
+            if T is not None and q in grasps:
+                ordered.append({"id": q, "order": -1, "transform": T.tolist(), "park": True, "grasp": grasps[q]})
+                parked.add(q)
+                lying[q] = apply_transform(T, lying[q])
+                g = np.asarray(grasps[q]["pose"])
+                grasps[q] = {**grasps[q], "pose": placement_target(g, T)}
+                for p in pending:
+                    if p["id"] == q:
+                        p["transform"] = (np.asarray(p["transform"]) @ np.linalg.inv(T)).tolist()
+                continue
             nxt = pending[0]
             warnings.append(f"{nxt['id']}: target within {clearance_mm:g} mm of {', '.join(blockers(nxt, unmoved))}, "
-                            "which still lie there; placed anyway")
+                            "which still lie there and have no free parking spot; placed anyway")
         pending.remove(nxt)
         unmoved.discard(nxt["id"])
+        placed.append(target(nxt))
+        if nxt["id"] in grasps:
+            nxt["grasp"] = grasps[nxt["id"]]  # where it is picked: its parking spot if it was parked
         ordered.append(nxt)
-    return ordered, warnings
+    return ordered, warnings, grasps
 
 
 def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
@@ -531,18 +572,25 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
     faces = plan_json.get("turn_over", {})
     can_turn = bool(getattr(rig.gripper, "supports_turn_over", False))
     done = []
-    ordered, warnings = placement_order(plan_json, grasps)
+    sf = rig.config.safety
+    margin = 30.0  # mm: the gripper's jaws around a parked piece stay inside the workspace box
+    area = (np.asarray(sf.workspace_min[:2]) * 1000.0 + margin, np.asarray(sf.workspace_max[:2]) * 1000.0 - margin)
+    moves, warnings, _ = placement_order(plan_json, grasps, area_mm=area)
     for w in warnings:
         log.warning("execute: %s", w)
-    for p in ordered:
-        turn = bool(faces.get(p["id"], False))
+    failed_park: dict[str, np.ndarray] = {}  # id -> the park transform that did not happen
+    for p in moves:
+        turn = bool(faces.get(p["id"], False)) and not p.get("park", False)
         if turn and not can_turn:
             done.append({"id": p["id"], "skipped": "needs turn-over; this gripper has none (turn it by hand)",
                          "turn_over": True})
             continue
-        g = grasps[p["id"]]
+        g = p.get("grasp") or grasps[p["id"]]
+        transform = np.asarray(p["transform"])
+        if p["id"] in failed_park and not p.get("park"):  # still where it lay: the plan's own move
+            g, transform = grasps[p["id"]], transform @ failed_park[p["id"]]
         pose = np.asarray(g["pose"])
-        target = placement_target(pose, np.asarray(p["transform"]))
+        target = placement_target(pose, transform)
         width = g["width"]
         above_src, above_dst = pose.copy(), target.copy()
         above_src[2, 3] += m.approach_height
@@ -557,7 +605,10 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
             # placement that never happened.  Open, retreat, report it.
             rig.gripper.move_to(opening)
             rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
-            done.append({"id": p["id"], "grip_state": GripState(state).name, "skipped": "not caught at pick"})
+            done.append({"id": p["id"], "grip_state": GripState(state).name, "skipped": "not caught at pick",
+                         **({"park": True} if p.get("park") else {})})
+            if p.get("park"):
+                failed_park[p["id"]] = np.asarray(p["transform"])
             continue
         rig.arm.move_l(above_src, m.linear_speed, m.linear_accel)
         if turn:
@@ -569,7 +620,7 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
         rig.gripper.move_to(opening)
         rig.arm.move_l(above_dst, m.linear_speed, m.linear_accel)
         done.append({"id": p["id"], "grip_state": GripState(state).name if state is not None else None,
-                     "target_pose": target.tolist(), "turn_over": turn})
+                     "target_pose": target.tolist(), "turn_over": turn, **({"park": True} if p.get("park") else {})})
     return done
 
 
@@ -637,8 +688,10 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
                                 if planner is None else planner(dets, K, cam, grasps))
         placed = runlog.step("execute", lambda: execute_placements(rig, plan_json, grasps)) if execute else []
         rig.arm.move_j(rig.observe_joints, cfg.motion.joint_speed, cfg.motion.joint_accel)
-    summary = {"fragments": len(dets), "placed": sum(not e.get("skipped") for e in placed),
-               "turned_over": [e["id"] for e in placed if e.get("turn_over") and not e.get("skipped")],
-               "not_caught": [e["id"] for e in placed if e.get("skipped")], "unplaced": plan_json.get("unplaced", []),
+    final = [e for e in placed if not e.get("park")]  # parking moves are on the way, not placements
+    summary = {"fragments": len(dets), "placed": sum(not e.get("skipped") for e in final),
+               "turned_over": [e["id"] for e in final if e.get("turn_over") and not e.get("skipped")],
+               "not_caught": sorted({e["id"] for e in final if e.get("skipped")}),
+               "unplaced": plan_json.get("unplaced", []),
                "refused_commands": len(rig.commands.refused()), "dry_run": cfg.run.dry_run}
     return runlog.step("summary", lambda: summary)

@@ -123,9 +123,14 @@ def _mirrored(scene: SimScene, anchor: str, fid: str) -> bool:
     return bool(D[2, 2] < 0.0)
 
 
+def _executed(steps: dict[str, Any]) -> set[str]:
+    """Ids whose planned move was carried out (parking moves on the way do not count)."""
+    return {p["id"] for p in steps.get("execute", {}).get("result", []) if not p.get("skipped") and not p.get("park")}
+
+
 def placement_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene) -> dict[str, Any]:
     plan = steps.get("plan", {}).get("result", {"assemblies": [], "unplaced": []})
-    executed = {p["id"] for p in steps.get("execute", {}).get("result", []) if not p.get("skipped")}
+    executed = _executed(steps)
     turned = plan.get("turn_over", {})
     rows, anchors = [], []
     for asm in plan["assemblies"]:
@@ -180,7 +185,7 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
 
     plan = steps.get("plan", {}).get("result", {})
     shifts, faces = plan.get("centring_shift_mm", {}), plan.get("turn_over", {})
-    executed = {p["id"] for p in steps.get("execute", {}).get("result", []) if not p.get("skipped")}
+    executed = _executed(steps)
     rows = []
     for asm in plan.get("assemblies", []):
         for p in asm["placements"]:

@@ -176,9 +176,22 @@ def test_placement_order_never_lands_on_a_piece_still_lying_there() -> None:
                                            {"id": "a", "order": 1, "transform": move(-50.0)},  # onto b
                                            {"id": "b", "order": 2, "transform": move(-30.0)}]}],
             "turn_over": {}, "contours": contours}
-    order, warnings = placement_order(plan, {})
+    order, warnings, _ = placement_order(plan, {})
     assert [p["id"] for p in order] == ["b", "a"] and warnings == []
-    # a onto b and b onto a: nothing is clear, the plan order is kept and both are reported.
+    # a onto b and b onto a: without room to park, the plan order is kept and the block reported.
     plan["assemblies"][0]["placements"][2]["transform"] = move(50.0)
-    order, warnings = placement_order(plan, {})
+    order, warnings, _ = placement_order(plan, {})
     assert [p["id"] for p in order] == ["a", "b"] and len(warnings) == 1 and warnings[0].startswith("a:")
+    # With room: a is parked first, b moves onto a's old spot, then a goes from the parking spot to b's
+    # old spot (its transform composed with the park's inverse, its grasp moved along).
+    pose = np.eye(4)
+    pose[:3, 3] = [0.11, 0.01, 0.05]
+    grasps = {"a": {"pose": pose, "width": 0.02}, "b": {"pose": pose, "width": 0.02}}
+    order, warnings, after = placement_order(plan, grasps, area_mm=(np.array([-400.0, -400.0]),
+                                                                   np.array([400.0, 400.0])))
+    assert [(p["id"], bool(p.get("park"))) for p in order] == [("a", True), ("b", False), ("a", False)]
+    assert warnings == []
+    park, final = np.asarray(order[0]["transform"]), np.asarray(order[2]["transform"])
+    assert np.allclose(final @ park, move(-50.0))  # the same end pose as the plan's
+    assert not np.allclose(after["a"]["pose"], pose) and np.allclose(after["b"]["pose"], pose)
+    assert np.allclose(plan["assemblies"][0]["placements"][1]["transform"], move(-50.0))  # plan untouched
