@@ -93,17 +93,6 @@ def _dataset_seeds(root: str) -> list[int]:
     return sorted(seeds)
 
 
-def _finite(obj: Any) -> Any:
-    """NaN (e.g. a corner error with no matched fragment) -> None: strict JSON has no NaN."""
-    if isinstance(obj, float) and obj != obj:
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def _pairs(items: list[str]) -> dict[str, str]:
     out = {}
     for it in items:
@@ -224,7 +213,9 @@ def main() -> None:
                      "runs_dir": str((REPO / args.runs_dir / stamp).relative_to(REPO))},
         "results": results,
     }
-    out = write_result(args.name, _finite(figures))
+    from training.evaluate import finite_json
+
+    out = write_result(args.name, finite_json(figures))
     print(f"wrote {out}")
 
 

@@ -193,14 +193,14 @@ def to_markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _finite(obj: Any) -> Any:
+def finite_json(obj: Any) -> Any:
     """NaN -> None, so that report.json is strict JSON (a set where no fragment matched has no corner error)."""
     if isinstance(obj, float) and math.isnan(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: finite_json(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
     return obj
 
 
@@ -273,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"corner {pooled['corner_px_mean']:.2f} px", flush=True)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "report.json").write_text(json.dumps(_finite(report), indent=1, default=str))
+        (out / "report.json").write_text(json.dumps(finite_json(report), indent=1, default=str))
         (out / "report.md").write_text(to_markdown(report))
     except TransFragInputError as e:
         print(f"error: {e}", file=sys.stderr)

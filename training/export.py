@@ -24,6 +24,17 @@ from omegaconf import DictConfig, OmegaConf
 from training.errors import TransFragInputError
 
 
+def set_onnx_metadata(onnx_path: Path, meta: dict[str, Any]) -> None:
+    """Replace the ONNX file's metadata_props by ``meta`` (non-strings as JSON): what the rig reads."""
+    import onnx
+
+    model = onnx.load(str(onnx_path))
+    del model.metadata_props[:]
+    for k, v in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = k, v if isinstance(v, str) else json.dumps(v)
+    onnx.save(model, str(onnx_path))
+
 def export(
     checkpoint: str | Path,
     out_dir: str | Path | None = None,
@@ -34,7 +45,6 @@ def export(
     parity: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Export a checkpoint; returns the metadata dict (also written as ``<stem>.json``)."""
-    import onnx
     import torch
     from safetensors.torch import save_file
 
@@ -87,12 +97,7 @@ def export(
             dynamic_shapes={"x": {0: batch}}, external_data=False, verbose=False,
         )
     prog.save(str(onnx_path))
-    model = onnx.load(str(onnx_path))
-    del model.metadata_props[:]
-    for k, v in meta.items():
-        entry = model.metadata_props.add()
-        entry.key, entry.value = k, v if isinstance(v, str) else json.dumps(v)
-    onnx.save(model, str(onnx_path))
+    set_onnx_metadata(onnx_path, meta)
 
     hp_json = json.dumps({k: hp.get(k) for k in ("model", "postprocess", "data_meta", "seed", "threshold")})
     save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(st_path),

@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from training.errors import TransFragInputError
+from training.export import set_onnx_metadata
 from training.infer.material_onnx import MATERIAL_FORMAT
 
 INPUTS = {"fused": ("visual", "tactile", "has_tactile"), "visual": ("visual",), "tactile": ("tactile",)}
@@ -76,17 +77,6 @@ def parity_check(graph: nn.Module, onnx_path: Path, variant: str, vs: int, ts: i
     agree = bool((ref.argmax(1) == got.argmax(1)).all())
     return {"batch": batch, "seed": seed, "max_abs_prob_diff": diff, "argmax_agree": agree, "atol": atol,
             "passed": bool(diff <= atol and agree)}
-
-
-def _set_metadata(onnx_path: Path, meta: dict[str, Any]) -> None:
-    import onnx
-
-    model = onnx.load(str(onnx_path))
-    del model.metadata_props[:]
-    for k, v in meta.items():
-        entry = model.metadata_props.add()
-        entry.key, entry.value = k, v if isinstance(v, str) else json.dumps(v)
-    onnx.save(model, str(onnx_path))
 
 
 def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, opset: int = 18,
@@ -156,7 +146,7 @@ def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, o
         else:
             torch.onnx.export(graph, xs, str(onnx_path), dynamo=False, opset_version=opset, input_names=names,
                               output_names=["logits"], dynamic_axes={k: {0: "batch"} for k in [*names, "logits"]})
-    _set_metadata(onnx_path, meta)
+    set_onnx_metadata(onnx_path, meta)
 
     hp_json = json.dumps({k: hp.get(k) for k in ("model", "class_names", "data_meta", "seed")})
     save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(st_path),
