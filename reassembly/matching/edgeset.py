@@ -27,6 +27,7 @@ class EdgeSet:
     # selections): junctions where the break meets the intact outline, and the rim circle if round.
     junctions: list[Junction] = field(default_factory=list)
     circle: Circle | None = None
+    intact: np.ndarray | None = None  # (m, 2) intact outline points, for the pair's common rim fit
 
 
 def _circular_runs(sel: np.ndarray) -> list[np.ndarray]:
@@ -55,10 +56,11 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None,
     if structure is None:
         structure = use is not None
     junctions: list[Junction] = []
-    circle = None
+    circle = intact = None
     if structure and use is not None:
         junctions, _ = find_junctions(contour.points_mm, use)
         circle = intact_circle(contour.points_mm, use)
+        intact = contour.points_mm[~np.asarray(use, dtype=bool)]
     if use is None:
         use = contour.touch if contour.touch.any() else np.ones(len(contour.points_mm), dtype=bool)
     use = np.asarray(use, dtype=bool)
@@ -70,7 +72,7 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None,
     return EdgeSet(points=contour.points_mm[order], height=contour.height_mm[order],
                    gradient=contour.gradient[order],
                    runs=[np.arange(sizes[i], sizes[i + 1]) for i in range(len(runs))], outline=contour.points_mm,
-                   junctions=junctions, circle=circle)
+                   junctions=junctions, circle=circle, intact=intact)
 
 
 def edge_set_from_profile(profile: TactileProfile, window_px: int = 5) -> EdgeSet:

@@ -73,6 +73,47 @@ def fit_circle(points: np.ndarray) -> Circle | None:
     return Circle(c + m, r, rms)
 
 
+def _circle_rms(points: np.ndarray, centre: np.ndarray, radius: float) -> float:
+    return float(np.sqrt(np.mean((np.linalg.norm(points - centre, axis=1) - radius) ** 2)))
+
+
+def fit_circles_common_radius(points_a: np.ndarray, points_b: np.ndarray,
+                              loss_scale_mm: float = 0.5) -> tuple[Circle, Circle] | None:
+    """Circles through two point sets that share one radius (two fragments of one round rim).
+
+    Why: a short rim arc (a fragment with little intact outline, or a noisy segmentation mask)
+    determines its own radius badly: 0.75 mm of boundary noise turns a 77 mm rim into a 30 mm
+    circle with a low RMS. Mates share the rim, so the longer arc fixes the radius and the
+    shorter one only its centre. Robust (soft-L1) least squares over both sets; each returned
+    circle's ``rms`` is its own set's residual, so a pair from two different rims shows up as a
+    large RMS on one side. None when a set is degenerate.
+    """
+    from scipy.optimize import least_squares
+
+    pa, pb = np.asarray(points_a, dtype=float), np.asarray(points_b, dtype=float)
+    ca, cb = fit_circle(pa), fit_circle(pb)
+    if ca is None or cb is None:
+        return None
+    # Start from the longer arc's radius; move the other centre along its own normal to match it.
+    r0 = ca.radius if len(pa) >= len(pb) else cb.radius
+    starts = []
+    for p, c in ((pa, ca), (pb, cb)):
+        mid = p.mean(axis=0)
+        n = c.centre - mid
+        starts.append(mid + n / max(np.linalg.norm(n), 1e-9) * r0)
+    x0 = np.concatenate([starts[0], starts[1], [r0]])
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.linalg.norm(pa - x[:2], axis=1) - x[4], np.linalg.norm(pb - x[2:4], axis=1) - x[4]])
+
+    sol = least_squares(residuals, x0, loss="soft_l1", f_scale=loss_scale_mm)
+    x = sol.x
+    if not np.all(np.isfinite(x)) or x[4] <= 0:
+        return None
+    r = float(x[4])
+    return Circle(x[:2].copy(), r, _circle_rms(pa, x[:2], r)), Circle(x[2:4].copy(), r, _circle_rms(pb, x[2:4], r))
+
+
 def _clean_labels(arc_step: np.ndarray, fracture: np.ndarray, min_run_mm: float) -> np.ndarray:
     """Drop runs (of either label) shorter than ``min_run_mm``: label noise at corners, not structure."""
     lab = fracture.copy()
@@ -217,7 +258,7 @@ def find_junctions(points: np.ndarray, fracture: np.ndarray, min_intact_mm: floa
     return out, lab
 
 
-def intact_circle(points: np.ndarray, fracture: np.ndarray, max_rms_mm: float = 0.5, min_radius_mm: float = 10.0,
+def intact_circle(points: np.ndarray, fracture: np.ndarray, max_rms_mm: float = 1.0, min_radius_mm: float = 10.0,
                   max_radius_mm: float = 1000.0, min_intact_mm: float = 15.0) -> Circle | None:
     """One circle through all intact points (a round object's rim), or None if they are not on one."""
     pts = np.asarray(points, dtype=float)

@@ -23,7 +23,7 @@ from reassembly.matching.edgeset import EdgeSet, edge_set_from_contour, edge_set
 from reassembly.matching.flip import complement_gradients, flip_profile
 from reassembly.matching.gradient import gradient_score
 from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
-from reassembly.matching.rim import band_coverage, junction_hypotheses, rim_refine
+from reassembly.matching.rim import band_coverage, junction_hypotheses, pair_rim, rim_refine, rim_sweep_hypotheses
 from reassembly.types import TactileProfile
 
 
@@ -128,7 +128,7 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree) -> 
     contact would bias the pose by the projected face width. Ranked by S(T) x band coverage.
     """
     best: tuple[float, np.ndarray, ScoreBreakdown, list[tuple[int, int]]] | None = None
-    H = junction_hypotheses(A, B)
+    H = junction_hypotheses(A, B) + (rim_sweep_hypotheses(A, B, cfg) if cfg.rim_sweep else [])
     for T0 in H:
         res = icp_2d(B.points, A.points, init=T0, max_iter=cfg.icp_max_iter, max_dist=cfg.band_mm, target_tree=tree,
                      trim_fraction=0.2)
@@ -164,7 +164,7 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -
     cfg = config or MatchConfig()
     tree = cKDTree(A.points)
     if cfg.use_junctions and A.junctions and B.junctions:
-        jm = _junction_match(A, B, cfg, tree)
+        jm = _junction_match(*pair_rim(A, B, cfg), cfg, tree)
         if jm is not None:
             return jm
     H = hypotheses(A, B, cfg)

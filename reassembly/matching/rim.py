@@ -9,14 +9,17 @@ determined than any single contour point).
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reassembly.geometry import apply_transform, make_transform, rotation_part
+from reassembly.geometry import apply_transform, make_transform, rasterize, rotation_part
 from reassembly.icp import rigid_fit
 from reassembly.matching.config import MatchConfig
 from reassembly.matching.edgeset import EdgeSet
-from reassembly.matching.junctions import Junction
+from reassembly.matching.junctions import Junction, fit_circles_common_radius
 
 
 def _angle(v: np.ndarray) -> float:
@@ -34,6 +37,84 @@ def junction_transform(ja: Junction, jb: Junction) -> np.ndarray:
 def junction_hypotheses(A: EdgeSet, B: EdgeSet) -> list[np.ndarray]:
     """One transform per complementary junction pair (A's run start with B's run end and vice versa)."""
     return [junction_transform(ja, jb) for ja in A.junctions for jb in B.junctions if ja.kind == -jb.kind]
+
+
+def _on_circle_tangent(j: Junction, centre: np.ndarray) -> Junction:
+    """The junction with its tangent taken from the rim circle (perpendicular to the radius), in its
+    direction of travel."""
+    r = j.point - centre
+    t = np.array([-r[1], r[0]]) / max(float(np.linalg.norm(r)), 1e-12)
+    return replace(j, tangent=t if t @ j.tangent >= 0 else -t)
+
+
+def pair_rim(A: EdgeSet, B: EdgeSet, cfg: MatchConfig) -> tuple[EdgeSet, EdgeSet]:
+    """A and B with rim circles re-fitted jointly (one radius) and junction tangents taken from them.
+
+    Only when both fragments' intact outlines are round on their own (``circle`` set) and each still
+    fits the common-radius circle within ``cfg.rim_max_rms_mm``; otherwise A and B come back as they
+    are. Why: a local tangent fitted to a few centimetres of a noisy mask outline is 6-20 deg off;
+    the radius of the rim through both fragments' arcs is far better determined, and a junction on
+    the rim has the tangent perpendicular to it.
+    """
+    if A.circle is None or B.circle is None or A.intact is None or B.intact is None:
+        return A, B
+    fit = fit_circles_common_radius(A.intact, B.intact)
+    if fit is None or max(fit[0].rms, fit[1].rms) > cfg.rim_max_rms_mm:
+        return A, B
+    out = []
+    for es, c in ((A, fit[0]), (B, fit[1])):
+        on_rim = [abs(np.linalg.norm(j.point - c.centre) - c.radius) <= cfg.junction_tol_mm for j in es.junctions]
+        js = [_on_circle_tangent(j, c.centre) if ok else j for j, ok in zip(es.junctions, on_rim, strict=True)]
+        out.append(replace(es, circle=c, junctions=js))
+    return out[0], out[1]
+
+
+def _inside_depth(outline: np.ndarray, raster_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (mm) into a closed outline, rasterised: (grid, origin); 0 outside."""
+    lo = outline.min(axis=0) - 2 * raster_mm
+    shape = tuple(int(np.ceil(x)) + 3 for x in ((outline.max(axis=0) - lo) / raster_mm)[::-1])
+    inside = rasterize(outline, shape, lo, raster_mm).astype(np.uint8)
+    return cv2.distanceTransform(inside, cv2.DIST_L2, 3) * raster_mm, lo
+
+
+def _lookup(grid: np.ndarray, origin: np.ndarray, raster_mm: float, pts: np.ndarray) -> np.ndarray:
+    ij = np.round((pts - origin) / raster_mm).astype(int)
+    ok = (ij[:, 0] >= 0) & (ij[:, 1] >= 0) & (ij[:, 0] < grid.shape[1]) & (ij[:, 1] < grid.shape[0])
+    out = np.zeros(len(pts))
+    out[ok] = grid[ij[ok, 1], ij[ok, 0]]
+    return out
+
+
+def rim_sweep_hypotheses(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, step_deg: float = 1.0,
+                         top: int = 4) -> list[np.ndarray]:
+    """Rotations of B about the shared rim centre (centres coincide) at the strongest local maxima of
+    fracture-point coverage within the slant band, less the share of B's outline pushed deeper than
+    the band into A.
+
+    The rim fixes two of the three degrees of freedom, so a 1-D sweep replaces the junction guess:
+    it still works when a noisy mask puts the junction corner or its tangent off, and no pose in it
+    slides a piece off the rim (the wrong slides of long straight breaks that win on coverage).
+    """
+    if not _circles_compatible(A, B, cfg) or A.outline is None or B.outline is None:
+        return []
+    cA, cB = A.circle.centre, B.circle.centre
+    tree = cKDTree(A.points)
+    depth, origin = _inside_depth(A.outline, cfg.overlap_raster_mm)
+    th = np.radians(np.arange(0.0, 360.0, step_deg))
+    Bf, Bo = B.points - cB, B.outline - cB
+    score = np.empty(len(th))
+    for i, t in enumerate(th):
+        R = np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])  # row vectors: p @ R = rotate by t
+        d, _ = tree.query(Bf @ R + cA, k=1, distance_upper_bound=cfg.band_mm)
+        deep = _lookup(depth, origin, cfg.overlap_raster_mm, Bo @ R + cA) > cfg.band_mm
+        score[i] = np.mean(np.isfinite(d)) - np.mean(deep)
+    peak = (score >= np.roll(score, 1)) & (score > np.roll(score, -1)) & (score >= cfg.min_band_coverage)
+    best = sorted(np.nonzero(peak)[0], key=lambda i: -score[i])[:top]
+    out = []
+    for i in best:
+        R = make_transform(th[i])[:2, :2]
+        out.append(make_transform(th[i], *(cA - R @ cB)))
+    return out
 
 
 def _circles_compatible(A: EdgeSet, B: EdgeSet, cfg: MatchConfig) -> bool:
