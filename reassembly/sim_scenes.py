@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from datagen.geometry.fracture import FractureConfig, fracture_object
 from datagen.geometry.objects import make_object
@@ -96,13 +97,21 @@ class SimFragment:
         return visual_contour_mm(self.mask, self.mm_per_px, spacing_mm)
 
     def fracture_flags(self, points_mm: np.ndarray, tol_px: int = 2) -> np.ndarray:
-        """True where a contour point lies on the broken part of the outline (ground truth)."""
+        """True where a contour point lies on the broken part of the outline (ground truth).
+
+        Each point takes the label of the nearest silhouette boundary pixel: a fused contour's touch
+        points lie up to ~2 mm inside the silhouette (the half-depth edge of a slanted break), where
+        a pixel lookup would call them intact outline.
+        """
         k = np.ones((2 * tol_px + 1,) * 2, np.uint8)
         near = cv2.dilate(self.fracture_mask.astype(np.uint8), k).astype(bool)
-        px = np.round(np.asarray(points_mm) / self.mm_per_px).astype(int)
-        px[:, 0] = np.clip(px[:, 0], 0, near.shape[1] - 1)
-        px[:, 1] = np.clip(px[:, 1], 0, near.shape[0] - 1)
-        return near[px[:, 1], px[:, 0]]
+        m = self.mask.astype(np.uint8)
+        edge = np.argwhere(m & ~cv2.erode(m, np.ones((3, 3), np.uint8)).astype(bool))  # (row, col)
+        if len(edge) == 0:
+            return np.zeros(len(points_mm), dtype=bool)
+        px = np.asarray(points_mm, dtype=float) / self.mm_per_px
+        _, j = cKDTree(edge[:, ::-1].astype(float)).query(px, k=1)
+        return near[edge[j, 0], edge[j, 1]]
 
 
 @dataclass

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reassembly.contour import FusedContour, profile_edge_samples
+from reassembly.geometry import arc_lengths
 from reassembly.matching.junctions import Circle, Junction, find_junctions, intact_circle
 from reassembly.types import TactileProfile
 
@@ -59,8 +60,15 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None,
     circle = intact = None
     if structure and use is not None:
         junctions, _ = find_junctions(contour.points_mm, use)
-        circle = intact_circle(contour.points_mm, use)
-        intact = contour.points_mm[~np.asarray(use, dtype=bool)]
+        # The rim circle from the vision part of the intact outline: presses near a junction touch the
+        # rim too, and each press carries the robot's pose error (0.3 mm / 1 deg), which the long arc
+        # seen by the camera averages out. Touched rim is used only when under 15 mm of rim is seen.
+        rim = ~np.asarray(use, dtype=bool)
+        seen = rim & ~np.asarray(contour.touch, dtype=bool)
+        step = np.diff(arc_lengths(contour.points_mm))
+        rim = seen if step[seen].sum() >= 15.0 else rim
+        circle = intact_circle(contour.points_mm, ~rim)
+        intact = contour.points_mm[rim]
     if use is None:
         use = contour.touch if contour.touch.any() else np.ones(len(contour.points_mm), dtype=bool)
     use = np.asarray(use, dtype=bool)

@@ -77,16 +77,26 @@ def _circle_rms(points: np.ndarray, centre: np.ndarray, radius: float) -> float:
     return float(np.sqrt(np.mean((np.linalg.norm(points - centre, axis=1) - radius) ** 2)))
 
 
-def fit_circles_common_radius(points_a: np.ndarray, points_b: np.ndarray,
+def _inward_normal(points: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """Unit normal of an arc's chord, pointing to the ``inside`` point's side."""
+    m = points.mean(axis=0)
+    n = np.linalg.svd(points - m, full_matrices=False)[2][1]
+    return n if n @ (inside - m) >= 0 else -n
+
+
+def fit_circles_common_radius(points_a: np.ndarray, points_b: np.ndarray, inside_a: np.ndarray | None = None,
+                              inside_b: np.ndarray | None = None,
                               loss_scale_mm: float = 0.5) -> tuple[Circle, Circle] | None:
     """Circles through two point sets that share one radius (two fragments of one round rim).
 
     Why: a short rim arc (a fragment with little intact outline, or a noisy segmentation mask)
     determines its own radius badly: 0.75 mm of boundary noise turns a 77 mm rim into a 30 mm
-    circle with a low RMS. Mates share the rim, so the longer arc fixes the radius and the
-    shorter one only its centre. Robust (soft-L1) least squares over both sets; each returned
-    circle's ``rms`` is its own set's residual, so a pair from two different rims shows up as a
-    large RMS on one side. None when a set is degenerate.
+    circle with a low RMS, sometimes curving the wrong way. Mates share the rim, so the longer arc
+    fixes the radius and the shorter one only its centre. ``inside_*`` (a point on the fragment's
+    side of its rim, e.g. the outline centroid) say on which side each centre lies; the default
+    is each arc's own fit. Robust (soft-L1) least squares over both sets, started from either
+    arc's radius; each returned circle's ``rms`` is its own set's residual, so a pair from two
+    different rims shows up as a large RMS on one side. None when a set is degenerate.
     """
     from scipy.optimize import least_squares
 
@@ -94,23 +104,21 @@ def fit_circles_common_radius(points_a: np.ndarray, points_b: np.ndarray,
     ca, cb = fit_circle(pa), fit_circle(pb)
     if ca is None or cb is None:
         return None
-    # Start from the longer arc's radius; move the other centre along its own normal to match it.
-    r0 = ca.radius if len(pa) >= len(pb) else cb.radius
-    starts = []
-    for p, c in ((pa, ca), (pb, cb)):
-        mid = p.mean(axis=0)
-        n = c.centre - mid
-        starts.append(mid + n / max(np.linalg.norm(n), 1e-9) * r0)
-    x0 = np.concatenate([starts[0], starts[1], [r0]])
+    normals = [_inward_normal(p, c.centre if inside is None else np.asarray(inside, dtype=float))
+               for p, c, inside in ((pa, ca, inside_a), (pb, cb, inside_b))]
 
     def residuals(x: np.ndarray) -> np.ndarray:
         return np.concatenate([np.linalg.norm(pa - x[:2], axis=1) - x[4], np.linalg.norm(pb - x[2:4], axis=1) - x[4]])
 
-    sol = least_squares(residuals, x0, loss="soft_l1", f_scale=loss_scale_mm)
-    x = sol.x
-    if not np.all(np.isfinite(x)) or x[4] <= 0:
+    best = None
+    for r0 in {ca.radius, cb.radius}:
+        x0 = np.concatenate([pa.mean(axis=0) + normals[0] * r0, pb.mean(axis=0) + normals[1] * r0, [r0]])
+        sol = least_squares(residuals, x0, loss="soft_l1", f_scale=loss_scale_mm)
+        if np.all(np.isfinite(sol.x)) and sol.x[4] > 0 and (best is None or sol.cost < best.cost):
+            best = sol
+    if best is None:
         return None
-    r = float(x[4])
+    x, r = best.x, float(best.x[4])
     return Circle(x[:2].copy(), r, _circle_rms(pa, x[:2], r)), Circle(x[2:4].copy(), r, _circle_rms(pb, x[2:4], r))
 
 

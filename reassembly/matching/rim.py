@@ -58,7 +58,8 @@ def pair_rim(A: EdgeSet, B: EdgeSet, cfg: MatchConfig) -> tuple[EdgeSet, EdgeSet
     """
     if A.circle is None or B.circle is None or A.intact is None or B.intact is None:
         return A, B
-    fit = fit_circles_common_radius(A.intact, B.intact)
+    inside = [None if es.outline is None else es.outline.mean(axis=0) for es in (A, B)]
+    fit = fit_circles_common_radius(A.intact, B.intact, *inside)
     if fit is None or max(fit[0].rms, fit[1].rms) > cfg.rim_max_rms_mm:
         return A, B
     out = []

@@ -7,9 +7,18 @@ from reassembly.assembly import exclusive_junction_matches, plan_assembly
 from reassembly.contour import FusedContour
 from reassembly.geometry import apply_transform, invert_transform, make_transform, resample_polyline, transform_error
 from reassembly.matching import match_pair
+from reassembly.matching.config import MatchConfig
 from reassembly.matching.edgeset import edge_set_from_contour
-from reassembly.matching.junctions import RUN_END, RUN_START, estimate_fracture, find_junctions, fit_circle
+from reassembly.matching.junctions import (
+    RUN_END,
+    RUN_START,
+    estimate_fracture,
+    find_junctions,
+    fit_circle,
+    fit_circles_common_radius,
+)
 from reassembly.matching.pairwise import PairMatch, ScoreBreakdown
+from reassembly.matching.rim import pair_rim, rim_sweep_hypotheses
 from reassembly.synth import jagged_line
 
 RADIUS = 50.0
@@ -105,3 +114,76 @@ def test_estimate_fracture_separates_rim_from_jagged_cuts(rng: np.random.Generat
     for p, lab in zip(pts, labels, strict=True):
         est = estimate_fracture(p)
         assert np.mean(est == lab) > 0.85
+
+
+def _wobble(points: np.ndarray, rng: np.random.Generator, amp_mm: float, scale_mm: float,
+            spacing_mm: float = 0.5) -> np.ndarray:
+    """A closed outline displaced along its normal by smooth noise: a segmentation-like mask edge."""
+    from scipy.ndimage import gaussian_filter1d
+
+    w = gaussian_filter1d(rng.normal(0, 1, len(points)), scale_mm / spacing_mm, mode="wrap")
+    w *= amp_mm / w.std()
+    t = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    return points + np.column_stack([t[:, 1], -t[:, 0]]) * w[:, None]
+
+
+def test_common_radius_fit_pins_a_short_arc_on_the_long_ones_rim(rng: np.random.Generator) -> None:
+    a_long, a_short = np.linspace(0, np.radians(100), 700), np.linspace(2.0, 2.0 + np.radians(12), 80)
+    long_arc = 80 * np.column_stack([np.cos(a_long), np.sin(a_long)]) + rng.normal(0, 0.3, (700, 2))
+    short_arc = 80 * np.column_stack([np.cos(a_short), np.sin(a_short)]) + rng.normal(0, 0.3, (80, 2))
+    own = fit_circle(short_arc)
+    assert own is not None and abs(own.radius - 80) > 20  # on its own the short arc's radius is noise
+    ca, cb = fit_circles_common_radius(long_arc, short_arc, np.zeros(2), np.zeros(2))
+    assert abs(ca.radius - 80) < 0.5 and np.linalg.norm(cb.centre) < 2.0 and np.linalg.norm(ca.centre) < 0.5
+    assert ca.rms < 0.5 and cb.rms < 0.5
+    # Two different rims: one side cannot follow the shared radius.
+    other = 60 * np.column_stack([np.cos(a_long), np.sin(a_long)]) + rng.normal(0, 0.3, (700, 2))
+    assert max(c.rms for c in fit_circles_common_radius(long_arc, other)) > 1.0
+
+
+def _noisy_pie_pairs(rng: np.random.Generator):
+    pts, labels, poses = _pie(rng)
+    pts = [_wobble(p, rng, 0.5, 3.0) for p in pts]
+    es = [edge_set_from_contour(FusedContour.from_points(p), lab) for p, lab in zip(pts, labels, strict=True)]
+    for k in range(len(pts)):
+        j = (k + 1) % len(pts)
+        yield es[k], es[j], poses[k], poses[j], pts[j]
+
+
+def _tangent_error_deg(es, pose: np.ndarray) -> float:
+    """Worst angle between a junction's tangent and the true rim tangent (disc centred at the origin)."""
+    worst = 0.0
+    for jn in es.junctions:
+        radial = apply_transform(pose, jn.point[None])[0]
+        radial /= np.linalg.norm(radial)
+        worst = max(worst, float(np.degrees(np.arcsin(min(1.0, abs((pose[:2, :2] @ jn.tangent) @ radial))))))
+    return worst
+
+
+def test_pair_rim_takes_junction_tangents_from_the_shared_circle() -> None:
+    cfg = MatchConfig()
+    before, after = [], []
+    for seed in range(3):
+        for A, B, pose_a, pose_b, _ in _noisy_pie_pairs(np.random.default_rng(seed)):
+            A2, B2 = pair_rim(A, B, cfg)
+            assert A2.circle is not None and A2.circle.radius == B2.circle.radius
+            assert abs(A2.circle.radius - RADIUS) < 2.0
+            before += [_tangent_error_deg(A, pose_a), _tangent_error_deg(B, pose_b)]
+            after += [_tangent_error_deg(A2, pose_a), _tangent_error_deg(B2, pose_b)]
+    assert np.median(after) < 2.0 and np.median(after) < 0.5 * np.median(before)
+    assert max(after) < 4.0
+
+
+def test_rim_sweep_proposes_the_true_rotation_about_the_rim_centre() -> None:
+    cfg = MatchConfig()
+    found = []
+    for seed in range(3):
+        for A, B, pose_a, pose_b, pts_b in _noisy_pie_pairs(np.random.default_rng(seed)):
+            A2, B2 = pair_rim(A, B, cfg)
+            H = rim_sweep_hypotheses(A2, B2, cfg)
+            assert 0 < len(H) <= 4
+            truth = invert_transform(pose_a) @ pose_b
+            errs = [transform_error(T, truth, at=pts_b.mean(axis=0)) for T in H]
+            found.append(any(r < 6.0 and t < 3.0 for r, t in errs))
+    assert np.mean(found) >= 0.75
