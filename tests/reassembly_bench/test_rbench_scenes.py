@@ -84,3 +84,15 @@ def test_tactile_presses_register_on_the_broken_outline(pane) -> None:
     assert sum(a.accepted for a in fused.alignments) >= len(profs) // 2
     assert fused.touch.any()
     assert np.isfinite(fused.height_mm[fused.touch]).mean() > 0.5
+
+
+def test_fracture_flags_follow_the_nearest_silhouette_point(pane) -> None:
+    """A point moved 1.5 mm inward from the outline (a touch point on a slanted break's half-depth
+    line) keeps the label of the outline point it came from."""
+    f = max(pane.fragments, key=lambda g: len(g.contour_mm()))
+    pts = f.contour_mm()
+    lab = f.fracture_flags(pts)
+    centroid = pts.mean(axis=0)
+    inward = pts + 1.5 * (centroid - pts) / np.linalg.norm(centroid - pts, axis=1, keepdims=True)
+    assert lab.any() and (~lab).any()
+    assert np.mean(f.fracture_flags(inward) == lab) > 0.95
