@@ -50,6 +50,7 @@ class MatchConfig:
     junction_angle_deg: float = 8.0
     rim_radius_tol: float = 0.05  # rim circles of mates: radii within this fraction
     rim_max_rms_mm: float = 1.0  # each fragment's intact points around the pair's common-radius rim circle
+    rim_icp_rotation: bool = True  # shared rim: pose = fracture ICP's rotation about the rim centres
     rim_sweep: bool = True  # add rotations about the shared rim centre to the junction candidates
     rim_centre_tol_mm: float = 10.0  # a candidate whose rim centres are farther apart does not use them
     rim_centre_weight: float = 2.0  # weight of the centre pair against each junction pair in the re-fit

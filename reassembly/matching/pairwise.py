@@ -23,7 +23,14 @@ from reassembly.matching.edgeset import EdgeSet, edge_set_from_contour, edge_set
 from reassembly.matching.flip import complement_gradients, flip_profile
 from reassembly.matching.gradient import gradient_score
 from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
-from reassembly.matching.rim import band_coverage, junction_hypotheses, pair_rim, rim_refine, rim_sweep_hypotheses
+from reassembly.matching.rim import (
+    band_coverage,
+    junction_hypotheses,
+    pair_rim,
+    rim_centred,
+    rim_refine,
+    rim_sweep_hypotheses,
+)
 from reassembly.types import TactileProfile
 
 
@@ -125,7 +132,9 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree) -> 
     Each junction transform is fine-tuned by ICP on the fracture points (gate = the slant band), then
     re-fitted to the junctions (and rim centre) that coincide after it: the ICP fixes which junctions
     belong together, the intact outline fixes the pose, because pushing slanted silhouettes into
-    contact would bias the pose by the projected face width. Ranked by S(T) x band coverage.
+    contact would bias the pose by the projected face width. With a shared rim circle the pose is
+    the ICP's rotation about the rim centres instead (``rim_icp_rotation``, ``rim.rim_centred``).
+    Ranked by S(T) x band coverage.
     """
     best: tuple[float, np.ndarray, ScoreBreakdown, list[tuple[int, int]]] | None = None
     H = junction_hypotheses(A, B) + (rim_sweep_hypotheses(A, B, cfg) if cfg.rim_sweep else [])
@@ -136,6 +145,9 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree) -> 
         T, jp, _ = rim_refine(A, B, T1, cfg)
         if not jp:  # the ICP slid away from the junction: keep the junction's own pose
             T, jp, _ = rim_refine(A, B, T0, cfg)
+        if cfg.rim_icp_rotation and res.n_inliers >= 3:
+            Tc = rim_centred(A, B, T1, cfg)
+            T = T if Tc is None else Tc
         sb = score_transform(A, B, T, cfg)
         if sb.overlap > cfg.max_overlap:
             continue

@@ -170,6 +170,27 @@ def rim_refine(A: EdgeSet, B: EdgeSet, T: np.ndarray,
     return junction_transform(A.junctions[ia], B.junctions[ib]), pairs, False
 
 
+def rim_centred(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> np.ndarray | None:
+    """T's rotation, with the translation that puts B's rim centre on A's; None without a shared rim
+    (or when T puts the centres more than ``rim_centre_tol_mm`` apart).
+
+    Why: the slant band (mating silhouettes overlap by the projected face width) biases the fracture
+    ICP's translation by up to its width, but hardly its rotation, while the rim centres are fixed
+    by tens of millimetres of arc; the junction corners, the other pose source, move with every
+    wobble of a segmentation mask. Measured on exp5's true pairs, diag: right poses 0.62 -> 0.74
+    (visual-tactile) and 0.76 -> 0.79 (vision) on exact masks, 0.12 -> 0.24 vision on noisy masks.
+    """
+    if not _circles_compatible(A, B, cfg):
+        return None
+    cb = apply_transform(T, B.circle.centre[None])[0]
+    if np.linalg.norm(cb - A.circle.centre) > cfg.rim_centre_tol_mm:
+        return None
+    R = rotation_part(T)
+    out = T.copy()
+    out[:2, 2] = A.circle.centre - R @ B.circle.centre
+    return out
+
+
 def band_coverage(A: EdgeSet, B: EdgeSet, T: np.ndarray, band_mm: float) -> float:
     """Share of the smaller fracture set lying within ``band_mm`` of the other under T.
 
