@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, write_result  # noqa: E402
+from common import RESULTS, verification_summary, write_result  # noqa: E402
 
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
@@ -57,6 +57,16 @@ ROT_TOL, TRANS_TOL = 2.0, 1.0
 def _mean(xs: list[float | None]) -> float | None:
     v = [x for x in xs if x is not None]
     return float(np.mean(v)) if v else None
+
+
+def _pool_verification(blocks: list[dict]) -> dict:
+    """Per-object verification summaries pooled over objects (counts summed, shares re-weighted)."""
+    out: dict = {}
+    for key in ("verified", "unverified"):
+        n = sum(b[key] for b in blocks)
+        ok = sum(b[key] * b[f"{key}_within_tol"] for b in blocks if b[key])
+        out[key], out[f"{key}_within_tol"] = n, (ok / n if n else None)
+    return out
 
 
 def evaluate_object(obj: SimObject, contours: dict, use: dict | None) -> dict:
@@ -94,6 +104,8 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None) -> dict:
         "placed_within_1mm_2deg": within / n,
         "placed_within_1mm_2deg_excluding_anchor": (within - 1) / (n - 1) if best is not None and n > 1 else 0.0,
         "largest_assembly": len(best.placements) if best is not None else 0,
+        "placements_on_consistent_loops": verification_summary([best] if best is not None else [], errs, ROT_TOL,
+                                                               TRANS_TOL),
         "unplaced": sorted(plan.unplaced),
         "placement_errors": {k: {"rot_deg": r, "trans_mm": t} for k, (r, t) in errs.items()},
         "pairs": rows,
@@ -206,6 +218,9 @@ def main(argv: list[str] | None = None) -> int:
         for run in ("vision_only", "visual_tactile"):
             summary["degraded_masks"][run]["mean_total_true_pairs"] = _mean(
                 [m["degraded_masks"][run]["mean_scores_true_pairs"]["total"] for m in per_material.values()])
+    for run, rows in (("visual_tactile", vt), ("vision_only", vo)):
+        summary[run]["placements_on_consistent_loops"] = _pool_verification(
+            [r["placements_on_consistent_loops"] for r in rows])
     figures = {
         "seed": args.seed, "mask_noise_mm": args.mask_noise_mm, "quick": args.quick, "mm_per_px": args.mm_per_px,
         "tolerance": {"rot_deg": ROT_TOL, "trans_mm": TRANS_TOL},

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, write_result  # noqa: E402
+from common import RESULTS, verification_summary, write_result  # noqa: E402
 
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
@@ -176,6 +176,7 @@ def assemble(rows: list[dict], db_frags: dict[str, SimFragment], contours: dict,
         render_assembly(plan, frs, png, gt)
     return {"n_identified": len(ids), "n_pairs": len(pairs), "seconds_per_pair": t_pairs / max(len(pairs), 1),
             "placed_within_1mm_2deg": within / max(len(known), 1),
+            "placements_on_consistent_loops": verification_summary(plan.assemblies, errs, ROT_TOL, TRANS_TOL),
             "assemblies": [{"parent": a.parent_object, "anchor": a.anchor, "n": len(a.placements)}
                            for a in plan.assemblies],
             "unplaced": plan.unplaced,

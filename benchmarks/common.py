@@ -40,3 +40,17 @@ def write_result(name: str, figures: dict[str, Any], out_dir: Path | None = None
                "figures": figures}
     out.write_text(json.dumps(payload, indent=2))
     return out
+
+
+def verification_summary(assemblies: list, errors: dict[str, tuple[float, float]], rot_tol: float,
+                         trans_tol: float) -> dict[str, Any]:
+    """How far the planner's ``verified`` flag (placement on a consistent loop) can be trusted:
+    placements (anchors excluded) with and without it, and the share of each within tolerance."""
+    out: dict[str, Any] = {}
+    for flag in (True, False):
+        ps = [p for a in assemblies for p in a.placements[1:] if p.verified == flag and p.id in errors]
+        ok = [errors[p.id][0] <= rot_tol and errors[p.id][1] <= trans_tol for p in ps]
+        key = "verified" if flag else "unverified"
+        out[key] = len(ps)
+        out[f"{key}_within_tol"] = sum(ok) / len(ok) if ok else None
+    return out

@@ -64,6 +64,9 @@ class Placement:
     order: int  # 0 = anchor
     attached_to: str | None  # the placed fragment it was matched against
     score: float  # S(T) of that match (1.0 for the anchor)
+    # On a cycle of accepted matches that closes within the loop tolerance: an independent chain of
+    # matches agrees with this placement. Unverified placements rest on one match alone.
+    verified: bool = False
 
 
 @dataclass
@@ -94,7 +97,8 @@ class AssemblyPlan:
             "assemblies": [{
                 "parent_object": a.parent_object, "anchor": a.anchor,
                 "placements": [{"id": p.id, "order": p.order, "attached_to": p.attached_to, "score": p.score,
-                                "transform": np.round(p.transform, 6).tolist()} for p in a.placements],
+                                "verified": p.verified, "transform": np.round(p.transform, 6).tolist()}
+                               for p in a.placements],
                 "loop_closures": [vars(lc) for lc in a.loops],
             } for a in self.assemblies],
             "unplaced": [{"id": k, "reason": r} for k, r in sorted(self.unplaced.items())],
@@ -170,6 +174,25 @@ def _collides(fragments: Mapping[str, FusedContour], poses: Mapping[str, np.ndar
                for p, T in poses.items())
 
 
+def _mark_verified(placements: Sequence[Placement], consistent_loops: Sequence[tuple[str, str]]) -> None:
+    """Set ``verified`` on every placement of a cycle closed by a consistent loop edge (a, b): the tree
+    paths from a and b up to their common ancestor, both ends included (the ancestor only anchors it)."""
+    parent = {p.id: p.attached_to for p in placements}
+    by_id = {p.id: p for p in placements}
+
+    def chain(i: str) -> list[str]:
+        out = [i]
+        while parent[out[-1]] is not None:
+            out.append(parent[out[-1]])
+        return out
+
+    for a, b in consistent_loops:
+        ca, cb = chain(a), chain(b)
+        common = next(x for x in ca if x in set(cb))
+        for i in ca[:ca.index(common)] + cb[:cb.index(common)]:
+            by_id[i].verified = True
+
+
 def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[str, str], PairMatch] | None = None,
                   parents: Mapping[str, str | None] | None = None, config: AssemblyConfig | None = None,
                   fracture: Mapping[str, np.ndarray] | None = None) -> AssemblyPlan:
@@ -236,6 +259,7 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
                     loops.append(LoopCheck(a, b, r, t, ok))
                     if ok:
                         consistent.append((a, b))
+            _mark_verified(placements, consistent)
             # Relaxation over tree + consistent loop edges; the anchor stays fixed.
             edges = [tuple(e) for e in tree_edges] + consistent
             if consistent:

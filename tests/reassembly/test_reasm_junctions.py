@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reassembly.assembly import exclusive_junction_matches, plan_assembly
+from reassembly.assembly import compute_pair_matches, exclusive_junction_matches, plan_assembly
 from reassembly.contour import FusedContour
 from reassembly.geometry import apply_transform, invert_transform, make_transform, resample_polyline, transform_error
 from reassembly.matching import match_pair
@@ -187,3 +187,18 @@ def test_rim_sweep_proposes_the_true_rotation_about_the_rim_centre() -> None:
             errs = [transform_error(T, truth, at=pts_b.mean(axis=0)) for T in H]
             found.append(any(r < 6.0 and t < 3.0 for r, t in errs))
     assert np.mean(found) >= 0.75
+
+
+def test_placements_on_a_closed_ring_are_verified_and_a_bare_tree_is_not(rng: np.random.Generator) -> None:
+    pts, labels, _ = _pie(rng)
+    ids = [f"w{k}" for k in range(len(pts))]
+    frags = {i: FusedContour.from_points(p) for i, p in zip(ids, pts, strict=True)}
+    fracture = dict(zip(ids, labels, strict=True))
+    pairs = compute_pair_matches(frags, fracture=fracture)
+    ring = plan_assembly(frags, pairs, fracture=fracture).assemblies[0]
+    assert len(ring.placements) == 4 and any(lc.consistent for lc in ring.loops)
+    assert all(p.verified for p in ring.placements[1:])
+    # Without one of the ring's matches no cycle is left: every placement rests on one match alone.
+    cut = {k: m for k, m in pairs.items() if k != ("w0", "w1")}
+    chain = plan_assembly(frags, cut, fracture=fracture).assemblies[0]
+    assert len(chain.placements) == 4 and not any(p.verified for p in chain.placements[1:])
