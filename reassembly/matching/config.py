@@ -51,6 +51,7 @@ class MatchConfig:
     rim_radius_tol: float = 0.05  # rim circles of mates: radii within this fraction
     rim_max_rms_mm: float = 1.0  # each fragment's intact points around the pair's common-radius rim circle
     rim_icp_rotation: bool = True  # shared rim: pose = fracture ICP's rotation about the rim centres
+    rim_slide_sigma_mm: float = 1.0  # ICP's slide error along the rim, against the centres' (rim.rim_centred)
     rim_sweep: bool = True  # add rotations about the shared rim centre to the junction candidates
     rim_centre_tol_mm: float = 10.0  # a candidate whose rim centres are farther apart does not use them
     rim_centre_weight: float = 2.0  # weight of the centre pair against each junction pair in the re-fit
@@ -62,7 +63,8 @@ class MatchConfig:
         v.positive(self, "edge_scale_mm", "sigma_phi", "sigma_h", "window_mm", "delta", "contact_tol_mm",
                    "window_len_mm", "window_stride_mm", "max_window_rms_mm", "angle_bin_deg", "translation_bin_mm",
                    "icp_max_dist_mm", "overlap_raster_mm", "junction_tol_mm", "junction_angle_deg",
-                   "rim_radius_tol", "rim_max_rms_mm", "rim_centre_tol_mm", "rim_centre_weight", "band_mm")
+                   "rim_radius_tol", "rim_max_rms_mm", "rim_slide_sigma_mm", "rim_centre_tol_mm", "rim_centre_weight",
+                   "band_mm")
         v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage", "min_band_coverage")
         v.non_negative(self, "min_contact_mm")
         v.positive_int(self, "n_bins", "extrema_k", "window_points", "max_hypotheses", "refine_top", "icp_max_iter")

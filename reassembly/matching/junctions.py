@@ -31,6 +31,9 @@ class Circle:
     centre: np.ndarray
     radius: float
     rms: float
+    # 2x2 covariance of the centre (mm^2) where the fit provides one; residuals correlated along the
+    # arc (a mask's smooth wobble) inflate it by their integrated autocorrelation.
+    centre_cov: np.ndarray | None = None
 
 
 @dataclass
@@ -119,7 +122,40 @@ def fit_circles_common_radius(points_a: np.ndarray, points_b: np.ndarray, inside
     if best is None:
         return None
     x, r = best.x, float(best.x[4])
-    return Circle(x[:2].copy(), r, _circle_rms(pa, x[:2], r)), Circle(x[2:4].copy(), r, _circle_rms(pb, x[2:4], r))
+    covs = _centre_covariances(best.jac, residuals(x), len(pa))
+    return (Circle(x[:2].copy(), r, _circle_rms(pa, x[:2], r), covs[0]),
+            Circle(x[2:4].copy(), r, _circle_rms(pb, x[2:4], r), covs[1]))
+
+
+def _autocorrelation_time(res: np.ndarray, max_lag: int = 50) -> float:
+    """1 + 2 sum of the residuals' autocorrelation over positive lags, up to its first non-positive
+    value: how many neighbouring points one independent residual spans."""
+    r = res - res.mean()
+    var = float(r @ r)
+    if var <= 0:
+        return 1.0
+    tau = 1.0
+    for k in range(1, min(max_lag, len(r) - 1)):
+        rho = float(r[:-k] @ r[k:]) / var
+        if rho <= 0:
+            break
+        tau += 2 * rho
+    return tau
+
+
+def _centre_covariances(jac: np.ndarray, res: np.ndarray, n_a: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Centre covariances of the common-radius fit from the Gauss-Newton normal matrix, each set's
+    residual variance inflated by its autocorrelation time (points are ordered along their arc)."""
+    w = np.empty(len(res))
+    for sl in (slice(0, n_a), slice(n_a, len(res))):
+        part = res[sl]
+        w[sl] = np.mean(part**2) * _autocorrelation_time(part) if len(part) > 1 else 0.0
+    try:
+        # Weighted normal matrix: J^T diag(1 / w) J; its inverse is the parameter covariance.
+        cov = np.linalg.inv(jac.T @ (jac / np.maximum(w, 1e-12)[:, None]))
+    except np.linalg.LinAlgError:
+        return None, None
+    return cov[:2, :2], cov[2:4, 2:4]
 
 
 def _clean_labels(arc_step: np.ndarray, fracture: np.ndarray, min_run_mm: float) -> np.ndarray:

@@ -179,6 +179,11 @@ def rim_centred(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> np.n
     by tens of millimetres of arc; the junction corners, the other pose source, move with every
     wobble of a segmentation mask. Measured on exp5's true pairs, diag: right poses 0.62 -> 0.74
     (visual-tactile) and 0.76 -> 0.79 (vision) on exact masks, 0.12 -> 0.24 vision on noisy masks.
+
+    Along the rim, though, a short noisy arc places its centre poorly (1-2 mm for 0.5 mm of wobble
+    on a 30 mm arc). There the pose takes T's own slide along the rim tangent, weighted by the
+    centres' variance along it against ``cfg.rim_slide_sigma_mm`` (the ICP's bias, about the band):
+    exact masks keep the centres, noisy ones move toward the ICP.
     """
     if not _circles_compatible(A, B, cfg):
         return None
@@ -188,6 +193,17 @@ def rim_centred(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> np.n
     R = rotation_part(T)
     out = T.copy()
     out[:2, 2] = A.circle.centre - R @ B.circle.centre
+    if A.circle.centre_cov is None or B.circle.centre_cov is None:
+        return out
+    d, _ = cKDTree(apply_transform(T, B.points)).query(A.points, k=1)
+    contact = A.points[d <= cfg.band_mm]
+    if len(contact) == 0:
+        return out
+    m = contact.mean(axis=0) - A.circle.centre
+    u = np.array([-m[1], m[0]]) / max(float(np.linalg.norm(m)), 1e-9)
+    var = float(u @ (A.circle.centre_cov + R @ B.circle.centre_cov @ R.T) @ u)
+    w = var / (var + cfg.rim_slide_sigma_mm**2)
+    out[:2, 2] += w * float((T[:2, 2] - out[:2, 2]) @ u) * u
     return out
 
 

@@ -202,3 +202,26 @@ def test_placements_on_a_closed_ring_are_verified_and_a_bare_tree_is_not(rng: np
     cut = {k: m for k, m in pairs.items() if k != ("w0", "w1")}
     chain = plan_assembly(frags, cut, fracture=fracture).assemblies[0]
     assert len(chain.placements) == 4 and not any(p.verified for p in chain.placements[1:])
+
+
+def test_rim_centred_pose_trusts_the_centres_as_far_as_their_covariance_allows() -> None:
+    """Centres known to 0.01 mm fix the translation; centres known to 10 mm along the rim let the
+    ICP's own slide along the rim tangent through, and only along it."""
+    from reassembly.matching.edgeset import EdgeSet
+    from reassembly.matching.junctions import Circle
+    from reassembly.matching.rim import rim_centred
+
+    cfg = MatchConfig()
+    pts = np.column_stack([np.zeros(40), np.linspace(-10, 10, 40)])  # a break along y at x = 0 ...
+    centre = np.array([-100.0, 0.0])  # ... with the rim centre 100 mm to its left: the rim tangent is y
+
+    def es(cov: float) -> EdgeSet:
+        return EdgeSet(pts, np.full(40, np.nan), np.zeros((40, 2)), [np.arange(40)], None, [],
+                       Circle(centre.copy(), 100.0, 0.1, np.eye(2) * cov))
+
+    T = make_transform(0.0, 0.4, 1.5)  # the ICP's pose: 0.4 mm across the rim, 1.5 mm along it
+    sure = rim_centred(es(1e-4), es(1e-4), T, cfg)
+    assert np.allclose(sure[:2, 2], [0.0, 0.0], atol=1e-3)
+    loose = rim_centred(es(100.0), es(100.0), T, cfg)
+    assert abs(loose[0, 2]) < 1e-6 and 1.45 < loose[1, 2] < 1.5  # the slide along y passes, x does not
+    assert np.allclose(loose[:2, :2], T[:2, :2])
