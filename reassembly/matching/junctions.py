@@ -57,6 +57,10 @@ def circular_runs(sel: np.ndarray) -> list[np.ndarray]:
     return runs
 
 
+def _circle_rms(points: np.ndarray, centre: np.ndarray, radius: float) -> float:
+    return float(np.sqrt(np.mean((np.linalg.norm(points - centre, axis=1) - radius) ** 2)))
+
+
 def fit_circle(points: np.ndarray) -> Circle | None:
     """Algebraic (Kasa) circle fit; None when degenerate (collinear points)."""
     p = np.asarray(points, dtype=float)
@@ -72,12 +76,7 @@ def fit_circle(points: np.ndarray) -> Circle | None:
     if not np.isfinite(r2) or r2 <= 0:
         return None
     r = float(np.sqrt(r2))
-    rms = float(np.sqrt(np.mean((np.linalg.norm(q - c, axis=1) - r) ** 2)))
-    return Circle(c + m, r, rms)
-
-
-def _circle_rms(points: np.ndarray, centre: np.ndarray, radius: float) -> float:
-    return float(np.sqrt(np.mean((np.linalg.norm(points - centre, axis=1) - radius) ** 2)))
+    return Circle(c + m, r, _circle_rms(q, c, r))
 
 
 def _inward_normal(points: np.ndarray, inside: np.ndarray) -> np.ndarray:

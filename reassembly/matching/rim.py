@@ -39,11 +39,16 @@ def junction_hypotheses(A: EdgeSet, B: EdgeSet) -> list[np.ndarray]:
     return [junction_transform(ja, jb) for ja in A.junctions for jb in B.junctions if ja.kind == -jb.kind]
 
 
+def _rim_tangent(point: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Unit tangent (CCW) of the circle about ``centre`` at ``point``: the radius turned by 90 deg."""
+    r = point - centre
+    return np.array([-r[1], r[0]]) / max(float(np.linalg.norm(r)), 1e-12)
+
+
 def _on_circle_tangent(j: Junction, centre: np.ndarray) -> Junction:
     """The junction with its tangent taken from the rim circle (perpendicular to the radius), in its
     direction of travel."""
-    r = j.point - centre
-    t = np.array([-r[1], r[0]]) / max(float(np.linalg.norm(r)), 1e-12)
+    t = _rim_tangent(j.point, centre)
     return replace(j, tangent=t if t @ j.tangent >= 0 else -t)
 
 
@@ -199,8 +204,7 @@ def rim_centred(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> np.n
     contact = A.points[d <= cfg.band_mm]
     if len(contact) == 0:
         return out
-    m = contact.mean(axis=0) - A.circle.centre
-    u = np.array([-m[1], m[0]]) / max(float(np.linalg.norm(m)), 1e-9)
+    u = _rim_tangent(contact.mean(axis=0), A.circle.centre)
     var = float(u @ (A.circle.centre_cov + R @ B.circle.centre_cov @ R.T) @ u)
     w = var / (var + cfg.rim_slide_sigma_mm**2)
     out[:2, 2] += w * float((T[:2, 2] - out[:2, 2]) @ u) * u
