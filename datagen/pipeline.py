@@ -169,6 +169,52 @@ def _die_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, daemon=True, name="parent-watch").start()
 
 
+# The start methods every fresh interpreter knows; a launcher may register others (joblib's 'loky').
+_PORTABLE_START_METHODS = ("fork", "spawn", "forkserver")
+
+
+@contextlib.contextmanager
+def _portable_start_method():
+    """While a child is being launched, make the process-wide start method one the child knows.
+
+    multiprocessing tells a spawned child the parent's *global* start method, whatever context
+    starts it, and the child sets it before importing anything. A joblib/loky worker (Hydra's joblib
+    launcher) has 'loky' as its global method, which exists only once joblib is imported, so the
+    child died with "cannot find context for 'loky'". The launcher's setting is restored afterwards.
+    """
+    current = multiprocessing.get_start_method(allow_none=True)
+    if current is None or current in _PORTABLE_START_METHODS:
+        yield
+        return
+    multiprocessing.set_start_method("spawn", force=True)
+    try:
+        yield
+    finally:
+        multiprocessing.set_start_method(current, force=True)
+
+
+class _SpawnProcess(multiprocessing.context.SpawnProcess):
+    @staticmethod
+    def _Popen(process_obj):  # multiprocessing's hook that launches the child
+        with _portable_start_method():
+            return multiprocessing.context.SpawnProcess._Popen(process_obj)
+
+
+class _SpawnContext(multiprocessing.context.SpawnContext):
+    """The spawn start method, valid inside any launcher (joblib/loky, submitit, Slurm, plain)."""
+
+    Process = _SpawnProcess
+
+
+def prefetch_context() -> multiprocessing.context.BaseContext:
+    """The explicit context the scene-prefetch worker is started with.
+
+    spawn, not fork: the parent may already hold Blender's threads and GPU context, and a forked
+    copy of a loky or submitit worker inherits their locks.
+    """
+    return _SpawnContext()
+
+
 @contextlib.contextmanager
 def _scene_source(cfg: Mapping[str, Any], lib: AssetLibrary, todo: list[int]):
     """Yield an iterator of (spec, seed, attempt) for ``todo``, prepared ahead in a worker process.
@@ -181,8 +227,7 @@ def _scene_source(cfg: Mapping[str, Any], lib: AssetLibrary, todo: list[int]):
     if ahead <= 0:
         yield (_sample_with_retries(cfg, i, lib) for i in todo)
         return
-    # spawn, not fork: the parent may already hold Blender's threads and GPU context
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=prefetch_context(),
                                initializer=_die_with_parent, initargs=(os.getpid(),))
     try:
         def generate():

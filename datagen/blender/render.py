@@ -115,9 +115,17 @@ def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:
     out.format.file_format = "OPEN_EXR_MULTILAYER"
     out.format.color_depth = "32"
     out.format.exr_codec = "ZIP"
-    out.file_slots.clear()
-    for name in ("Image", "IndexOB", "Depth"):
+    # A new File Output node has one slot. Removing slots (file_slots.clear() / remove()) leaks a
+    # block in Blender 4.5 that its exit-time leak checker reports on every run as "Error: Not freed
+    # memory blocks: 1"; so the first slot is renamed rather than removed, and the others added.
+    names = ("Image", "IndexOB", "Depth")
+    out.file_slots[0].path = names[0]
+    out.layer_slots[0].name = names[0]
+    for name in names[1:]:
         out.file_slots.new(name)
+    if [s.name for s in out.inputs] != list(names):
+        raise RuntimeError(f"File Output node has inputs {[s.name for s in out.inputs]}, expected {list(names)}")
+    for name in names:
         tree.links.new(layers.outputs[name], out.inputs[name])
     composite = tree.nodes.new("CompositorNodeComposite")
     tree.links.new(layers.outputs["Image"], composite.inputs["Image"])

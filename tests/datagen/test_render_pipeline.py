@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from datagen.ranges import image_seed
 from datagen.writers.coco import build_coco, decode_rle
 from datagen.writers.sample import list_complete_stems, read_sample
 from datagen.writers.verify import verify_dataset
@@ -29,11 +30,24 @@ def _generate(out: Path, *overrides: str, check: bool = True, **kw) -> subproces
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=check, timeout=600, **kw)
 
 
+LEAK_REPORT = "Not freed memory blocks"  # Blender's exit-time leak checker
+
+
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
+def reference_run(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
     out = tmp_path_factory.mktemp("reference") / "ds"
-    _generate(out, "num_images=4", "prefetch=0")
-    return out
+    return out, _generate(out, "num_images=4", "prefetch=0")
+
+
+@pytest.fixture(scope="module")
+def reference(reference_run) -> Path:
+    return reference_run[0]
+
+
+def test_a_successful_job_exits_without_blender_leak_report(reference_run):
+    """A clean run must not end with Blender's "Error: Not freed memory blocks" (reads as a failure)."""
+    _, result = reference_run
+    assert LEAK_REPORT not in result.stdout + result.stderr
 
 
 def _stack(root: Path) -> dict[str, np.ndarray]:
@@ -89,8 +103,10 @@ def test_same_seed_same_masks_with_prefetch_and_in_shards(reference: Path, tmp_p
     assert strip(reference) == strip(again)
 
     sharded = tmp_path / "sharded"
-    _generate(sharded, "--multirun", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "num_images=4",
-              "shard.count=2", "shard.index=0,1", "render.threads=1", "prefetch=0")
+    # the default prefetch, as users run it: the prefetch worker starts inside each loky worker
+    run = _generate(sharded, "--multirun", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "num_images=4",
+                    "shard.count=2", "shard.index=0,1", "render.threads=1")
+    assert LEAK_REPORT not in run.stdout + run.stderr
     subprocess.run([sys.executable, "-m", "datagen.cli", "merge", str(sharded)], cwd=ROOT, check=True,
                    capture_output=True, timeout=300)
     assert verify_dataset(sharded) == []
@@ -118,6 +134,35 @@ def test_kill_and_rerun_completes_without_rerendering(reference: Path, tmp_path:
     assert all((out / "images" / f"{s}.png").stat().st_mtime_ns == t for s, t in done_before.items())
     ref, new = _stack(reference), _stack(out)
     assert ref.keys() == new.keys() and all(np.array_equal(ref[s], new[s]) for s in ref)
+
+
+def test_prefetch_worker_starts_inside_a_loky_worker(tiny_cfg: dict):
+    """The joblib launcher runs each shard in a loky worker, whose global start method is 'loky'.
+
+    A child spawned from there was told that method and died in its bootstrap ("cannot find context
+    for 'loky'"); the prefetch worker must start there and give the scene an inline run gives.
+    """
+    from joblib.externals.loky import get_reusable_executor
+
+    def first_scene(cfg: dict) -> tuple[str, int, str]:  # runs in the loky worker (pickled by value)
+        import multiprocessing
+
+        from datagen.assets import load_assets
+        from datagen.pipeline import _scene_source
+
+        lib = load_assets(cfg["assets_manifest"])
+        with _scene_source(cfg, lib, [0]) as scenes:
+            spec, seed, _ = next(iter(scenes))
+        return spec.stem, seed, multiprocessing.get_start_method()
+
+    cfg = {**tiny_cfg, "prefetch": 1}
+    executor = get_reusable_executor(max_workers=1)
+    try:
+        stem, seed, method = executor.submit(first_scene, cfg).result(timeout=300)
+    finally:
+        executor.shutdown(wait=True)
+    assert method == "loky"  # the launcher's own setting is left as it was
+    assert (stem, seed) == ("000000", image_seed(int(cfg["seed"]), 0, 0))
 
 
 def test_config_error_stops_before_rendering(tmp_path: Path):
