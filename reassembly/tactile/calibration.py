@@ -1,28 +1,52 @@
-"""Sensor calibration: the light matrix S of I/B - 1 = S (n - e_z), fitted from ball presses.
+"""Sensor calibration, fitted from ball presses: a light matrix S (linear) or a polynomial normal model.
 
 A ball of known radius pressed into the gel gives known normals inside its contact circle:
-n = (x - cx, y - cy, sqrt(R^2 - r^2)) / R (mm, image frame).  Each pixel then gives three linear
-equations in the nine entries of S; their least-squares solution is the calibration.  An
-optional quadratic per-channel gain g_c(x, y) absorbs illumination non-uniformity the
-background ratio does not cancel (e.g. colour crosstalk between LEDs with different fall-off).
+n = (x - cx, y - cy, sqrt(R^2 - r^2)) / R (mm, image frame).  The linear model solves
+I/B - 1 = S (n - e_z) for the nine entries of S by least squares (exact on the simulator's
+Lambertian optics); an optional quadratic per-channel gain g_c(x, y) absorbs illumination
+non-uniformity the background ratio does not cancel.  The polynomial model (``nonlinear.py``) maps
+(I/B - 1, pixel position) to the normal and is what a real GelSight Mini needs.
+
+Every calibration is validated when it is built or loaded (finite values, shapes, mm/px > 0, a light
+matrix that is not all zero or singular), so a bad file is a one-line error naming the file and field
+instead of silently wrong heights.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
+import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+import cv2
 import numpy as np
 from scipy import ndimage
 
 from reassembly.tactile.errors import TactileInputError
 from reassembly.tactile.imageio import as_rgb_float
 from reassembly.tactile.masks import edge_mask, threshold_contact
+from reassembly.tactile.nonlinear import check_poly, fit_poly, poly_gradient, position_grid
+from reassembly.tactile.photometric import photometric_stereo
 
-CALIBRATION_VERSION = 1
+CALIBRATION_VERSION = 2
 DEFAULT_CALIBRATION_FILE = "default_calibration.json"
+# Shipped calibrations by name (package data): the simulator's nominal sensor, and a real GelSight
+# Mini fitted on the calibration half of the Taxim recordings (see taxim_data.py, docs/tactile.md).
+SHIPPED = {"default": DEFAULT_CALIBRATION_FILE, "gelsight_mini_real": "gelsight_mini_real.json"}
+MODELS = ("linear", "poly")
+
+
+def _finite_number(value: object, name: str, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise TactileInputError(f"{name}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or (positive and v <= 0):
+        raise TactileInputError(f"{name}: must be a finite number{' > 0' if positive else ''}, got {value!r}")
+    return v
 
 
 @dataclass
@@ -31,21 +55,59 @@ class Calibration:
     mm_per_px: float
     image_size: tuple[int, int] | None = None  # (W, H) it was fitted at
     gain_poly: np.ndarray | None = None  # (3, 6) coefficients of [1, u, v, u^2, uv, v^2], u, v in [-1, 1]
-    residual: float | None = None  # RMS of the fit, in units of I/B - 1
+    residual: float | None = None  # RMS of the fit (I/B - 1 for linear, normal components for poly)
     meta: dict = field(default_factory=dict)
+    # Polynomial normal model (nonlinear.py): {degree, position_degree, scale, coef (F, 3)}; None = linear.
+    poly: dict | None = None
+    # Threshold on the smoothed |I/B - 1| that separates the contact from the halo around it, fitted on
+    # the calibration presses; None = the noise-based automatic threshold (masks.threshold_contact).
+    contact_threshold: float | None = None
 
     def __post_init__(self) -> None:
-        self.light_matrix = np.asarray(self.light_matrix, dtype=np.float64)
-        if self.light_matrix.shape != (3, 3) or not np.isfinite(self.light_matrix).all():
-            raise TactileInputError(
-                f"Calibration.light_matrix: expected finite (3, 3), got {self.light_matrix.shape}"
-            )
-        if not self.mm_per_px > 0:
-            raise TactileInputError(f"Calibration.mm_per_px: must be > 0, got {self.mm_per_px}")
+        try:
+            lm = np.asarray(self.light_matrix, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TactileInputError("Calibration.light_matrix: not a numeric (3, 3) array") from None
+        if lm.shape != (3, 3) or not np.isfinite(lm).all():
+            raise TactileInputError(f"Calibration.light_matrix: expected finite (3, 3), got {lm.shape}"
+                                    + ("" if lm.shape != (3, 3) else " with NaN or inf"))
+        if not np.any(lm):
+            raise TactileInputError("Calibration.light_matrix: all zero (no light response)")
+        if np.linalg.cond(lm) > 1e8:
+            raise TactileInputError("Calibration.light_matrix: singular (the three channels are not independent)")
+        self.light_matrix = lm
+        self.mm_per_px = _finite_number(self.mm_per_px, "Calibration.mm_per_px", positive=True)
+        if self.image_size is not None:
+            size = tuple(self.image_size)
+            if len(size) != 2 or not all(isinstance(v, int | np.integer) and not isinstance(v, bool)
+                                         and v > 0 for v in size):
+                raise TactileInputError(f"Calibration.image_size: expected two positive integers (W, H), got {self.image_size!r}")
+            self.image_size = (int(size[0]), int(size[1]))
         if self.gain_poly is not None:
-            self.gain_poly = np.asarray(self.gain_poly, dtype=np.float64)
-            if self.gain_poly.shape != (3, 6):
-                raise TactileInputError(f"Calibration.gain_poly: expected (3, 6), got {self.gain_poly.shape}")
+            try:
+                gp = np.asarray(self.gain_poly, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise TactileInputError("Calibration.gain_poly: not a numeric (3, 6) array") from None
+            if gp.shape != (3, 6):
+                raise TactileInputError(f"Calibration.gain_poly: expected (3, 6), got {gp.shape}")
+            if not np.isfinite(gp).all():
+                raise TactileInputError("Calibration.gain_poly: contains NaN or inf")
+            if not np.any(gp[:, 0]):
+                raise TactileInputError("Calibration.gain_poly: zero constant gain (would divide by zero)")
+            self.gain_poly = gp
+        if self.residual is not None:
+            self.residual = _finite_number(self.residual, "Calibration.residual")
+        if not isinstance(self.meta, dict):
+            raise TactileInputError(f"Calibration.meta: expected an object, got {type(self.meta).__name__}")
+        if self.poly is not None:
+            self.poly = check_poly(self.poly, "Calibration")
+        if self.contact_threshold is not None:
+            self.contact_threshold = _finite_number(self.contact_threshold, "Calibration.contact_threshold",
+                                                    positive=True)
+
+    @property
+    def model(self) -> str:
+        return "poly" if self.poly is not None else "linear"
 
     def gain(self, shape: tuple[int, int]) -> np.ndarray | None:
         """Per-pixel gain (H, W, 3) from ``gain_poly``, or None."""
@@ -53,34 +115,66 @@ class Calibration:
             return None
         return _poly_basis(shape) @ self.gain_poly.T
 
+    def gradient(self, diff: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+        """G (H, W, 2) at ``mask`` pixels of a (gain-corrected) I/B - 1 image, with this model."""
+        if self.poly is None:
+            return photometric_stereo(diff, mask, self.light_matrix)
+        m = np.ones(diff.shape[:2], bool) if mask is None else np.asarray(mask, bool)
+        return poly_gradient(diff, m, self.poly)
+
     def to_dict(self) -> dict:
         return {
             "version": CALIBRATION_VERSION,
+            "model": self.model,
             "light_matrix": self.light_matrix.tolist(),
             "mm_per_px": float(self.mm_per_px),
             "image_size": list(self.image_size) if self.image_size else None,
             "gain_poly": None if self.gain_poly is None else self.gain_poly.tolist(),
+            "poly": None if self.poly is None else {**self.poly, "coef": np.asarray(self.poly["coef"]).tolist()},
+            "contact_threshold": self.contact_threshold,
             "residual": self.residual,
             "meta": self.meta,
         }
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        """Atomic write (temp file in the same folder, then rename): no half-written calibration."""
+        path = Path(path)
+        text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "calibration") -> Calibration:
         for key in ("light_matrix", "mm_per_px"):
             if key not in d:
                 raise TactileInputError(f"{source}: missing field '{key}'")
+        model = d.get("model", "linear")
+        if model not in MODELS:
+            raise TactileInputError(f"{source}: model: expected one of {MODELS}, got {model!r}")
+        if model == "poly" and d.get("poly") is None:
+            raise TactileInputError(f"{source}: poly: missing (model is 'poly')")
         size = d.get("image_size")
-        return cls(
-            light_matrix=np.asarray(d["light_matrix"], dtype=np.float64),
-            mm_per_px=float(d["mm_per_px"]),
-            image_size=tuple(size) if size else None,
-            gain_poly=None if d.get("gain_poly") is None else np.asarray(d["gain_poly"]),
-            residual=d.get("residual"),
-            meta=d.get("meta", {}),
-        )
+        if size is not None and not isinstance(size, list | tuple):
+            raise TactileInputError(f"{source}: Calibration.image_size: expected [W, H], got {size!r}")
+        try:
+            return cls(
+                light_matrix=d["light_matrix"],
+                mm_per_px=d["mm_per_px"],
+                image_size=tuple(size) if size else None,
+                gain_poly=d.get("gain_poly"),
+                residual=d.get("residual"),
+                meta=d.get("meta", {}),
+                poly=d.get("poly") if model == "poly" else None,
+                contact_threshold=d.get("contact_threshold"),
+            )
+        except TactileInputError as exc:
+            raise TactileInputError(f"{source}: {exc}") from None
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:
@@ -89,22 +183,40 @@ class Calibration:
             d = json.loads(path.read_text())
         except FileNotFoundError:
             raise TactileInputError(f"{path}: no such calibration file") from None
+        except IsADirectoryError:
+            raise TactileInputError(f"{path}: is a folder, not a calibration file") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise TactileInputError(f"{path}: not valid JSON ({exc})") from None
         if not isinstance(d, dict):
             raise TactileInputError(f"{path}: expected a JSON object")
         try:
             return cls.from_dict(d, source=str(path))
+        except TactileInputError:
+            raise
         except (TypeError, ValueError) as exc:
-            if isinstance(exc, TactileInputError):
-                raise TactileInputError(f"{path}: {exc}") from None
             raise TactileInputError(f"{path}: bad calibration field ({exc})") from None
+
+
+def shipped_calibration(name: str) -> Calibration:
+    """A calibration shipped with the package, by name (``SHIPPED``)."""
+    if name not in SHIPPED:
+        raise TactileInputError(f"calibration: unknown shipped calibration {name!r} (have {sorted(SHIPPED)})")
+    text = resources.files("reassembly.tactile").joinpath(SHIPPED[name]).read_text()
+    return Calibration.from_dict(json.loads(text), source=SHIPPED[name])
 
 
 def default_calibration() -> Calibration:
     """The calibration shipped with the package; it matches the simulator's nominal sensor."""
-    text = resources.files("reassembly.tactile").joinpath(DEFAULT_CALIBRATION_FILE).read_text()
-    return Calibration.from_dict(json.loads(text), source=DEFAULT_CALIBRATION_FILE)
+    return shipped_calibration("default")
+
+
+def resolve_calibration(spec: str | Path | None) -> Calibration:
+    """A calibration from a file path, a shipped name (e.g. ``gelsight_mini_real``) or None (default)."""
+    if spec is None:
+        return default_calibration()
+    if isinstance(spec, str) and spec in SHIPPED and not Path(spec).exists():
+        return shipped_calibration(spec)
+    return Calibration.load(spec)
 
 
 def _poly_basis(shape: tuple[int, int]) -> np.ndarray:
@@ -159,6 +271,30 @@ def ball_normals(
     return n, valid
 
 
+def contact_magnitude(diff: np.ndarray, denoise_sigma_px: float = 0.7, smooth_px: float = 1.5) -> np.ndarray:
+    """The smoothed |I/B - 1| that ``reconstruct`` thresholds (same blurs), for fitting its threshold."""
+    d = cv2.GaussianBlur(diff, (0, 0), denoise_sigma_px) if denoise_sigma_px > 0 else diff
+    mag = np.linalg.norm(d, axis=-1)
+    return cv2.GaussianBlur(mag, (0, 0), smooth_px) if smooth_px > 0 else mag
+
+
+def fit_contact_threshold(diffs: list[np.ndarray], circle_masks: list[np.ndarray]) -> tuple[float, float]:
+    """The |I/B - 1| threshold whose masks best match the presses' contact circles: (threshold, mean IoU)."""
+    grid = np.round(np.arange(0.02, 0.8, 0.01), 3)
+    scores = np.zeros(grid.size)
+    for diff, truth in zip(diffs, circle_masks, strict=True):
+        mag = contact_magnitude(diff)
+        for k, t in enumerate(grid):
+            m = threshold_contact_from_magnitude(mag, float(t))
+            scores[k] += (m & truth).sum() / max((m | truth).sum(), 1)
+    best = int(np.argmax(scores))
+    return float(grid[best]), float(scores[best] / len(diffs))
+
+
+def threshold_contact_from_magnitude(mag: np.ndarray, threshold: float) -> np.ndarray:
+    return threshold_contact(mag[..., None], threshold, smooth_px=0.0)
+
+
 def calibrate_from_ball_presses(
     frames: list[np.ndarray],
     background: np.ndarray,
@@ -167,45 +303,76 @@ def calibrate_from_ball_presses(
     inner_fraction: float = 0.6,
     fit_gain: bool = False,
     threshold: float | None = None,
+    circles: list[tuple[float, float, float]] | None = None,
+    model: str = "linear",
+    degree: int = 3,
+    position_degree: int = 1,
+    fit_contact: bool = False,
+    seed: int = 0,
 ) -> Calibration:
-    """Fit S (and optionally a quadratic gain) from frames of a ball pressed into the gel.
+    """Fit S (linear) or the polynomial normal model (``model="poly"``) from ball-press frames.
 
-    Only pixels within ``inner_fraction`` of each detected contact radius are used: at the rim
-    the gel cannot follow the ball, so the known-normal model does not hold there.
+    ``circles`` gives each press's contact circle (cx, cy, r) in pixels (e.g. annotated); None detects
+    it as the largest thresholded region.  Only pixels within ``inner_fraction`` of each contact radius
+    are used: at the rim the gel cannot follow the ball, so the known-normal model does not hold there.
+    The poly model also learns that untouched gel (beyond 2.5 contact radii) is flat.  ``fit_contact``
+    fits ``contact_threshold`` so thresholded masks match the circles (the true contact, not its halo).
     """
     if not frames:
         raise TactileInputError("frames: need at least one ball-press frame")
-    if not ball_radius_mm > 0:
-        raise TactileInputError(f"ball_radius_mm: must be > 0, got {ball_radius_mm}")
-    if not mm_per_px > 0:
-        raise TactileInputError(f"mm_per_px: must be > 0, got {mm_per_px}")
+    ball_radius_mm = _finite_number(ball_radius_mm, "ball_radius_mm", positive=True)
+    mm_per_px = _finite_number(mm_per_px, "mm_per_px", positive=True)
+    if model not in MODELS:
+        raise TactileInputError(f"model: expected one of {MODELS}, got {model!r}")
+    if not 0 < inner_fraction <= 1:
+        raise TactileInputError(f"inner_fraction: must be in (0, 1], got {inner_fraction}")
+    if model == "poly" and fit_gain:
+        raise TactileInputError("fit_gain: only for the linear model (the poly model has its own position terms)")
+    if circles is not None and len(circles) != len(frames):
+        raise TactileInputError(f"circles: {len(circles)} circles for {len(frames)} frames")
     bg = as_rgb_float(background, "background")
-    rows_a, rows_b, pix, circles = [], [], [], []
+    h, w = bg.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w]
+    rows_a, rows_b, pix, used_circles, diffs, flat_pix = [], [], [], [], [], []
     for i, frame in enumerate(frames):
         f = as_rgb_float(frame, f"frames[{i}]")
         if f.shape != bg.shape:
             raise TactileInputError(f"frames[{i}]: shape {f.shape} does not match background {bg.shape}")
         diff = f / np.maximum(bg, 2.0 / 255.0) - 1.0
-        try:
-            circle = detect_contact_circle(diff, threshold)
-        except TactileInputError as exc:
-            raise TactileInputError(f"frames[{i}]: {exc}") from None
-        circles.append(circle)
-        n, valid = ball_normals(bg.shape[:2], circle, ball_radius_mm, mm_per_px)
-        yy, xx = np.mgrid[0 : bg.shape[0], 0 : bg.shape[1]]
-        use = valid & (np.hypot(xx - circle[0], yy - circle[1]) < inner_fraction * circle[2])
+        diffs.append(diff)
+        if circles is not None:
+            try:
+                circle = tuple(_finite_number(v, f"circles[{i}]") for v in circles[i])
+            except TypeError:
+                raise TactileInputError(f"circles[{i}]: expected (cx, cy, r)") from None
+            if len(circle) != 3 or circle[2] <= 0:
+                raise TactileInputError(f"circles[{i}]: expected (cx, cy, r > 0), got {circles[i]!r}")
+        else:
+            try:
+                circle = detect_contact_circle(diff, threshold)
+            except TactileInputError as exc:
+                raise TactileInputError(f"frames[{i}]: {exc}") from None
+        used_circles.append(circle)
+        n, valid = ball_normals((h, w), circle, ball_radius_mm, mm_per_px)
+        dist = np.hypot(xx - circle[0], yy - circle[1])
+        use = valid & (dist < inner_fraction * circle[2])
         if use.sum() < 10:
-            raise TactileInputError(f"frames[{i}]: contact circle too small ({circle[2]:.1f} px)")
+            raise TactileInputError(
+                f"frames[{i}]: contact circle too small ({circle[2]:.1f} px = {circle[2] * mm_per_px:.3g} mm "
+                f"at {mm_per_px:g} mm/px) or the ball radius too small for it"
+            )
         rows_a.append(n[use] - np.array([0.0, 0.0, 1.0]))
         rows_b.append(diff[use])
         pix.append(np.flatnonzero(use.ravel()))
+        flat_pix.append((i, np.flatnonzero((dist > 2.5 * circle[2]).ravel())))
     a = np.concatenate(rows_a)
     b = np.concatenate(rows_b)
     st, *_ = np.linalg.lstsq(a, b, rcond=None)
     s = st.T
     gain_poly = None
+    poly = None
     if fit_gain:
-        basis = _poly_basis(bg.shape[:2]).reshape(-1, 6)[np.concatenate(pix)]
+        basis = _poly_basis((h, w)).reshape(-1, 6)[np.concatenate(pix)]
         pred = a @ s.T
         gain_poly = np.zeros((3, 6))
         for c in range(3):
@@ -215,20 +382,45 @@ def calibrate_from_ball_presses(
         st, *_ = np.linalg.lstsq(a, b / g, rcond=None)
         s = st.T
         resid = b - g * (a @ s.T)
-    else:
-        resid = b - a @ s.T
-    rms = float(np.sqrt(np.mean(resid**2)))
+        rms = float(np.sqrt(np.mean(resid**2)))
+    elif model == "linear":
+        rms = float(np.sqrt(np.mean((b - a @ s.T) ** 2)))
+    if model == "poly":
+        # Untouched gel: as many flat samples as contact samples, drawn with a seeded RNG.
+        rng = np.random.default_rng(seed)
+        per = max(1, a.shape[0] // len(frames))
+        fd, fp = [], []
+        for i, idx in flat_pix:
+            pick = rng.choice(idx, size=min(per, idx.size), replace=False) if idx.size else idx
+            fd.append(diffs[i].reshape(-1, 3)[pick])
+            fp.append(pick)
+        uu, vv = (g.ravel() for g in position_grid((h, w)))
+        all_pix = np.concatenate(pix + fp)
+        dd = np.concatenate([b, *fd])
+        target = np.concatenate([a, np.zeros((dd.shape[0] - a.shape[0], 3))])
+        poly, rms = fit_poly(dd, uu[all_pix], vv[all_pix], target, degree, position_degree)
+    contact_threshold = None
+    contact_iou = None
+    if fit_contact:
+        truths = [np.hypot(xx - c[0], yy - c[1]) <= c[2] for c in used_circles]
+        contact_threshold, contact_iou = fit_contact_threshold(diffs, truths)
     return Calibration(
         light_matrix=s,
         mm_per_px=mm_per_px,
-        image_size=(bg.shape[1], bg.shape[0]),
+        image_size=(w, h),
         gain_poly=gain_poly,
         residual=rms,
+        poly=poly,
+        contact_threshold=contact_threshold,
         meta={
             "source": "ball presses",
+            "model": model,
             "ball_radius_mm": ball_radius_mm,
+            "inner_fraction": inner_fraction,
             "frames": len(frames),
             "pixels": int(a.shape[0]),
-            "circles_px": [list(map(float, c)) for c in circles],
+            "circles_px": [list(map(float, c)) for c in used_circles],
+            "circles_given": circles is not None,
+            **({"contact_fit_iou": contact_iou} if contact_iou is not None else {}),
         },
     )

@@ -10,7 +10,6 @@ import numpy as np
 from reassembly.tactile.calibration import Calibration, default_calibration, normalised_difference
 from reassembly.tactile.errors import TactileInputError
 from reassembly.tactile.masks import edge_mask, level_edge_mask, threshold_contact
-from reassembly.tactile.photometric import photometric_stereo
 from reassembly.tactile.poisson import poisson_dct
 from reassembly.types import TactileProfile
 
@@ -67,7 +66,7 @@ def reconstruct(
     if denoise_sigma_px > 0:
         diff = cv2.GaussianBlur(diff, (0, 0), denoise_sigma_px)
     if contact_mask is None:
-        mask = threshold_contact(diff, threshold)
+        mask = threshold_contact(diff, threshold if threshold is not None else cal.contact_threshold)
         mask_source = "threshold"
     else:
         mask = np.asarray(contact_mask).astype(bool)
@@ -78,7 +77,7 @@ def reconstruct(
         raise TactileInputError(f"contact_mask: empty (no contact found, mask source: {mask_source})")
     timings["normalise_ms"] = (time.perf_counter() - t) * 1e3
     t = time.perf_counter()
-    grad = photometric_stereo(diff, mask, cal.light_matrix)
+    grad = cal.gradient(diff, mask)
     timings["photometric_ms"] = (time.perf_counter() - t) * 1e3
     t = time.perf_counter()
     height = poisson_dct(grad[..., 0], grad[..., 1], spacing=cal.mm_per_px)
@@ -93,5 +92,6 @@ def reconstruct(
         height_mm=height,
         mm_per_px=cal.mm_per_px,
         rgb=np.asarray(frame_rgb),
-        meta={"mask_source": mask_source, "timings": timings, "calibration": cal.meta.get("source", "")},
+        meta={"mask_source": mask_source, "timings": timings, "calibration": cal.meta.get("source", ""),
+              "calibration_model": cal.model},
     )
