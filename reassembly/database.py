@@ -26,12 +26,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from reassembly import _validate as v
 from reassembly.contour import FusedContour
 from reassembly.descriptors import ShapeDescriptor, contour_descriptor
 from reassembly.geometry import mask_to_contour
 from reassembly.types import MATERIALS, TactileProfile
 
 SOURCES: tuple[str, ...] = ("sim", "real")
+
+
+class FragmentDBError(ValueError):
+    """A database file that cannot be used (not SQLite, corrupt, newer schema); the message names the path."""
 
 # Each entry is one schema version; never edit a released entry, append a new one.
 MIGRATIONS: list[list[str]] = [
@@ -107,16 +112,33 @@ class FragmentRecord:
     fused: FusedContour | None = None
 
     def __post_init__(self) -> None:
-        if not self.id:
-            raise ValueError("FragmentRecord.id: must be a non-empty string, got ''")
+        if not isinstance(self.id, str) or not self.id:
+            raise ValueError(f"FragmentRecord.id: must be a non-empty string, got {self.id!r}")
         if self.material is not None and self.material not in MATERIALS:
             raise ValueError(f"FragmentRecord.material: must be one of {MATERIALS} or None, got {self.material!r}")
-        if not self.mm_per_px > 0:
-            raise ValueError(f"FragmentRecord.mm_per_px: must be > 0, got {self.mm_per_px}")
-        if self.mask.ndim != 2:
-            raise ValueError(f"FragmentRecord.mask: expected (H, W), got {self.mask.shape}")
+        if self.parent_object is not None and not isinstance(self.parent_object, str):
+            raise ValueError(f"FragmentRecord.parent_object: must be a string or None, got {self.parent_object!r}")
+        if not isinstance(self.sampling, SamplingInfo):
+            raise ValueError(f"FragmentRecord.sampling: must be a SamplingInfo, got {type(self.sampling).__name__}")
+        # A non-finite scale used to surface much later as "contour has zero area" (inf * 0 = nan).
+        self.mm_per_px = v.finite_positive("FragmentRecord.mm_per_px", self.mm_per_px)
+        self.mask = v.mask_2d("FragmentRecord.mask", self.mask)
+        if self.rgb is not None:
+            rgb = self.rgb
+            if not (isinstance(rgb, np.ndarray) and rgb.dtype == np.uint8 and rgb.shape == (*self.mask.shape, 3)):
+                got = f"{rgb.dtype} {rgb.shape}" if isinstance(rgb, np.ndarray) else type(rgb).__name__
+                raise ValueError(f"FragmentRecord.rgb: expected uint8 {(*self.mask.shape, 3)} (the mask's size), "
+                                 f"got {got}")
+        for i, prof in enumerate(self.tactile):
+            if not isinstance(prof, TactileProfile):
+                raise ValueError(f"FragmentRecord.tactile[{i}]: expected a TactileProfile, got {type(prof).__name__}")
+            v.finite_positive(f"FragmentRecord.tactile[{i}].mm_per_px", prof.mm_per_px)
         if self.contour_mm is None:
-            self.contour_mm = mask_to_contour(self.mask) * self.mm_per_px
+            try:
+                self.contour_mm = mask_to_contour(self.mask) * self.mm_per_px
+            except ValueError as e:  # e.g. a single-pixel mask has no usable outline
+                raise ValueError(f"FragmentRecord.mask: {e}") from None
+        self.contour_mm = v.points_2d("FragmentRecord.contour_mm", self.contour_mm)
 
 
 # --- array codecs -------------------------------------------------------------------------------
@@ -129,7 +151,10 @@ def encode_png(img: np.ndarray) -> bytes:
 
 
 def decode_png(data: bytes) -> np.ndarray:
-    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:  # cv2 signals undecodable bytes with None, not an exception
+        raise ValueError("decode_png: not a decodable PNG")
+    return img
 
 
 def encode_npz(**arrays: np.ndarray) -> bytes:
@@ -189,14 +214,34 @@ class FragmentDB:
 
     def __init__(self, path: str | Path = ":memory:") -> None:
         self.path = str(path)
+        if self.path != ":memory:":
+            p = Path(self.path).expanduser()
+            if p.is_dir():
+                raise FragmentDBError(f"FragmentDB {p}: is a directory, not a database file")
+            if not p.parent.is_dir():
+                raise FragmentDBError(f"FragmentDB {p}: parent folder {p.parent} does not exist")
+            self.path = str(p)
         # Autocommit mode: transactions are explicit, so a failed insert can never be half-committed
         # by the driver's implicit transaction handling.
-        self._conn = sqlite3.connect(self.path, isolation_level=None)
-        self._conn.execute("PRAGMA foreign_keys = ON")
-        if self.path != ":memory:":
-            self._conn.execute("PRAGMA journal_mode = WAL")
-            self._conn.execute("PRAGMA synchronous = NORMAL")
-        self._migrate()
+        try:
+            self._conn = sqlite3.connect(self.path, isolation_level=None)
+        except sqlite3.Error as e:
+            raise FragmentDBError(f"FragmentDB {self.path}: cannot open ({e})") from None
+        try:
+            # Read the schema before any PRAGMA that writes (WAL): a file that is not SQLite is refused
+            # untouched, with no -wal/-shm files left next to it.
+            self._conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+            self._conn.execute("PRAGMA foreign_keys = ON")
+            if self.path != ":memory:":
+                self._conn.execute("PRAGMA journal_mode = WAL")
+                self._conn.execute("PRAGMA synchronous = NORMAL")
+            self._migrate()
+        except sqlite3.DatabaseError as e:
+            self._conn.close()
+            raise FragmentDBError(f"FragmentDB {self.path}: not a usable SQLite database ({e})") from None
+        except FragmentDBError:
+            self._conn.close()
+            raise
 
     # --- lifecycle ---
     def __enter__(self) -> FragmentDB:
@@ -213,7 +258,8 @@ class FragmentDB:
         c.execute("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL, applied_at TEXT NOT NULL)")
         current = c.execute("SELECT COALESCE(MAX(version), 0) FROM schema_version").fetchone()[0]
         if current > SCHEMA_VERSION:
-            raise RuntimeError(f"FragmentDB: database schema v{current} is newer than this code (v{SCHEMA_VERSION})")
+            raise FragmentDBError(f"FragmentDB {self.path}: database schema v{current} is newer than this code "
+                                  f"(v{SCHEMA_VERSION})")
         for version in range(current + 1, SCHEMA_VERSION + 1):
             c.execute("BEGIN IMMEDIATE")
             try:
@@ -292,7 +338,11 @@ class FragmentDB:
                                  (fragment_id, name)).fetchone()
         if row is None:
             return None
-        return decode_png(row[1]) if row[0] == "png" else decode_npz(row[1])
+        try:
+            return decode_png(row[1]) if row[0] == "png" else decode_npz(row[1])
+        except (ValueError, OSError, KeyError) as e:  # a damaged blob: say which fragment and array
+            raise FragmentDBError(f"FragmentDB {self.path}: fragment {fragment_id!r} array {name!r} cannot be "
+                                  f"decoded ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
 
     def contour(self, fragment_id: str) -> np.ndarray:
         """The stored visual contour in mm (the only array retrieval needs)."""
@@ -339,8 +389,17 @@ class FragmentDB:
         return rows if limit is None else rows[:limit]
 
     def verify(self) -> list[str]:
-        """Consistency problems (empty list when the database is sound)."""
-        problems = [r[0] for r in self._conn.execute("PRAGMA integrity_check") if r[0] != "ok"]
+        """Consistency problems (empty list when the database is sound).
+
+        A malformed file is reported as a problem, not raised: verify is what one runs on a suspect file.
+        """
+        try:
+            return self._verify()
+        except sqlite3.DatabaseError as e:
+            return [f"{self.path}: database is malformed ({e})"]
+
+    def _verify(self) -> list[str]:
+        problems = [f"{self.path}: {r[0]}" for r in self._conn.execute("PRAGMA integrity_check") if r[0] != "ok"]
         problems += [f"foreign key violation in {r[0]}" for r in self._conn.execute("PRAGMA foreign_key_check")]
         for fid, n_arr, n_prof, got_arr, got_prof in self._conn.execute(
                 "SELECT f.id, f.n_arrays, f.n_profiles,"

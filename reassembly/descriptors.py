@@ -37,7 +37,12 @@ def log_hu(hu: np.ndarray) -> tuple[float, ...]:
 
 def contour_descriptor(contour_mm: np.ndarray) -> ShapeDescriptor:
     """Descriptor of a closed polygon in mm (polygon moments via Green's theorem)."""
-    pts = np.asarray(contour_mm, dtype=np.float32).reshape(-1, 1, 2)
+    raw = np.asarray(contour_mm, dtype=float)
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise ValueError(f"contour_descriptor: contour_mm must be (N, 2), got shape {raw.shape}")
+    if not np.isfinite(raw).all():  # NaN moments would otherwise read as "zero area"
+        raise ValueError("contour_descriptor: contour_mm holds NaN or infinite coordinates")
+    pts = raw.astype(np.float32).reshape(-1, 1, 2)
     m = cv2.moments(pts)
     area = abs(m["m00"])
     if area <= 0:

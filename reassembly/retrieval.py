@@ -94,12 +94,20 @@ class Retriever:
 
     def query(self, mask: np.ndarray, mm_per_px: float, material: str | None = None) -> RetrievalResult:
         """Rank database fragments against a visual mask (pixels at ``mm_per_px``)."""
-        return self.query_contour(mask_to_contour(mask) * mm_per_px, material)
+        # A negative scale mirrors the contour through the origin and still matched; refuse it here.
+        mm_per_px = v.finite_positive("Retriever.query mm_per_px", mm_per_px)
+        mask = v.mask_2d("Retriever.query mask", mask if mask is None else np.asarray(mask))
+        try:
+            outline = mask_to_contour(mask)
+        except ValueError as e:  # e.g. a single-pixel mask
+            raise ValueError(f"Retriever.query mask: {e}") from None
+        return self.query_contour(outline * mm_per_px, material)
 
     def query_contour(self, contour_mm: np.ndarray, material: str | None = None) -> RetrievalResult:
         cfg = self.cfg
         if material is not None and material not in MATERIALS:
             raise ValueError(f"Retriever.query: material must be one of {MATERIALS}, got {material!r}")
+        contour_mm = v.points_2d("Retriever.query contour_mm", contour_mm)
         rows = self.db.prefilter(contour_descriptor(contour_mm), cfg.area_tol, cfg.hu1_tol, material,
                                  cfg.max_candidates)
         if not rows:
