@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy import ndimage
 
@@ -59,9 +58,10 @@ class Calibration:
     meta: dict = field(default_factory=dict)
     # Polynomial normal model (nonlinear.py): {degree, position_degree, scale, coef (F, 3)}; None = linear.
     poly: dict | None = None
-    # Threshold on the smoothed |I/B - 1| that separates the contact from the halo around it, fitted on
-    # the calibration presses; None = the noise-based automatic threshold (masks.threshold_contact).
-    contact_threshold: float | None = None
+    # Real gels bulge around a press: a halo of shading 1.5-2x the contact's size.  The contact is the
+    # region around the deepest point indented at least this fraction of the press depth (fitted on the
+    # calibration presses); None = the whole thresholded region (exact on the simulator).
+    contact_level: float | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -81,7 +81,9 @@ class Calibration:
             size = tuple(self.image_size)
             if len(size) != 2 or not all(isinstance(v, int | np.integer) and not isinstance(v, bool)
                                          and v > 0 for v in size):
-                raise TactileInputError(f"Calibration.image_size: expected two positive integers (W, H), got {self.image_size!r}")
+                raise TactileInputError(
+                    f"Calibration.image_size: expected two positive integers (W, H), got {self.image_size!r}"
+                )
             self.image_size = (int(size[0]), int(size[1]))
         if self.gain_poly is not None:
             try:
@@ -101,9 +103,10 @@ class Calibration:
             raise TactileInputError(f"Calibration.meta: expected an object, got {type(self.meta).__name__}")
         if self.poly is not None:
             self.poly = check_poly(self.poly, "Calibration")
-        if self.contact_threshold is not None:
-            self.contact_threshold = _finite_number(self.contact_threshold, "Calibration.contact_threshold",
-                                                    positive=True)
+        if self.contact_level is not None:
+            self.contact_level = _finite_number(self.contact_level, "Calibration.contact_level")
+            if not 0 < self.contact_level < 1:
+                raise TactileInputError(f"Calibration.contact_level: must be in (0, 1), got {self.contact_level}")
 
     @property
     def model(self) -> str:
@@ -131,7 +134,7 @@ class Calibration:
             "image_size": list(self.image_size) if self.image_size else None,
             "gain_poly": None if self.gain_poly is None else self.gain_poly.tolist(),
             "poly": None if self.poly is None else {**self.poly, "coef": np.asarray(self.poly["coef"]).tolist()},
-            "contact_threshold": self.contact_threshold,
+            "contact_level": self.contact_level,
             "residual": self.residual,
             "meta": self.meta,
         }
@@ -171,7 +174,7 @@ class Calibration:
                 residual=d.get("residual"),
                 meta=d.get("meta", {}),
                 poly=d.get("poly") if model == "poly" else None,
-                contact_threshold=d.get("contact_threshold"),
+                contact_level=d.get("contact_level"),
             )
         except TactileInputError as exc:
             raise TactileInputError(f"{source}: {exc}") from None
@@ -271,28 +274,19 @@ def ball_normals(
     return n, valid
 
 
-def contact_magnitude(diff: np.ndarray, denoise_sigma_px: float = 0.7, smooth_px: float = 1.5) -> np.ndarray:
-    """The smoothed |I/B - 1| that ``reconstruct`` thresholds (same blurs), for fitting its threshold."""
-    d = cv2.GaussianBlur(diff, (0, 0), denoise_sigma_px) if denoise_sigma_px > 0 else diff
-    mag = np.linalg.norm(d, axis=-1)
-    return cv2.GaussianBlur(mag, (0, 0), smooth_px) if smooth_px > 0 else mag
+def fit_contact_level(cal: Calibration, frames: list[np.ndarray], background: np.ndarray,
+                      circle_masks: list[np.ndarray]) -> tuple[float, float]:
+    """The ``contact_level`` whose contact masks best match the presses' circles: (level, mean IoU)."""
+    from reassembly.tactile.pipeline import reconstruct  # the pipeline imports this module
 
-
-def fit_contact_threshold(diffs: list[np.ndarray], circle_masks: list[np.ndarray]) -> tuple[float, float]:
-    """The |I/B - 1| threshold whose masks best match the presses' contact circles: (threshold, mean IoU)."""
-    grid = np.round(np.arange(0.02, 0.8, 0.01), 3)
+    grid = np.round(np.arange(0.10, 0.71, 0.025), 3)
     scores = np.zeros(grid.size)
-    for diff, truth in zip(diffs, circle_masks, strict=True):
-        mag = contact_magnitude(diff)
-        for k, t in enumerate(grid):
-            m = threshold_contact_from_magnitude(mag, float(t))
+    for frame, truth in zip(frames, circle_masks, strict=True):
+        for k, level in enumerate(grid):
+            m = reconstruct(frame, background, cal, contact_level=float(level)).contact_mask
             scores[k] += (m & truth).sum() / max((m | truth).sum(), 1)
     best = int(np.argmax(scores))
-    return float(grid[best]), float(scores[best] / len(diffs))
-
-
-def threshold_contact_from_magnitude(mag: np.ndarray, threshold: float) -> np.ndarray:
-    return threshold_contact(mag[..., None], threshold, smooth_px=0.0)
+    return float(grid[best]), float(scores[best] / len(frames))
 
 
 def calibrate_from_ball_presses(
@@ -316,7 +310,7 @@ def calibrate_from_ball_presses(
     it as the largest thresholded region.  Only pixels within ``inner_fraction`` of each contact radius
     are used: at the rim the gel cannot follow the ball, so the known-normal model does not hold there.
     The poly model also learns that untouched gel (beyond 2.5 contact radii) is flat.  ``fit_contact``
-    fits ``contact_threshold`` so thresholded masks match the circles (the true contact, not its halo).
+    fits ``contact_level`` so the contact masks match the circles (the true contact, not its halo).
     """
     if not frames:
         raise TactileInputError("frames: need at least one ball-press frame")
@@ -399,19 +393,13 @@ def calibrate_from_ball_presses(
         dd = np.concatenate([b, *fd])
         target = np.concatenate([a, np.zeros((dd.shape[0] - a.shape[0], 3))])
         poly, rms = fit_poly(dd, uu[all_pix], vv[all_pix], target, degree, position_degree)
-    contact_threshold = None
-    contact_iou = None
-    if fit_contact:
-        truths = [np.hypot(xx - c[0], yy - c[1]) <= c[2] for c in used_circles]
-        contact_threshold, contact_iou = fit_contact_threshold(diffs, truths)
-    return Calibration(
+    cal = Calibration(
         light_matrix=s,
         mm_per_px=mm_per_px,
         image_size=(w, h),
         gain_poly=gain_poly,
         residual=rms,
         poly=poly,
-        contact_threshold=contact_threshold,
         meta={
             "source": "ball presses",
             "model": model,
@@ -421,6 +409,9 @@ def calibrate_from_ball_presses(
             "pixels": int(a.shape[0]),
             "circles_px": [list(map(float, c)) for c in used_circles],
             "circles_given": circles is not None,
-            **({"contact_fit_iou": contact_iou} if contact_iou is not None else {}),
         },
     )
+    if fit_contact:
+        truths = [np.hypot(xx - c[0], yy - c[1]) <= c[2] for c in used_circles]
+        cal.contact_level, cal.meta["contact_fit_iou"] = fit_contact_level(cal, frames, background, truths)
+    return cal

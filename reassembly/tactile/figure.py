@@ -40,7 +40,9 @@ def profile_figure(profile: TactileProfile) -> np.ndarray:
     h, w = profile.contact_mask.shape
     rgb = profile.rgb if profile.rgb is not None else np.zeros((h, w, 3), np.uint8)
     rgb = np.asarray(rgb)
-    if rgb.dtype != np.uint8:
+    if rgb.dtype == np.uint16:
+        rgb = (rgb >> 8).astype(np.uint8)
+    elif rgb.dtype != np.uint8:
         rgb = np.clip(rgb * 255, 0, 255).astype(np.uint8)
     edge = np.zeros((h, w, 3), np.uint8)
     edge[profile.contact_mask] = (60, 60, 60)

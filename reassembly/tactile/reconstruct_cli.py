@@ -9,7 +9,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from reassembly.tactile.calibration import Calibration, default_calibration
+import numpy as np
+
+from reassembly.tactile.calibration import SHIPPED, resolve_calibration
 from reassembly.tactile.errors import TactileInputError
 from reassembly.tactile.figure import save_profile_npz, write_profile_figure
 from reassembly.tactile.imageio import read_mask, read_rgb
@@ -20,7 +22,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m reassembly.tactile.reconstruct_cli", description=__doc__)
     ap.add_argument("frame", type=Path)
     ap.add_argument("--background", type=Path, required=True)
-    ap.add_argument("--calib", type=Path, default=None, help="calibration JSON (default: the shipped one)")
+    ap.add_argument("--calib", default=None,
+                    help=f"calibration JSON, or a shipped one by name {sorted(SHIPPED)} (default: 'default', "
+                    "the simulator's nominal sensor; use gelsight_mini_real for a real GelSight Mini)")
     ap.add_argument("--mask", type=Path, default=None, help="contact mask PNG (e.g. from the U-Net)")
     ap.add_argument("--markers", action="store_true", help="the gel has printed markers: mask them out")
     ap.add_argument("--out", type=Path, required=True)
@@ -32,15 +36,22 @@ def main(argv: list[str] | None = None) -> int:
             raise TactileInputError(
                 f"{args.background}: size {background.shape} does not match {args.frame} {frame.shape}"
             )
-        cal = Calibration.load(args.calib) if args.calib else default_calibration()
+        cal = resolve_calibration(args.calib)
         mask = read_mask(args.mask) if args.mask else None
         profile = reconstruct(frame, background, cal, contact_mask=mask, suppress_markers=args.markers)
+        if args.out.exists() and not args.out.is_dir():
+            raise TactileInputError(f"--out {args.out}: exists and is not a folder")
+        if not np.isfinite(profile.height_mm).all():
+            raise TactileInputError(f"{args.calib or 'calibration'}: gives non-finite heights")
+        stem = args.frame.stem
+        png = write_profile_figure(profile, args.out / f"{stem}_profile.png")
+        npz = save_profile_npz(profile, args.out / f"{stem}_profile.npz")
     except TactileInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    stem = args.frame.stem
-    png = write_profile_figure(profile, args.out / f"{stem}_profile.png")
-    npz = save_profile_npz(profile, args.out / f"{stem}_profile.npz")
+    except OSError as exc:
+        print(f"error: --out {args.out}: could not write ({exc.strerror or exc})", file=sys.stderr)
+        return 2
     print(
         f"{png}\n{npz}\ncontact {int(profile.contact_mask.sum())} px, "
         f"max height {profile.height_mm.max():.3f} mm"
