@@ -116,6 +116,23 @@ def test_same_seed_same_masks_with_prefetch_and_in_shards(reference: Path, tmp_p
 
 
 @pytest.mark.slow
+def test_submitit_local_launcher_shards_like_slurm(reference: Path, tmp_path: Path):
+    """The Slurm path short of a cluster: submitit's local executor runs each shard as its own job."""
+    out = tmp_path / "submitit"
+    run = _generate(out, "--multirun", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10",
+                    "num_images=4", "shard.count=2", "shard.index=0,1", "render.threads=1")
+    logs = sorted((out / "shards" / "_hydra" / ".submitit").glob("*/*_log.err"))
+    assert len(logs) == 2, logs  # two submitit jobs, one per shard
+    assert LEAK_REPORT not in run.stdout + run.stderr + "".join(p.read_text() for p in logs)
+    subprocess.run([sys.executable, "-m", "datagen.cli", "merge", str(out)], cwd=ROOT, check=True,
+                   capture_output=True, timeout=300)
+    assert verify_dataset(out) == []
+    ref, merged = _stack(reference), _stack(out)
+    assert merged.keys() == ref.keys()
+    assert all(np.array_equal(ref[s], merged[s]) for s in ref)
+
+
+@pytest.mark.slow
 def test_kill_and_rerun_completes_without_rerendering(reference: Path, tmp_path: Path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "datagen.generate", *TINY_ARGS, f"output_dir={out}", "num_images=4", "prefetch=0"]
