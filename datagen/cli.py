@@ -7,12 +7,17 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from datagen.writers.layout import DatasetFileError
     from datagen.writers.verify import verify_dataset
 
+    if not args.dir.is_dir():
+        raise DatasetFileError(f"verify: dataset directory does not exist: {args.dir}" if not args.dir.exists()
+                               else f"verify: not a directory: {args.dir}")
     problems = verify_dataset(args.dir)
     for p in problems:
         print(p)
@@ -21,10 +26,29 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _preview(args: argparse.Namespace) -> int:
-    from datagen.writers.preview import write_preview
+    from datagen.writers.atomic import atomic_save_png, encode_png
+    from datagen.writers.finalize import check_dataset_dir
+    from datagen.writers.layout import MANIFEST_JSON, PREVIEW_PNG
+    from datagen.writers.preview import check_preview_out, render_preview
 
-    out = write_preview(args.dir, args.out, max_images=args.max_images)
-    print(out)
+    if args.max_images < 1:
+        raise ValueError(f"preview --max-images: must be >= 1, got {args.max_images}")
+    root = check_dataset_dir(args.dir)
+    default = root / PREVIEW_PNG
+    out = check_preview_out(args.out) if args.out is not None else default
+    inside = root.resolve() in out.resolve().parents
+    if inside and out.resolve() != default.resolve():
+        raise ValueError(f"preview --out: {out} is inside the dataset {root}; write the sheet elsewhere")
+    sheet = render_preview(root, max_images=args.max_images)
+    if out.resolve() == default.resolve() and (root / MANIFEST_JSON).is_file():
+        # The dataset's manifest certifies preview.png: rewriting it with other bytes breaks verify.
+        data = encode_png(sheet, what=str(out))
+        if not out.is_file() or out.read_bytes() != data:
+            raise ValueError(f"preview: {out} is covered by {root / MANIFEST_JSON}; use --out FILE.png, or "
+                             f"`datagen finalize {root}` to rebuild the dataset's own preview")
+        print(out)
+        return 0
+    print(atomic_save_png(out, sheet))
     return 0
 
 
@@ -36,25 +60,33 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _merge(args: argparse.Namespace) -> int:
-    from datagen.pipeline import finalize
     from datagen.writers.merge import merge_shards
 
     shards = args.shards or sorted((args.out / "shards").glob("shard_*"))
     if not shards:
         print(f"error: no shards given and none under {args.out / 'shards'}", file=sys.stderr)
         return 2
-    root = merge_shards([Path(s) for s in shards], args.out)
-    finalize(root)
-    print(root)
+    # merge_shards verifies the shards and writes COCO, preview and manifest inside its staging dir.
+    print(merge_shards([Path(s) for s in shards], args.out))
     return 0
 
 
 def _finalize(args: argparse.Namespace) -> int:
-    from datagen.pipeline import finalize
+    from datagen.writers.finalize import finalize_dataset
 
-    finalize(args.dir)
+    finalize_dataset(args.dir)
     print(args.dir)
     return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line; OSErrors name their file."""
+    if isinstance(exc, OSError) and exc.strerror:
+        where = exc.filename if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}"
+        text = f"{where}: {exc.strerror}" if where is not None else exc.strerror
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,10 +112,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dir", type=Path)
     p.set_defaults(func=_finalize)
     args = parser.parse_args(argv)
+    # Warnings (e.g. re-keyed stems in a merge) as one "warning: ..." line each, not file:line + source.
+    warnings.showwarning = lambda message, category, *_a, **_k: print(f"warning: {message}", file=sys.stderr)
     try:
         return int(args.func(args))
-    except (FileNotFoundError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (OSError, ValueError) as exc:  # DatasetFileError, MetaError and ConfigError are ValueErrors
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
 
 

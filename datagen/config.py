@@ -5,7 +5,10 @@ fails in the first second instead of after an hour of rendering.
 """
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from datagen.ranges import ConfigError, as_range, check_weights, get_path
@@ -15,6 +18,8 @@ LIGHT_TYPES = ("POINT", "AREA")
 CAMERA_MODES = ("overhead", "oblique")
 FRACTURE_MODES = ("complete", "partial")
 DENOISERS = ("OPENIMAGEDENOISE", "OPTIX", "NONE")
+DEVICES = ("CPU", "GPU")
+MAX_RESOLUTION = 16384  # pixels per side; larger frames exhaust memory long before they render
 
 # Range-valued fields: dotted path -> (integer?, lower bound, upper bound)
 _RANGES: dict[str, tuple[bool, float | None, float | None]] = {
@@ -45,9 +50,42 @@ _RANGES: dict[str, tuple[bool, float | None, float | None]] = {
 def _positive(cfg: Mapping[str, Any], path: str, integer: bool = False, allow_zero: bool = False) -> None:
     v = get_path(cfg, path)
     ok_type = isinstance(v, int) if integer else isinstance(v, int | float)
-    if isinstance(v, bool) or not ok_type or v < 0 or (v == 0 and not allow_zero):
+    # not isfinite: NaN fails no comparison and inf would reach JSON writers that refuse it.
+    if isinstance(v, bool) or not ok_type or not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         kind = "an integer" if integer else "a number"
         raise ConfigError(f"{path}: expected {kind} {'>=' if allow_zero else '>'} 0, got {v!r}")
+
+
+def _probability(cfg: Mapping[str, Any], path: str) -> None:
+    p = get_path(cfg, path)
+    if isinstance(p, bool) or not isinstance(p, int | float) or not 0 <= p <= 1:  # NaN fails 0 <= p
+        raise ConfigError(f"{path}: expected a probability in [0, 1], got {p!r}")
+
+
+def _bool(cfg: Mapping[str, Any], path: str) -> None:
+    if not isinstance(get_path(cfg, path), bool):
+        raise ConfigError(f"{path}: expected true or false, got {get_path(cfg, path)!r}")
+
+
+def check_output_dir(value: Any, field: str = "output_dir") -> Path:
+    """``value`` as a Path if a directory can be made or written there; else a ConfigError naming ``field``.
+
+    Checked before anything is created, so a path through a regular file or into a read-only directory
+    fails in the first second with one line instead of a traceback after Hydra made its log folder.
+    """
+    if not isinstance(value, str | os.PathLike) or not str(value).strip():
+        raise ConfigError(f"{field}: expected a directory path, got {value!r}")
+    path = Path(value).absolute()
+    for existing in [path, *path.parents]:
+        if existing.exists():
+            break
+        if existing.is_symlink():
+            raise ConfigError(f"{field}: {existing} is a dangling symbolic link")
+    if not existing.is_dir():
+        raise ConfigError(f"{field}: {existing} is not a directory" + ("" if existing == path else f" (in {value})"))
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigError(f"{field}: directory {existing} is not writable")
+    return path
 
 
 def validate_config(cfg: Mapping[str, Any]) -> None:
@@ -58,8 +96,8 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     _positive(cfg, "seed", integer=True, allow_zero=True)
     res = get_path(cfg, "resolution")
     if (not isinstance(res, list | tuple) or len(res) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 8 for v in res)):
-        raise ConfigError(f"resolution: expected [width, height] integers >= 8, got {res!r}")
+            or not all(isinstance(v, int) and not isinstance(v, bool) and 8 <= v <= MAX_RESOLUTION for v in res)):
+        raise ConfigError(f"resolution: expected [width, height] integers in 8..{MAX_RESOLUTION}, got {res!r}")
     shard_count, shard_index = get_path(cfg, "shard.count"), get_path(cfg, "shard.index")
     _positive(cfg, "shard.count", integer=True)
     if not isinstance(shard_index, int) or not 0 <= shard_index < shard_count:
@@ -69,6 +107,16 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
         as_range(path, get_path(cfg, path), integer=is_int, low=low, high=high)
 
     _positive(cfg, "render.samples", integer=True)
+    device = get_path(cfg, "render.device")
+    if not isinstance(device, str) or device.upper() not in DEVICES:
+        raise ConfigError(f"render.device: expected one of {', '.join(DEVICES)}, got {device!r}")
+    _positive(cfg, "render.adaptive_threshold", allow_zero=True)
+    _positive(cfg, "render.threads", integer=True, allow_zero=True)
+    _positive(cfg, "render.diffuse_bounces", integer=True, allow_zero=True)
+    _positive(cfg, "render.purge_every", integer=True)
+    _bool(cfg, "render.caustics")
+    _bool(cfg, "finalize")
+    _positive(cfg, "prefetch", integer=True, allow_zero=True)
     if get_path(cfg, "render.denoiser") not in DENOISERS:
         raise ConfigError(f"render.denoiser: expected one of {', '.join(DENOISERS)}, "
                           f"got {get_path(cfg, 'render.denoiser')!r}")
@@ -97,14 +145,15 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
         _positive(cfg, f"fracture.{key}", allow_zero=True)
     _positive(cfg, "fracture.jagged_resolution")
     _positive(cfg, "fracture.recursion", integer=True, allow_zero=True)
+    _probability(cfg, "fracture.recursion_fraction")
+    _probability(cfg, "objects.user_probability")
 
     check_weights("materials.weights", get_path(cfg, "materials.weights"), MATERIALS)
     for material in MATERIALS:
         params = get_path(cfg, f"materials.{material}")
         for name, value in params.items():
             if name.endswith("probability"):
-                if not isinstance(value, int | float) or not 0 <= value <= 1:
-                    raise ConfigError(f"materials.{material}.{name}: expected a probability in [0, 1]")
+                _probability(cfg, f"materials.{material}.{name}")
             else:
                 as_range(f"materials.{material}.{name}", value, low=0.0)
 
@@ -113,9 +162,7 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
         ids = get_path(cfg, f"{section}.ids")
         if ids is not None:
             as_range(f"{section}.ids", ids, integer=True, low=0, high=get_path(cfg, f"{section}.procedural_count") - 1)
-        p = get_path(cfg, f"{section}.user_probability")
-        if not isinstance(p, int | float) or not 0 <= p <= 1:
-            raise ConfigError(f"{section}.user_probability: expected a probability in [0, 1], got {p!r}")
+        _probability(cfg, f"{section}.user_probability")
     if get_path(cfg, "background.procedural_count") < 150:
         raise ConfigError("background.procedural_count: the paper's diversity needs >= 150 textures")
     if get_path(cfg, "environment.procedural_count") < 100:
@@ -129,5 +176,99 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     if target is not None:
         as_range("brightness.target_mean", target, low=0.01, high=0.99)
     area = get_path(cfg, "placement.area")
-    if not isinstance(area, list | tuple) or len(area) != 2 or min(area) <= 0:
+    if (not isinstance(area, list | tuple) or len(area) != 2
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                       for v in area)):
         raise ConfigError(f"placement.area: expected [x, y] metres > 0, got {area!r}")
+    _positive(cfg, "placement.gap", allow_zero=True)
+    _positive(cfg, "placement.max_tries", integer=True)
+    _positive(cfg, "camera.sensor_width_mm")
+    _positive(cfg, "camera.target_jitter", allow_zero=True)
+    _positive(cfg, "background.size")
+    check_output_dir(get_path(cfg, "output_dir"))
+
+
+# --------------------------------------------------------------------------- Hydra preflight
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+_MAX_SWEEP_CHECKS = 256  # combinations of a --multirun sweep composed and validated up front
+
+
+def _hydra_message(exc: BaseException, override_list: list[str]) -> str:
+    """One line naming the key for the errors Hydra and OmegaConf raise while composing."""
+    cause = exc.__cause__ if exc.__cause__ is not None else exc
+    full_key, key = getattr(cause, "full_key", None), getattr(cause, "key", None)
+    parent = getattr(cause, "parent_node", None)
+    first = (str(cause).strip().splitlines() or [type(cause).__name__])[0]
+    if full_key and key is not None and ("not in struct" in first or " not in '" in first):
+        known = sorted(str(k) for k in parent) if hasattr(parent, "keys") else []
+        shown = ", ".join(known[:30]) + (", ..." if len(known) > 30 else "")
+        added = next((o for o in override_list if o.split("=", 1)[0].lstrip("~") == full_key), None)
+        hint = f"; to add a new key write +{added}" if added else ""
+        return f"{full_key}: unknown key {str(key)!r} (known: {shown}){hint}"
+    if full_key:
+        return f"{full_key}: {first}"
+    lines: list[str] = []
+    listing: list[str] = []  # Hydra lists options as "Available options in 'preset':" + one per line
+    for raw in str(exc).splitlines():
+        line = raw.strip()
+        if line.startswith(("Config search path", "See https://")):
+            break
+        if not line:
+            continue
+        if raw.startswith("\t") and lines and lines[-1].endswith(":"):
+            listing.append(line)
+        else:
+            lines.append(line)
+    text = "; ".join(lines)
+    if listing:
+        text = text.removesuffix(":") + ": " + ", ".join(listing)
+    return text or type(exc).__name__
+
+
+def preflight(config_name: str, argv: list[str], validate: Any) -> str | None:
+    """Compose the Hydra config as ``python -m ...`` would and run ``validate`` on it.
+
+    Returns a one-line error (naming the key) or None. Runs before ``@hydra.main``, which would print a
+    multi-line error for an unknown key and create its run directory (inside ``output_dir``) before the
+    app could validate anything. With Hydra flags other than ``-m``/``--multirun`` (``--help``,
+    ``--cfg``, ``-cn``, ...) it does nothing and leaves everything to Hydra.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    multirun = any(a in ("-m", "--multirun") for a in argv)
+    overrides = [a for a in argv if a not in ("-m", "--multirun")]
+    if any(a.startswith("-") for a in overrides) or GlobalHydra.instance().is_initialized():
+        return None
+    parser = OverridesParser.create()
+    parsed = []
+    for ov in overrides:
+        try:
+            parsed += parser.parse_overrides([ov])
+        except HydraException as exc:
+            return f"{ov}: cannot parse this override ({' '.join(str(exc).split(chr(10))[0].split())})"
+    combos = [overrides]
+    if multirun:
+        from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+        try:
+            combos = [c for batch in BasicSweeper.split_arguments(parsed, None) for c in batch]
+        except HydraException as exc:
+            return _hydra_message(exc, overrides)
+    for combo in combos[:_MAX_SWEEP_CHECKS]:
+        try:
+            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+                cfg = compose(config_name=config_name, overrides=list(combo))
+            plain = OmegaConf.to_container(cfg, resolve=True)
+        except (HydraException, OmegaConfBaseException) as exc:
+            return _hydra_message(exc, list(combo))
+        try:
+            validate(plain)
+        except ValueError as exc:  # ConfigError, AssetError: one line naming the field or file
+            return " ".join(str(exc).split())
+    return None

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from typing import Any
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
@@ -11,8 +12,27 @@ from datagen.assets import AssetError
 from datagen.ranges import ConfigError
 
 
+def _validate(cfg: dict[str, Any]) -> None:
+    """Everything ``run`` checks before its first write, so a bad config never reaches Hydra's run dir."""
+    from pathlib import Path
+
+    from datagen.assets import load_assets
+    from datagen.config import validate_config
+
+    validate_config(cfg)
+    manifest = cfg.get("assets_manifest")
+    if not isinstance(manifest, str) or not manifest:
+        raise ConfigError(f"assets_manifest: expected a file path, got {manifest!r}")
+    load_assets(Path(manifest))
+
+
+def _error(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="dataset")
-def main(cfg: DictConfig) -> None:
+def _app(cfg: DictConfig) -> None:
     from datagen.pipeline import run
 
     plain = OmegaConf.to_container(cfg, resolve=True)
@@ -20,11 +40,26 @@ def main(cfg: DictConfig) -> None:
         summary = run(plain)
     except (ConfigError, AssetError) as exc:
         logging.getLogger("datagen").error("%s", exc)
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        _error(" ".join(str(exc).split()))
+    except OSError as exc:  # disk full, permissions changed mid-run: name the file, no traceback
+        logging.getLogger("datagen").error("%s", exc)
+        _error(f"{exc.filename}: {exc.strerror}" if exc.filename and exc.strerror else " ".join(str(exc).split()))
     n = max(summary["rendered"], 1)
     print(f"{summary['root']}: {summary['rendered']} rendered, {summary['skipped']} already done; "
           f"{summary['wall_seconds'] / n:.1f} s/img wall, {summary['render_seconds'] / n:.1f} s/img Cycles")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Check the composed config (every sweep combination) first, then hand over to Hydra."""
+    from datagen.config import preflight
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    message = preflight("dataset", args, _validate)
+    if message is not None:
+        _error(message)
+    if argv is not None:
+        sys.argv = [sys.argv[0], *args]
+    _app()
 
 
 if __name__ == "__main__":

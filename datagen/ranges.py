@@ -1,6 +1,7 @@
 """Parameter ranges written ``[min, max]`` in config, validated once and sampled with an explicit rng."""
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -33,6 +34,8 @@ def as_range(path: str, value: Any, *, integer: bool = False, low: float | None 
     for v in (lo, hi):
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise ConfigError(f"{path}: range bounds must be numbers, got {value!r}")
+        if not math.isfinite(v):  # NaN compares False with every bound, so it would pass them all
+            raise ConfigError(f"{path}: range bounds must be finite numbers, got {value!r}")
         if integer and float(v) != int(v):
             raise ConfigError(f"{path}: range bounds must be integers, got {value!r}")
     if lo > hi:
@@ -68,7 +71,7 @@ def check_weights(path: str, weights: Any, known: Sequence[str] | None = None) -
     for name, w in weights.items():
         if known is not None and name not in known:
             raise ConfigError(f"{path}: unknown name {name!r} (known: {', '.join(known)})")
-        if isinstance(w, bool) or not isinstance(w, int | float) or w < 0:
+        if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w) or w < 0:
             raise ConfigError(f"{path}.{name}: weight must be a number >= 0, got {w!r}")
         out[str(name)] = float(w)
     if sum(out.values()) <= 0:

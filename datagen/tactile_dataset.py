@@ -55,7 +55,7 @@ from datagen.tactile_sim import (
     simulate_press,
 )
 from datagen.writers.atomic import atomic_save_npy, atomic_save_png, atomic_write_json, cleanup_partial
-from datagen.writers.layout import DatasetFileError
+from datagen.writers.layout import TACTILE_DIR, DatasetFileError
 from datagen.writers.manifest import write_manifest
 from datagen.writers.readers import read_json
 from datagen.writers.sample import list_complete_stems
@@ -153,6 +153,15 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
     out = get_path(cfg, "output_dir")
     if out in (None, ""):
         raise ConfigError("output_dir: required")
+    from datagen.config import check_output_dir
+
+    check_output_dir(str(out))  # a path through a file or a read-only folder: one line, before any work
+    out_abs, src_abs = Path(str(out)).resolve(), dataset_dir.resolve()
+    tactile_abs = src_abs / TACTILE_DIR  # the one folder inside a dataset that its manifest skips
+    if (out_abs == src_abs or src_abs in out_abs.parents) and not (
+            out_abs == tactile_abs or tactile_abs in out_abs.parents):
+        raise ConfigError(f"output_dir: {out} is inside the visual dataset, where its files would break that "
+                          f"dataset's manifest; use {dataset_dir / TACTILE_DIR} or a folder outside it")
     optics = get_path(cfg, "optics")
     if optics not in OPTICS:
         raise ConfigError(f"optics: expected one of {', '.join(OPTICS)}, got {optics!r}")
@@ -607,8 +616,16 @@ def main(argv: list[str] | None = None) -> None:
         for line in summary["failed_frames"]:
             print(f"warning: frame not simulated: {line}", file=sys.stderr)
 
+    from datagen.config import preflight
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    # Before @hydra.main: it would print a multi-line error for an unknown key and make its run dir first.
+    message = preflight("tactile_dataset", args, validate_tactile_config)
+    if message is not None:
+        print(f"error: {message}", file=sys.stderr)
+        sys.exit(2)
     if argv is not None:
-        sys.argv = [sys.argv[0], *argv]
+        sys.argv = [sys.argv[0], *args]
     _app()
 
 

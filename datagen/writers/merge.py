@@ -6,6 +6,7 @@ object ids and mesh files that carry the stem as their prefix all change togethe
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import os
 import shutil
@@ -15,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from datagen.writers.atomic import atomic_link_or_copy, atomic_write_json
-from datagen.writers.coco import write_coco
+from datagen.writers.finalize import finalize_dataset
 from datagen.writers.layout import (
     ANNOTATIONS_DIR,
     DATASET_JSON,
@@ -31,9 +32,11 @@ from datagen.writers.layout import (
     mesh_relpath,
     sample_paths,
 )
-from datagen.writers.manifest import write_manifest
+from datagen.writers.manifest import load_manifest
+from datagen.writers.meta import MetaError, check_fragment_id, validate_meta
 from datagen.writers.readers import read_json
 from datagen.writers.sample import list_complete_stems, read_meta
+from datagen.writers.verify import verify_dataset
 
 _LAYOUT_NAMES = frozenset({
     IMAGES_DIR, MASKS_DIR, INSTANCES_DIR, DEPTH_DIR, META_DIR, MESHES_DIR, ANNOTATIONS_DIR, DATASET_JSON,
@@ -107,46 +110,119 @@ def _merged_dataset_json(shards: list[Path]) -> dict[str, Any]:
     return merged
 
 
-def _merge_into(shards: list[Path], staging: Path) -> None:
-    items = _plan(shards)
+@dataclass
+class _Planned:
+    """One merged sample, fully worked out before anything is written."""
+
+    meta: dict[str, Any]
+    dst_meta: Path
+    links: list[tuple[Path, Path]]  # (source file in a shard, destination in staging)
+
+
+def _under(base: Path, path: Path, what: str) -> Path:
+    """``path`` resolved, if it lies inside ``base`` (resolved); else a one-line DatasetFileError."""
+    resolved = path.resolve()
+    if resolved != base and base not in resolved.parents:
+        raise DatasetFileError(f"merge_shards: {what} {path} resolves outside {base}")
+    return resolved
+
+
+def _plan_files(items: list[_Item], staging: Path) -> list[_Planned]:
+    """New metas and every (source, destination) pair; every name is checked before any write."""
+    base = staging.resolve()
     fragment_ids: set[str] = set()
     renamed_frags: list[str] = []
+    planned: list[_Planned] = []
     for item in items:
+        shard = item.shard.resolve()
+        where = f"{item.shard / META_DIR / item.old_stem}.json"
         meta = copy.deepcopy(read_meta(item.shard, item.old_stem))
+        try:
+            validate_meta(meta, where=where)
+        except MetaError as exc:
+            raise DatasetFileError(f"merge_shards: {exc}") from None
         new = item.new_stem
         meta["stem"], meta["image_id"], meta["index"] = new, int(new), int(new)
         meta["merged_from"] = {
             "shard": item.shard.name, "shard_index": item.shard_index, "stem": item.old_stem,
         }
-        for frag in meta.get("fragments", []):
-            src_mesh = item.shard / frag["mesh_file"]
-            fid = _rekey_id(frag["fragment_id"], item.old_stem, new)
-            base, k = fid, 1
+        links: list[tuple[Path, Path]] = []
+        for i, frag in enumerate(meta["fragments"]):
+            old_fid = frag["fragment_id"]
+            if frag["mesh_file"] != mesh_relpath(old_fid):
+                raise DatasetFileError(f"merge_shards: {where}.fragments[{i}].mesh_file {frag['mesh_file']!r} "
+                                       f"is not {mesh_relpath(old_fid)!r}")
+            src_mesh = _under(shard, item.shard / frag["mesh_file"], "mesh")
+            fid = _rekey_id(old_fid, item.old_stem, new)
+            base_id, k = fid, 1
             while fid in fragment_ids:  # e.g. shards whose fragment ids do not start with the stem
-                fid = f"{base}_m{k}"
+                fid = f"{base_id}_m{k}"
                 k += 1
-            if fid != base:
-                renamed_frags.append(f"{frag['fragment_id']}->{fid}")
+            if fid != base_id:
+                renamed_frags.append(f"{old_fid}->{fid}")
+            check_fragment_id(fid, f"{where}.fragments[{i}].fragment_id (merged)")
             fragment_ids.add(fid)
             frag["fragment_id"] = fid
             frag["object_id"] = _rekey_id(frag["object_id"], item.old_stem, new)
             frag["mesh_file"] = mesh_relpath(fid)
             if not src_mesh.is_file():
-                raise DatasetFileError(f"merge_shards: mesh missing in shard: {src_mesh}")
-            atomic_link_or_copy(src_mesh, staging / frag["mesh_file"])
+                raise DatasetFileError(f"merge_shards: mesh missing in shard: {item.shard / mesh_relpath(old_fid)}")
+            links.append((src_mesh, _under(base, staging / frag["mesh_file"], "merged mesh")))
         src, dst = sample_paths(item.shard, item.old_stem), sample_paths(staging, new)
         for s, d in zip(src.data_files(), dst.data_files(), strict=True):
-            atomic_link_or_copy(s, d)
-        atomic_write_json(dst.meta, meta)  # last: marks the merged sample complete
+            links.append((_under(shard, s, "sample file"), _under(base, d, "merged file")))
+        planned.append(_Planned(meta, _under(base, dst.meta, "merged meta"), links))
     if renamed_frags:
         warnings.warn(
             f"merge_shards: {len(renamed_frags)} fragment ids collided and were renamed "
             f"({', '.join(renamed_frags[:5])}{', ...' if len(renamed_frags) > 5 else ''})",
-            MergeCollisionWarning, stacklevel=3,
+            MergeCollisionWarning, stacklevel=4,
         )
+    return planned
+
+
+def _verify_shards(shards: list[Path]) -> dict[Path, dict[str, str]]:
+    """Full verify of each shard (manifest checksums included); returns {resolved file: sha256}."""
+    certified: dict[Path, dict[str, str]] = {}
+    for shard in shards:
+        problems = verify_dataset(shard)
+        if problems:
+            raise DatasetFileError(
+                f"merge_shards: shard {shard} fails verification ({len(problems)} problem(s), first: "
+                f"{problems[0]}); run `datagen verify {shard}`"
+            )
+        root = shard.resolve()
+        certified[root] = {rel: e.sha256 for rel, e in load_manifest(shard).items()}
+    return certified
+
+
+def _check_copies(planned: list[_Planned], staging: Path, certified: dict[Path, dict[str, str]]) -> None:
+    """Every linked file in the merge has the bytes its shard's manifest certified.
+
+    Closes the window between verifying a shard and linking its files: the merged manifest must never
+    certify bytes that no shard manifest did.
+    """
+    merged = load_manifest(staging)
+    base = staging.resolve()
+    for item in planned:
+        for src, dst in item.links:
+            shard = next(s for s in certified if s in src.parents)
+            want = certified[shard].get(src.relative_to(shard).as_posix())
+            got = merged.get(dst.relative_to(base).as_posix())
+            if want is None or got is None or got.sha256 != want:
+                raise DatasetFileError(f"merge_shards: {src} changed during the merge (checksum differs from "
+                                       "its shard manifest)")
+
+
+def _merge_into(shards: list[Path], staging: Path, certified: dict[Path, dict[str, str]]) -> None:
+    planned = _plan_files(_plan(shards), staging)
+    for item in planned:
+        for src, dst in item.links:
+            atomic_link_or_copy(src, dst)
+        atomic_write_json(item.dst_meta, item.meta)  # last: marks the merged sample complete
     atomic_write_json(staging / DATASET_JSON, _merged_dataset_json(shards))
-    write_coco(staging)
-    write_manifest(staging)
+    finalize_dataset(staging)
+    _check_copies(planned, staging, certified)
 
 
 def _blocking_entries(out_root: Path, shards: list[Path]) -> list[str]:
@@ -170,7 +246,12 @@ def _blocking_entries(out_root: Path, shards: list[Path]) -> list[str]:
 
 
 def _move_into(staging: Path, out_root: Path) -> None:
-    """Move the finished merge into place; the completion markers and the manifest go last."""
+    """Move the finished merge into place; the completion markers and the manifest go last.
+
+    An absent or empty ``out_root`` is replaced in one rename. One that holds the shards gets the
+    entries one by one; if a rename fails, the entries already moved go back, so ``out_root`` is never
+    left half merged.
+    """
     if not out_root.exists() or not any(out_root.iterdir()):
         if out_root.exists():
             out_root.rmdir()  # rename onto a directory is not portable
@@ -178,44 +259,78 @@ def _move_into(staging: Path, out_root: Path) -> None:
         return
     last = [META_DIR, DATASET_JSON, ANNOTATIONS_DIR, MANIFEST_JSON]
     names = sorted(p.name for p in staging.iterdir())
-    for name in [n for n in names if n not in last] + [n for n in last if n in names]:
-        os.replace(staging / name, out_root / name)
+    moved: list[str] = []
+    try:
+        for name in [n for n in names if n not in last] + [n for n in last if n in names]:
+            os.rename(staging / name, out_root / name)
+            moved.append(name)
+    except BaseException:
+        for name in reversed(moved):
+            with contextlib.suppress(OSError):
+                os.rename(out_root / name, staging / name)
+        raise
     staging.rmdir()
 
 
-def merge_shards(shard_roots: list[Path], out_root: Path) -> Path:
-    """Merge shard datasets into ``out_root``, then write COCO + manifest; returns ``out_root``.
+def _check_out_root(out_root: Path) -> None:
+    """Refuse an output whose path runs through a file or cannot be written, before any work."""
+    for parent in [out_root, *out_root.parents]:
+        if parent.exists() or parent.is_symlink():
+            if not parent.is_dir():
+                raise DatasetFileError(f"merge_shards: output {out_root}: {parent} is not a directory")
+            if parent != out_root and not os.access(parent, os.W_OK | os.X_OK):
+                raise DatasetFileError(f"merge_shards: output {out_root}: directory {parent} is not writable")
+            if parent == out_root and not os.access(parent.parent, os.W_OK | os.X_OK):
+                raise DatasetFileError(f"merge_shards: output {out_root}: directory {parent.parent} "
+                                       "is not writable")
+            return
 
-    ``out_root`` must not exist, be empty, or hold nothing but the shards themselves (e.g.
-    ``out_root/shards/shard_000``). Files are hard-linked when the filesystem allows, else copied.
-    The merge is built in a hidden sibling directory and moved into place at the end.
+
+def merge_shards(shard_roots: list[Path], out_root: Path) -> Path:
+    """Merge shard datasets into ``out_root``, then write COCO, preview + manifest; returns ``out_root``.
+
+    Every shard must pass :func:`verify_dataset` (its manifest checksums included) before anything is
+    written, and every name and path of the merge is checked to lie under the output before the first
+    write. ``out_root`` must not exist, be empty, or hold nothing but the shards themselves (e.g.
+    ``out_root/shards/shard_000``). Files are hard-linked when the filesystem allows, else copied. The
+    merge is built in a hidden sibling directory and moved into place at the end; on any error that
+    directory is removed and ``out_root`` is left as it was.
     """
     shards = [Path(s) for s in shard_roots]
-    out_root = Path(out_root)
+    given = Path(out_root)
     if not shards:
         raise ValueError("merge_shards: no shard directories given")
+    _check_out_root(given.absolute())
+    out_root = given.resolve()
     for s in shards:
         if not s.is_dir():
             raise DatasetFileError(f"merge_shards: shard directory does not exist: {s}")
-        if out_root.resolve() == s.resolve() or s.resolve() in out_root.resolve().parents:
-            raise ValueError(f"merge_shards: out_root {out_root} must not be a shard or inside one ({s})")
+        if out_root == s.resolve() or s.resolve() in out_root.parents:
+            raise ValueError(f"merge_shards: out_root {given} must not be a shard or inside one ({s})")
     if len({s.resolve() for s in shards}) != len(shards):
         raise ValueError("merge_shards: the same shard is listed twice")
     blocking = _blocking_entries(out_root, shards)
     if blocking:
         raise ValueError(
-            f"merge_shards: out_root {out_root} already holds {blocking[:5]}; it must be empty or hold "
+            f"merge_shards: out_root {given} already holds {blocking[:5]}; it must be empty or hold "
             "only the shards"
         )
+    certified = _verify_shards(shards)
 
     staging = out_root.parent / f".{out_root.name}.merge-partial"
+    if staging.is_symlink() or staging.is_file():
+        raise DatasetFileError(f"merge_shards: {staging} is in the way (not a directory left by a killed merge)")
     if staging.exists():  # left by a killed merge; nothing else uses this name
         shutil.rmtree(staging)
+    created = [p for p in reversed(staging.parents) if not p.exists()]  # outermost first
     staging.mkdir(parents=True)
     try:
-        _merge_into(shards, staging)
+        _merge_into(shards, staging, certified)
         _move_into(staging, out_root)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)  # never leave a half merge behind
+        for p in reversed(created):  # nor the parent directories this merge made
+            with contextlib.suppress(OSError):
+                p.rmdir()
         raise
-    return out_root
+    return given

@@ -4,6 +4,7 @@ Kept apart from the file writing so that verify, merge and COCO building can app
 """
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -42,6 +43,19 @@ def _matrix(value: Any, shape: tuple[int, int], where: str) -> np.ndarray:
     if not np.all(np.isfinite(m)):
         raise MetaError(f"{where} contains NaN or inf")
     return m
+
+
+# Fragment ids name files (meshes/<id>.ply): letters, digits, "_", "-" and "." only, not starting with
+# a dot (hidden names are the atomic writers' temp files), so no id can point outside meshes/.
+_FRAGMENT_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,199}$")
+
+
+def check_fragment_id(fid: Any, where: str = "fragment_id") -> str:
+    """Return ``fid`` if it is a safe file name, else raise a one-line MetaError naming ``where``."""
+    if not isinstance(fid, str) or not _FRAGMENT_ID_RE.match(fid):
+        raise MetaError(f"{where} must be 1-200 of A-Z a-z 0-9 _ . - (no slashes, not starting with a dot), "
+                        f"got {fid!r}")
+    return fid
 
 
 def validate_meta(meta: Mapping[str, Any], *, where: str = "meta") -> None:
@@ -101,8 +115,7 @@ def validate_meta(meta: Mapping[str, Any], *, where: str = "meta") -> None:
             raise MetaError(f"{fw}.instance_id {iid} is used by two fragments")
         seen_iid.add(int(iid))
         fid = frag["fragment_id"]
-        if not isinstance(fid, str) or not fid or "/" in fid or "\\" in fid:
-            raise MetaError(f"{fw}.fragment_id must be a non-empty string without slashes, got {fid!r}")
+        check_fragment_id(fid, f"{fw}.fragment_id")
         if fid in seen_fid:
             raise MetaError(f"{fw}.fragment_id {fid!r} is used by two fragments")
         seen_fid.add(fid)

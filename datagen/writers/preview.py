@@ -77,18 +77,17 @@ def preview_size(n_images: int, cols: int = 6, tile: tuple[int, int] = (256, 192
     return c * 2 * tile[0] + (c + 1) * _GAP, r * (tile[1] + LABEL_HEIGHT) + (r + 1) * _GAP
 
 
-def write_preview(
-    root: str | Path, out_png: str | Path | None = None, max_images: int = 24, cols: int = 6,
-    tile: tuple[int, int] = (256, 192),
-) -> Path:
-    """Write a contact sheet of up to ``max_images`` samples (default ``<root>/preview.png``)."""
+def render_preview(
+    root: str | Path, max_images: int = 24, cols: int = 6, tile: tuple[int, int] = (256, 192),
+) -> np.ndarray:
+    """The contact sheet of up to ``max_images`` samples as an (H, W, 3) uint8 RGB array."""
     root = Path(root)
-    if max_images < 1 or cols < 1:
-        raise ValueError(f"write_preview: max_images and cols must be >= 1, got {max_images}, {cols}")
+    for name, value in (("max_images", max_images), ("cols", cols)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"write_preview: {name} must be an integer >= 1, got {value!r}")
     stems = _pick(list_complete_stems(root), max_images)
     if not stems:
         raise ValueError(f"write_preview: no complete samples under {root}")
-    out = Path(out_png) if out_png is not None else root / PREVIEW_PNG
     w, h = preview_size(len(stems), cols, tile)
     sheet = np.full((h, w, 3), _BG, np.uint8)
     for k, stem in enumerate(stems):
@@ -101,4 +100,31 @@ def write_preview(
         y = _GAP + r * (tile[1] + LABEL_HEIGHT + _GAP)
         x = _GAP + c * (2 * tile[0] + _GAP)
         sheet[y:y + cell.shape[0], x:x + cell.shape[1]] = cell
-    return atomic_save_png(out, sheet)
+    return sheet
+
+
+def check_preview_out(out_png: str | Path) -> Path:
+    """``out_png`` if a PNG can be written there, else a one-line ValueError naming it."""
+    out = Path(out_png)
+    if out.suffix.lower() != ".png":
+        raise ValueError(f"preview --out: {out} must end in .png")
+    if out.is_dir():
+        raise ValueError(f"preview --out: {out} is a directory; give a file name like {out / PREVIEW_PNG}")
+    parent = out.parent
+    if not parent.exists():
+        raise ValueError(f"preview --out: parent directory {parent} does not exist")
+    if not parent.is_dir():
+        raise ValueError(f"preview --out: {parent} is not a directory")
+    return out
+
+
+def write_preview(
+    root: str | Path, out_png: str | Path | None = None, max_images: int = 24, cols: int = 6,
+    tile: tuple[int, int] = (256, 192),
+) -> Path:
+    """Write a contact sheet of up to ``max_images`` samples (default ``<root>/preview.png``)."""
+    root = Path(root)
+    out = Path(out_png) if out_png is not None else root / PREVIEW_PNG
+    if out.is_dir():  # checked before the work: os.replace onto a directory fails after it
+        raise ValueError(f"write_preview: {out} is a directory, expected a .png file name")
+    return atomic_save_png(out, render_preview(root, max_images, cols, tile))

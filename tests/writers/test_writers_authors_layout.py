@@ -53,5 +53,7 @@ def test_clear_errors(tmp_path: Path) -> None:
 
 
 def test_export_empty(tmp_path: Path) -> None:
+    (tmp_path / "ds").mkdir()
     with pytest.raises(ValueError, match="no complete samples"):
-        export_authors_layout(tmp_path, tmp_path / "out")
+        export_authors_layout(tmp_path / "ds", tmp_path / "out")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]

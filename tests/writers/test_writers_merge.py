@@ -5,14 +5,17 @@ from pathlib import Path
 
 import pytest
 
+from datagen.writers.coco import write_coco
+from datagen.writers.layout import DatasetFileError
+from datagen.writers.manifest import write_manifest
 from datagen.writers.merge import MergeCollisionWarning, merge_shards
 from datagen.writers.sample import list_complete_stems, read_meta
 from datagen.writers.verify import verify_dataset
 
 
 def test_merge_with_collision(tmp_path: Path, make_dataset) -> None:
-    a = make_dataset(tmp_path / "shard_a", [0, 1, 2], finalize=False)
-    b = make_dataset(tmp_path / "shard_b", [2, 3], finalize=False)
+    a = make_dataset(tmp_path / "shard_a", [0, 1, 2])
+    b = make_dataset(tmp_path / "shard_b", [2, 3])
     out = tmp_path / "merged"
     with pytest.warns(MergeCollisionWarning, match="000002->000004"):
         assert merge_shards([a, b], out) == out
@@ -39,8 +42,8 @@ def test_merge_with_collision(tmp_path: Path, make_dataset) -> None:
 
 
 def test_merge_disjoint_no_warning(tmp_path: Path, make_dataset, recwarn) -> None:
-    a = make_dataset(tmp_path / "a", [0, 1], finalize=False)
-    b = make_dataset(tmp_path / "b", [10, 11], finalize=False)
+    a = make_dataset(tmp_path / "a", [0, 1])
+    b = make_dataset(tmp_path / "b", [10, 11])
     merge_shards([a, b], tmp_path / "m")
     assert not [w for w in recwarn if issubclass(w.category, MergeCollisionWarning)]
     assert list_complete_stems(tmp_path / "m") == ["000000", "000001", "000010", "000011"]
@@ -48,7 +51,7 @@ def test_merge_disjoint_no_warning(tmp_path: Path, make_dataset, recwarn) -> Non
 
 
 def test_merge_bad_inputs(tmp_path: Path, make_dataset) -> None:
-    a = make_dataset(tmp_path / "a", [0], finalize=False)
+    a = make_dataset(tmp_path / "a", [0])
     with pytest.raises(ValueError, match="no shard"):
         merge_shards([], tmp_path / "m")
     with pytest.raises(ValueError, match="listed twice"):
@@ -62,8 +65,8 @@ def test_merge_bad_inputs(tmp_path: Path, make_dataset) -> None:
 
 
 def test_merge_renames_colliding_fragment_ids_and_links(tmp_path: Path, make_dataset) -> None:
-    a = make_dataset(tmp_path / "a", [0], finalize=False)
-    b = make_dataset(tmp_path / "b", [1], finalize=False)
+    a = make_dataset(tmp_path / "a", [0])
+    b = make_dataset(tmp_path / "b", [1])
     # Shard b names its fragments like shard a (no stem prefix): ids would clash after the merge.
     meta_b = json.loads((b / "meta" / "000001.json").read_text())
     for frag in meta_b["fragments"]:
@@ -71,6 +74,8 @@ def test_merge_renames_colliding_fragment_ids_and_links(tmp_path: Path, make_dat
         (b / frag["mesh_file"]).rename(b / f"meshes/{new}.ply")
         frag["fragment_id"], frag["mesh_file"] = new, f"meshes/{new}.ply"
     (b / "meta" / "000001.json").write_text(json.dumps(meta_b))
+    write_coco(b)
+    write_manifest(b)  # the shard was made that way: it is consistent and certified
     with pytest.warns(MergeCollisionWarning, match="fragment ids collided"):
         merge_shards([a, b], tmp_path / "m")
     fids = [f["fragment_id"] for f in read_meta(tmp_path / "m", "000001")["fragments"]]
@@ -81,9 +86,9 @@ def test_merge_renames_colliding_fragment_ids_and_links(tmp_path: Path, make_dat
 
 
 def test_merge_missing_mesh_is_an_error(tmp_path: Path, make_dataset) -> None:
-    a = make_dataset(tmp_path / "a", [0], finalize=False)
+    a = make_dataset(tmp_path / "a", [0])
     (a / "meshes" / "000000_o0_f01.ply").unlink()
-    with pytest.raises(Exception, match=r"mesh missing in shard: .*000000_o0_f01.ply"):
+    with pytest.raises(DatasetFileError, match=r"fails verification .*mesh file missing: meshes/000000_o0_f01.ply"):
         merge_shards([a], tmp_path / "m")
     assert not (tmp_path / "m").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]  # staging dir removed
