@@ -19,8 +19,10 @@ import numpy as np
 
 from reassembly import _validate as v
 from reassembly.contour import FusedContour
+from reassembly.face_match import FacePatch
 from reassembly.geometry import apply_transform, invert_transform, make_transform, outline_overlap, transform_error
 from reassembly.matching.config import MatchConfig
+from reassembly.matching.face import FaceEvidence
 from reassembly.matching.junctions import find_junctions
 from reassembly.matching.pairwise import PairMatch, match_pair
 
@@ -114,8 +116,13 @@ class AssemblyPlan:
 
 def compute_pair_matches(fragments: Mapping[str, FusedContour], parents: Mapping[str, str | None] | None = None,
                          config: MatchConfig | None = None,
-                         fracture: Mapping[str, np.ndarray] | None = None) -> dict[tuple[str, str], PairMatch]:
-    """All pairwise matches (a < b) within each parent object. The transform maps b into a."""
+                         fracture: Mapping[str, np.ndarray] | None = None,
+                         faces: Mapping[str, Sequence[FacePatch]] | None = None) -> dict[tuple[str, str], PairMatch]:
+    """All pairwise matches (a < b) within each parent object. The transform maps b into a.
+
+    ``faces``: side-press face patches per fragment (``reassembly.face_match``); pairs where both have
+    some are scored with the face term too (``matching/face.py``).
+    """
     cfg = config or MatchConfig()
     ids = sorted(fragments)
     out = {}
@@ -123,9 +130,10 @@ def compute_pair_matches(fragments: Mapping[str, FusedContour], parents: Mapping
         for b in ids[i + 1:]:
             if parents is not None and parents.get(a) != parents.get(b):
                 continue
+            ev = FaceEvidence(faces.get(a, []), faces.get(b, [])) if faces is not None else None
             out[(a, b)] = match_pair(fragments[a], fragments[b], cfg,
                                      None if fracture is None else fracture.get(a),
-                                     None if fracture is None else fracture.get(b))
+                                     None if fracture is None else fracture.get(b), ev)
     return out
 
 

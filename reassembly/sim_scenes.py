@@ -19,6 +19,7 @@ no torch, no Blender.
 """
 from __future__ import annotations
 
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -29,6 +30,7 @@ from scipy.spatial import cKDTree
 
 from datagen.geometry.fracture import FractureConfig, fracture_object
 from datagen.geometry.objects import make_object
+from datagen.geometry.relief import RELIEF_AMPLITUDE_MM, FaceRelief
 from datagen.placement import resting_poses
 from datagen.tactile_sim import Contact, SimConfig, simulate_press
 from reassembly.contour import FusedContour, FusionConfig, fuse_contour, visual_contour_mm
@@ -244,19 +246,29 @@ def _sim_fragment(frag_id: str, parent: str, material: str, kind: str, frag, rng
     obj_mm = trimesh.transform_points(frag.mesh.vertices, frag.to_parent)[:, :2] * 1000.0
     flipped = bool((placed["pose"][:3, :3] @ frag.to_parent[:3, :3].T)[2, 2] < 0)
     gt, rms = _fit_rigid_2d(v_mm[:, :2] - offset, obj_mm, allow_reflection=flipped)
+    # 3D ground truth for the side-press simulation (reassembly.sim_faces): table -> object frame, and
+    # which faces are broken (the relief lives on those).
+    table_to_object = frag.to_parent @ np.linalg.inv(placed["pose"])
+    meta = {"n_faces": len(table.faces), "table_to_object": table_to_object,
+            "fractured_faces": np.asarray(frag.fractured_faces, dtype=bool)}
     return SimFragment(frag_id, parent, material, kind, bool(frag.is_body), table, mask, fmask, mm_per_px, offset,
-                       gt, flipped, placed["tilt_deg"], rms, {"n_faces": len(table.faces)})
+                       gt, flipped, placed["tilt_deg"], rms, meta)
 
 
 def break_object(name: str, kind: str, material: str, rng: np.random.Generator, mode: str = "complete",
                  mm_per_px: float = 0.25, pieces: tuple[int, int] = (4, 6), orientation: str = "upright",
                  ranges: Mapping[str, Mapping[str, Sequence[float]]] | None = None,
-                 geometry_seed: int | None = None, jagged_scale: float = 1.0) -> SimObject:
+                 geometry_seed: int | None = None, jagged_scale: float = 1.0,
+                 relief_scale: float = 1.0) -> SimObject:
     """Make, break and lay out one object.
 
     ``geometry_seed`` (when given) draws the object and its fracture from its own generator, so two
     calls with the same seed and different ``jagged_scale`` give near-duplicate fragment sets (the
     paper's shape-similar pairs of two materials); placement still uses ``rng``.
+
+    Every fragment's ``meta["relief"]`` is the object's fracture-face relief (``datagen.geometry.relief``,
+    amplitude ``RELIEF_AMPLITUDE_MM[material] * relief_scale``). Its generator is seeded from the object's
+    name and ``geometry_seed`` and never draws from ``rng``, so scenes without side presses are unchanged.
     """
     model = MATERIAL_MODELS[material]
     merged = {k: dict(v) for k, v in FLAT_RANGES.items()}
@@ -276,9 +288,13 @@ def break_object(name: str, kind: str, material: str, rng: np.random.Generator, 
     res = fracture_object(obj, cfg, grng)
     frags = [_sim_fragment(f"{name}_{'B' if f.is_body else f.index}", name, material, kind, f, rng, mm_per_px,
                            orientation) for f in res.fragments]
+    relief_seed = zlib.crc32(f"{name}/{geometry_seed}".encode())
+    relief = FaceRelief.random(RELIEF_AMPLITUDE_MM[material] * relief_scale, np.random.default_rng(relief_seed))
+    for f in frags:
+        f.meta["relief"] = relief
     return SimObject(name, kind, material, mode, frags,
                      {"params": obj.params, "dropped": len(res.dropped), "geometry_seed": geometry_seed,
-                      "jagged_amplitude_m": cfg.jagged_amplitude})
+                      "jagged_amplitude_m": cfg.jagged_amplitude, "relief": relief.to_json()})
 
 
 def replace_on_table(frag: SimFragment, rng: np.random.Generator, orientation: str = "flat",
@@ -296,9 +312,12 @@ def replace_on_table(frag: SimFragment, rng: np.random.Generator, orientation: s
     flip = bool(placed["pose"][2, 2] < 0)
     to_old, rms = _fit_rigid_2d(v_mm[:, :2] - offset, old_mm, allow_reflection=flip)
     gt = frag.gt_pose @ to_old
+    meta = dict(frag.meta)
+    if "table_to_object" in meta:  # new table -> old table -> object
+        meta["table_to_object"] = np.asarray(meta["table_to_object"]) @ np.linalg.inv(placed["pose"])
     return SimFragment(frag.id, frag.parent, frag.material, frag.kind, frag.is_body, table, mask,
                        np.zeros_like(mask), mpp, offset, gt, bool(np.linalg.det(gt[:2, :2]) < 0),
-                       placed["tilt_deg"], rms, dict(frag.meta))
+                       placed["tilt_deg"], rms, meta)
 
 
 def degrade_mask(mask: np.ndarray, rng: np.random.Generator, amplitude_px: float, scale_px: float = 12.0) -> np.ndarray:

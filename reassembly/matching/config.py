@@ -57,6 +57,9 @@ class MatchConfig:
     rim_centre_weight: float = 2.0  # weight of the centre pair against each junction pair in the re-fit
     band_mm: float = 2.5  # silhouettes of slanted breaks overlap by up to ~2 mm: the band of band_coverage
     min_band_coverage: float = 0.15  # a junction candidate needs this share of its fracture points in the band
+    # --- fracture-face relief from side presses (matching/face.py; used only when face patches are given) ---
+    face_weight: float = 0.5  # S = (1 - face_weight) S_paper + face_weight S_face where faces were touched
+    face_refine: bool = True  # the winner takes the slide along the faces that lines their reliefs up
 
     def __post_init__(self) -> None:
         v.weights_sum_to_one(self, "w_edge", "w_grad", "w_height")
@@ -65,7 +68,8 @@ class MatchConfig:
                    "icp_max_dist_mm", "overlap_raster_mm", "junction_tol_mm", "junction_angle_deg",
                    "rim_radius_tol", "rim_max_rms_mm", "rim_slide_sigma_mm", "rim_centre_tol_mm", "rim_centre_weight",
                    "band_mm")
-        v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage", "min_band_coverage")
+        v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage", "min_band_coverage",
+                        "face_weight")
         v.non_negative(self, "min_contact_mm")
         v.positive_int(self, "n_bins", "extrema_k", "window_points", "max_hypotheses", "refine_top", "icp_max_iter")
         if self.window_points < 3:

@@ -20,6 +20,7 @@ from reassembly.matching.candidates import hypotheses
 from reassembly.matching.config import MatchConfig
 from reassembly.matching.edge import edge_score_from_distances
 from reassembly.matching.edgeset import EdgeSet, edge_set_from_contour, edge_set_from_profile
+from reassembly.matching.face import FaceEvidence
 from reassembly.matching.flip import complement_gradients, flip_profile
 from reassembly.matching.gradient import gradient_score
 from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
@@ -44,6 +45,7 @@ class ScoreBreakdown:
     contact_mm: float  # length of edge A in contact
     overlap: float  # outline overlap area / smaller outline area (0 if outlines are unknown)
     n_contact: int
+    face: float | None = None  # fracture-face relief interlock (matching/face.py); None: no facing side presses
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -126,7 +128,30 @@ def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> 
     return ScoreBreakdown(edge, grad, height, float(total), float(min(coverage, 1.0)), contact_mm, overlap, n_contact)
 
 
-def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree) -> PairMatch | None:
+def _with_face(sb: ScoreBreakdown, T: np.ndarray, faces: FaceEvidence | None, cfg: MatchConfig) -> ScoreBreakdown:
+    """S(T) with the face term mixed in where both fragments' touched faces meet under T."""
+    if not faces:
+        return sb
+    fs = faces.score(T)
+    if fs.n_pairs == 0 or not np.isfinite(fs.score):
+        return sb
+    return replace(sb, total=float((1.0 - cfg.face_weight) * sb.total + cfg.face_weight * fs.score), face=fs.score)
+
+
+def _face_refined(A: EdgeSet, B: EdgeSet, T: np.ndarray, sb: ScoreBreakdown, faces: FaceEvidence | None,
+                  cfg: MatchConfig) -> tuple[np.ndarray, ScoreBreakdown]:
+    """The winner slid along the touched faces until their reliefs line up (kept if it stays valid)."""
+    if not faces or not cfg.face_refine or sb.face is None:
+        return T, sb
+    T2 = faces.refine(T)
+    sb2 = _with_face(score_transform(A, B, T2, cfg), T2, faces, cfg)
+    if sb2.overlap > cfg.max_overlap or sb2.face is None or sb2.face < sb.face - 0.02:
+        return T, sb
+    return T2, replace(sb2, coverage=sb.coverage)
+
+
+def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
+                    faces: FaceEvidence | None = None) -> PairMatch | None:
     """Best candidate proposed by junction pairs and re-fitted to the intact outline, or None.
 
     Each junction transform is fine-tuned by ICP on the fracture points (gate = the slant band), then
@@ -154,6 +179,7 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree) -> 
         bc = band_coverage(A, B, T, cfg.band_mm)
         if bc < cfg.min_band_coverage:
             continue
+        sb = _with_face(sb, T, faces, cfg)
         key = sb.total * bc
         if best is None or key > best[0]:
             # Coverage reports the band share here: the contact share of slanted silhouettes is not
@@ -162,21 +188,24 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree) -> 
     if best is None:
         return None
     _, T, sb, jp = best
+    T, sb = _face_refined(A, B, T, sb, faces, cfg)
     reasons = [] if sb.n_contact > 0 else ["no contact"]
     return PairMatch(T, sb, not reasons, "; ".join(reasons), len(H), "junctions", jp)
 
 
-def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -> PairMatch:
+def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
+                    faces: FaceEvidence | None = None) -> PairMatch:
     """Search the transform taking edge set B onto A; returns the best, with its score breakdown.
 
     When both edge sets carry intact-outline junctions, candidates proposed by junction pairs are
     tried first (``_junction_match``); the segment-window search is the fallback (interior pieces
-    with no intact outline, open tactile edges).
+    with no intact outline, open tactile edges). ``faces``: both fragments' side-press face patches;
+    where given, every candidate's S(T) takes the face term and the winner the faces' slide.
     """
     cfg = config or MatchConfig()
     tree = cKDTree(A.points)
     if cfg.use_junctions and A.junctions and B.junctions:
-        jm = _junction_match(*pair_rim(A, B, cfg), cfg, tree)
+        jm = _junction_match(*pair_rim(A, B, cfg), cfg, tree, faces)
         if jm is not None:
             return jm
     H = hypotheses(A, B, cfg)
@@ -193,6 +222,7 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -
         if sb.overlap > cfg.max_overlap:
             rejected_overlap += 1
             continue
+        sb = _with_face(sb, T, faces, cfg)
         key = sb.total * sb.coverage
         if best is None or key > best[0]:
             best = (key, T, sb)
@@ -204,9 +234,10 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -
     res = icp_2d(B.points, A.points, init=T, max_iter=cfg.icp_max_iter, max_dist=0.5 * cfg.contact_tol_mm,
                  target_tree=tree)
     if res.n_inliers >= 3:
-        sb2 = score_transform(A, B, res.transform, cfg)
+        sb2 = _with_face(score_transform(A, B, res.transform, cfg), res.transform, faces, cfg)
         if sb2.overlap <= cfg.max_overlap and sb2.total * sb2.coverage >= 0.98 * sb.total * sb.coverage:
             T, sb = res.transform, sb2
+    T, sb = _face_refined(A, B, T, sb, faces, cfg)
     reasons = []
     if sb.coverage < cfg.min_coverage:
         reasons.append(f"coverage {sb.coverage:.2f} < {cfg.min_coverage}")
@@ -216,7 +247,8 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None) -
 
 
 def match_pair(a: FusedContour, b: FusedContour, config: MatchConfig | None = None,
-               a_use: np.ndarray | None = None, b_use: np.ndarray | None = None) -> PairMatch:
+               a_use: np.ndarray | None = None, b_use: np.ndarray | None = None,
+               faces: FaceEvidence | None = None) -> PairMatch:
     """Match two fragments' fracture contours; the transform maps b's frame into a's.
 
     ``a_use``/``b_use`` select the fracture points (default: touch points, else all). With
@@ -226,7 +258,7 @@ def match_pair(a: FusedContour, b: FusedContour, config: MatchConfig | None = No
     cfg = config or MatchConfig()
     if cfg.complementary:
         a = complement_gradients(a)
-    return match_edge_sets(edge_set_from_contour(a, a_use), edge_set_from_contour(b, b_use), cfg)
+    return match_edge_sets(edge_set_from_contour(a, a_use), edge_set_from_contour(b, b_use), cfg, faces)
 
 
 def match_profiles(p1: TactileProfile, p2: TactileProfile, config: MatchConfig | None = None,

@@ -1,0 +1,288 @@
+"""Fracture-face relief from side presses, and how well two faces interlock under a pair transform.
+
+A side press (the gripper's vertical gel against a fragment's broken edge, ``reassembly.side_press``)
+images the fracture *face*: its relief across the thickness and along the edge. Mates share that face,
+so where one protrudes the other recedes by the same amount: their reliefs are complementary,
+r_A(P) = -r_B(P) at every shared point P. This module turns a reconstructed press into a *face patch*
+(the relief high-passed to the scale of hackle and rib marks, on a regular grid in face coordinates)
+and scores a pair transform by the normalised cross-correlation of A's relief with B's negated relief,
+searched over the small slides the robot's pose error leaves.
+
+Face coordinates of a patch: ``s`` along the edge (mm, increasing along ``axis`` in the fragment frame,
+zero at ``centre_mm``), ``z`` up from the fragment's mid-thickness (table frame, mm). A pair transform
+``T_ab`` (3x3, fragment B mm -> fragment A mm) carries B's patch into A's frame; a reflection in
+``T_ab`` means B lies the other way up, which also turns z over.
+
+Only numpy and OpenCV; no torch, no data generator.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from reassembly import _validate as v
+
+
+@dataclass(frozen=True)
+class FaceConfig:
+    """How patches are made and compared.
+
+    ``step_mm``: grid of the patch (the Mini's 0.063 mm/px, halved). ``highpass_mm``: Gaussian scale
+    removed from the height (the press's tilt, the outline's bow and the mm-scale sheet are pose, not
+    relief). ``erode_mm``: the contact boundary is dropped (the gel's skirt smears it).
+    ``search_s_mm`` / ``search_z_mm``: slide searched along the edge / across the thickness (the
+    robot's pose error, 0.3 mm / 1 deg, and the fusion's residual). ``min_overlap_mm2``: a pair of
+    patches overlapping less than this is not compared. ``max_axis_deg``: two patches whose edge
+    directions differ more than this under the transform do not face each other.
+    """
+
+    step_mm: float = 0.125
+    highpass_mm: float = 0.8
+    erode_mm: float = 0.25
+    search_s_mm: float = 1.5
+    search_z_mm: float = 0.5
+    min_overlap_mm2: float = 8.0
+    max_axis_deg: float = 25.0
+    max_gap_mm: float = 3.0
+
+    def __post_init__(self) -> None:
+        v.positive(self, "step_mm", "highpass_mm", "min_overlap_mm2", "max_gap_mm")
+        v.non_negative(self, "erode_mm", "search_s_mm", "search_z_mm")
+        if not (isinstance(self.max_axis_deg, int | float) and 0 < self.max_axis_deg < 90):
+            v.fail(self, "max_axis_deg", "must be in (0, 90)", self.max_axis_deg)
+
+
+@dataclass
+class FacePatch:
+    """High-passed relief of one side press on a regular (z, s) grid; NaN where nothing was touched.
+
+    ``relief`` rows run up (z increasing from ``z0_mm``), columns along ``axis`` (s from ``s0_mm``).
+    ``centre_mm``: the press centre in fragment mm (as the robot believes it), ``axis``: unit
+    along-edge direction, ``normal``: unit press direction (into the fragment), both in fragment mm.
+    """
+
+    relief: np.ndarray
+    step_mm: float
+    s0_mm: float
+    z0_mm: float
+    centre_mm: np.ndarray
+    axis: np.ndarray
+    normal: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def valid(self) -> np.ndarray:
+        return np.isfinite(self.relief)
+
+    def area_mm2(self) -> float:
+        return float(self.valid.sum()) * self.step_mm**2
+
+
+def _normalised_blur(img: np.ndarray, valid: np.ndarray, sigma_px: float) -> np.ndarray:
+    w = valid.astype(np.float64)
+    num = cv2.GaussianBlur(np.where(valid, img, 0.0), (0, 0), sigma_px)
+    den = cv2.GaussianBlur(w, (0, 0), sigma_px)
+    return num / np.maximum(den, 1e-9)
+
+
+def face_patch(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float, centre_mm: np.ndarray,
+               axis: np.ndarray, normal: np.ndarray, z_centre_mm: float, rows_up: bool = True,
+               config: FaceConfig | None = None) -> FacePatch:
+    """A side press's reconstructed height (positive into the gel) -> its face patch.
+
+    The image's columns must run along ``axis`` (the sensor's x axis projected on the table) and its
+    rows up (``rows_up``) or down the thickness; ``z_centre_mm`` is the height of the image centre
+    above the fragment's mid-thickness.
+    """
+    cfg = config or FaceConfig()
+    h = np.asarray(height_mm, dtype=np.float64)
+    m = np.asarray(contact_mask, dtype=bool)
+    if h.ndim != 2 or m.shape != h.shape:
+        raise ValueError(f"face_patch: height {h.shape} and contact_mask {m.shape} must be the same 2D shape")
+    if not (np.isfinite(mm_per_px) and mm_per_px > 0):
+        raise ValueError(f"face_patch.mm_per_px: must be a finite number > 0, got {mm_per_px!r}")
+    if not rows_up:
+        h, m = h[::-1], m[::-1]
+    # Resample to the patch grid first (area average), then work at that scale.
+    f = mm_per_px / cfg.step_mm
+    size = (max(int(round(h.shape[1] * f)), 1), max(int(round(h.shape[0] * f)), 1))
+    hs = cv2.resize(np.where(m, h, 0.0), size, interpolation=cv2.INTER_AREA)
+    ms = cv2.resize(m.astype(np.float64), size, interpolation=cv2.INTER_AREA)
+    inside = ms > 0.999
+    hs = np.where(inside, hs / np.maximum(ms, 1e-9), 0.0)
+    er = int(round(cfg.erode_mm / cfg.step_mm))
+    if er > 0:
+        inside = cv2.erode(inside.astype(np.uint8), np.ones((2 * er + 1,) * 2, np.uint8)).astype(bool)
+    low = _normalised_blur(hs, inside, cfg.highpass_mm / cfg.step_mm)
+    relief = np.where(inside, hs - low, np.nan)
+    rows, cols = relief.shape
+    return FacePatch(relief, cfg.step_mm, -(cols - 1) / 2.0 * cfg.step_mm, z_centre_mm - (rows - 1) / 2.0 * cfg.step_mm,
+                     np.asarray(centre_mm, dtype=np.float64), _unit(axis), _unit(normal))
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    n = float(np.linalg.norm(x))
+    if not np.isfinite(n) or n < 1e-12:
+        raise ValueError(f"face_match: direction {x.tolist()} has no length")
+    return x / n
+
+
+@dataclass
+class PatchAgreement:
+    ncc: float  # best normalised cross-correlation of r_A with -r_B
+    overlap_mm2: float
+    shift_s_mm: float  # slide of B along A's edge that gives it
+    shift_z_mm: float
+
+
+def _ncc(a: np.ndarray, b: np.ndarray, min_n: int) -> tuple[float, int]:
+    ok = np.isfinite(a) & np.isfinite(b)
+    n = int(ok.sum())
+    if n < min_n:
+        return -np.inf, n
+    x, y = a[ok], b[ok]
+    x = x - x.mean()
+    y = y - y.mean()
+    den = float(np.sqrt((x * x).sum() * (y * y).sum()))
+    return (float((x * y).sum() / den) if den > 0 else 0.0), n
+
+
+def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: FaceConfig | None = None,
+                    search_s_mm: float | None = None) -> PatchAgreement | None:
+    """How well B's face (carried into A's frame by ``T_ab``) complements A's; None if they do not face."""
+    cfg = config or FaceConfig()
+    T = np.asarray(T_ab, dtype=np.float64)
+    R, t = T[:2, :2], T[:2, 2]
+    flip = float(np.linalg.det(R)) < 0
+    axis_b = R @ pb.axis
+    normal_b = R @ pb.normal
+    cos_a = float(axis_b @ pa.axis)
+    # Faces that meet are pressed from opposite sides: the normals oppose and the edges run parallel.
+    if float(normal_b @ pa.normal) > -np.cos(np.radians(cfg.max_axis_deg)):
+        return None
+    centre_b = R @ pb.centre_mm + t
+    gap = float(abs((centre_b - pa.centre_mm) @ pa.normal))
+    if gap > cfg.max_gap_mm:  # the touched faces lie apart: not the same break here
+        return None
+    # A's grid point (s, z) -> B's grid coordinates (affine): s_b = a s + b, z_b = +/- z.
+    a = float(np.sign(cos_a)) if abs(cos_a) > 1e-6 else 1.0
+    b = float((pa.centre_mm - centre_b) @ axis_b)
+    width_a = pa.relief.shape[1] * pa.step_mm
+    width_b = pb.relief.shape[1] * pb.step_mm
+    if abs(b) > 0.5 * (width_a + width_b) - 1.0:  # no overlap along the edge even after the search
+        return None
+    zsign = -1.0 if flip else 1.0
+    rows, cols = pa.relief.shape
+    s_a = pa.s0_mm + np.arange(cols) * pa.step_mm
+    z_a = pa.z0_mm + np.arange(rows) * pa.step_mm
+    min_n = int(cfg.min_overlap_mm2 / pa.step_mm**2)
+    rng_s = cfg.search_s_mm if search_s_mm is None else search_s_mm
+    neg_b = np.where(pb.valid, -pb.relief, np.nan).astype(np.float32)
+    # Only A's touched rows and columns matter: crop to them.
+    ra, ca = np.nonzero(pa.valid)
+    if len(ra) < min_n:
+        return None
+    r0, r1, c0, c1 = ra.min(), ra.max() + 1, ca.min(), ca.max() + 1
+    rel_a = pa.relief[r0:r1, c0:c1]
+    s_a, z_a = s_a[c0:c1], z_a[r0:r1]
+    m_a = np.isfinite(rel_a)
+    x_a = np.where(m_a, rel_a, 0.0)
+    n_rows, n_cols = rel_a.shape
+    k_max = int(np.ceil(rng_s / pa.step_mm))
+    # B resampled once per z slide on A's grid widened by the s search; the s slides are then one
+    # FFT correlation of the running sums (masked NCC at every integer slide at once).
+    s_ext = s_a[0] + (np.arange(n_cols + 2 * k_max) - k_max) * pa.step_mm
+    col_b = ((a * s_ext + b) - pb.s0_mm) / pb.step_mm
+    if col_b.max() < 0 or col_b.min() > pb.relief.shape[1] - 1:
+        return None
+    nfft = int(2 ** np.ceil(np.log2(len(s_ext) + n_cols)))
+    fa = [np.conj(np.fft.rfft(u, nfft, axis=1)) for u in (m_a.astype(float), x_a, x_a * x_a)]
+    n_slides = 2 * k_max + 1
+    best = PatchAgreement(-np.inf, 0.0, 0.0, 0.0)
+    for sh_z in np.arange(-cfg.search_z_mm, cfg.search_z_mm + 1e-9, pa.step_mm):
+        row_b = ((zsign * z_a + sh_z) - pb.z0_mm) / pb.step_mm
+        if row_b.max() < 0 or row_b.min() > pb.relief.shape[0] - 1:
+            continue
+        map_x = np.broadcast_to(col_b[None, :], (n_rows, len(s_ext))).astype(np.float32)
+        map_y = np.broadcast_to(row_b[:, None], (n_rows, len(s_ext))).astype(np.float32)
+        rb = cv2.remap(neg_b, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=float("nan"))
+        m_b = np.isfinite(rb)
+        y_b = np.where(m_b, rb, 0.0)
+        fb = [np.fft.rfft(u, nfft, axis=1) for u in (m_b.astype(float), y_b, y_b * y_b)]
+
+        def corr(i: int, j: int, fb: list = fb) -> np.ndarray:
+            return np.fft.irfft((fa[i] * fb[j]).sum(axis=0), nfft)[:n_slides]
+
+        n = corr(0, 0)
+        sx, sy = corr(1, 0), corr(0, 1)
+        sxx, syy, sxy = corr(2, 0), corr(0, 2), corr(1, 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cov = sxy - sx * sy / n
+            var = (sxx - sx * sx / n) * (syy - sy * sy / n)
+            ncc = np.where((n >= min_n - 0.5) & (var > 0), cov / np.sqrt(np.maximum(var, 1e-30)), -np.inf)
+        k = int(np.argmax(ncc))
+        if ncc[k] > best.ncc:
+            best = PatchAgreement(float(ncc[k]), float(round(n[k])) * pa.step_mm**2, float((k - k_max) * pa.step_mm),
+                                  float(sh_z))
+    return best if np.isfinite(best.ncc) else None
+
+
+@dataclass
+class FaceScore:
+    """Face interlock of a pair under a transform: overlap-weighted mean of the patch agreements."""
+
+    score: float  # in [0, 1]: max(0, weighted mean NCC); NaN when no patches face each other
+    n_pairs: int
+    overlap_mm2: float
+    agreements: list[tuple[int, int, PatchAgreement]]
+
+
+def face_score(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T_ab: np.ndarray,
+               config: FaceConfig | None = None) -> FaceScore:
+    """Score ``T_ab`` by how the touched faces of A and B interlock where it brings them together."""
+    cfg = config or FaceConfig()
+    found: list[tuple[int, int, PatchAgreement]] = []
+    for i, pa in enumerate(patches_a):
+        for j, pb in enumerate(patches_b):
+            ag = patch_agreement(pa, pb, T_ab, cfg)
+            if ag is not None:
+                found.append((i, j, ag))
+    if not found:
+        return FaceScore(float("nan"), 0, 0.0, [])
+    w = np.array([ag.overlap_mm2 for _, _, ag in found])
+    c = np.array([ag.ncc for _, _, ag in found])
+    return FaceScore(float(max(0.0, (w * c).sum() / w.sum())), len(found), float(w.sum()), found)
+
+
+def facing_transform(pa: FacePatch, pb: FacePatch, reflect: bool = False) -> np.ndarray:
+    """The pair transform (B mm -> A mm) that puts B's patch face to face with A's, centres together.
+
+    ``reflect``: B lies the other way up (its transform carries a reflection). A free slide along the
+    edge is left to ``patch_agreement``'s search: this is the best case a stranger's patch can reach.
+    """
+    F = np.diag([1.0, -1.0]) if reflect else np.eye(2)
+    nb = F @ pb.normal
+    ang = np.arctan2(-pa.normal[1], -pa.normal[0]) - np.arctan2(nb[1], nb[0])
+    c, s = np.cos(ang), np.sin(ang)
+    R = np.array([[c, -s], [s, c]]) @ F
+    T = np.eye(3)
+    T[:2, :2] = R
+    T[:2, 2] = pa.centre_mm - R @ pb.centre_mm
+    return T
+
+
+def best_free_agreement(pa: FacePatch, pb: FacePatch, config: FaceConfig | None = None,
+                        slide_mm: float = 8.0) -> PatchAgreement | None:
+    """Best agreement of two patches over every face-to-face placement: both ways up, any slide up to
+    ``slide_mm`` along the edge. What identification by touch alone must beat for a stranger."""
+    best: PatchAgreement | None = None
+    for reflect in (False, True):
+        ag = patch_agreement(pa, pb, facing_transform(pa, pb, reflect), config, search_s_mm=slide_mm)
+        if ag is not None and (best is None or ag.ncc > best.ncc):
+            best = ag
+    return best

@@ -1,0 +1,153 @@
+"""Simulated side presses on the fracture faces of a ``SimFragment`` (benchmark world, like sim_scenes).
+
+The gripper's gel is held vertical and pressed horizontally against the broken edge, as the rig does
+(``reassembly.side_press``): it images the fracture face across the thickness and along the edge. The
+frame is rendered by the GelSight simulator from the fragment's mesh, with the fracture faces displaced
+by the object's fine relief (``datagen.geometry.relief``: hackle and rib marks, complementary on the two
+mates), then reconstructed by ``reassembly.tactile.reconstruct`` exactly as a real frame would be.
+
+Sensor frame of a press (``datagen.tactile_sim.sensor_axes`` with rotation 0 and a horizontal press
+direction): image columns run horizontally along the edge, rows run straight up; the robot's belief of
+the press pose carries its pose error (0.3 mm / 1 deg by default).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from datagen.tactile_sim import Contact, SimConfig, sensor_axes, simulate_from_penetration
+from datagen.tactile_sim.depth import mesh_to_sensor_mm, rasterize_depth
+from reassembly import _validate as v
+from reassembly.face_match import FaceConfig, FacePatch, face_patch
+from reassembly.sim_scenes import SimFragment
+from reassembly.tactile import default_calibration, reconstruct
+
+
+@dataclass
+class FacePressConfig:
+    """Where and how the side presses are made."""
+
+    spacing_mm: float = 14.0  # press centres along the broken outline (the pad is ~20 mm wide)
+    standoff_mm: float = 4.0  # the sensor starts this far outside the outline and advances to touch
+    # press depth past first touch (the AG-95's gel squeeze, hardware/sim/world.py)
+    depth_mm: tuple[float, float] = (0.6, 1.1)
+    pose_noise_mm: float = 0.3
+    pose_noise_deg: float = 1.0
+    min_run_mm: float = 6.0
+    min_contact_px: int = 400
+    reconstruct: bool = True  # False: the simulator's ground-truth height (no optics, no noise)
+    relief: bool = True  # False: the faces as the mesh has them (no hackle or rib marks), a control
+    sim: SimConfig = field(default_factory=SimConfig)
+    face: FaceConfig = field(default_factory=FaceConfig)
+
+    def __post_init__(self) -> None:
+        v.positive(self, "spacing_mm", "standoff_mm", "min_run_mm")
+        v.non_negative(self, "pose_noise_mm", "pose_noise_deg")
+
+
+def _press_depth_with_relief(frag: SimFragment, contact: Contact, cfg: FacePressConfig) -> np.ndarray:
+    """Depth (mm, sensor frame) of the fragment's surface per pixel, fracture faces displaced by the relief."""
+    sensor = cfg.sim.sensor
+    mesh = frag.mesh_table
+    verts = mesh_to_sensor_mm(mesh, contact)
+    faces = np.asarray(mesh.faces)
+    depth = rasterize_depth(verts, faces, sensor)
+    relief = frag.meta.get("relief")
+    broken = frag.meta.get("fractured_faces")
+    if not cfg.relief or relief is None or broken is None or not np.any(broken):
+        return depth
+    depth_broken = rasterize_depth(verts, faces[np.asarray(broken, dtype=bool)], sensor)
+    on_face = np.isfinite(depth) & np.isfinite(depth_broken) & (depth_broken <= depth + 1e-4)
+    if not on_face.any():
+        return depth
+    axes = sensor_axes(contact.direction, contact.rotation_rad)
+    xg, yg = sensor.pixel_grid_mm()
+    d = np.where(np.isfinite(depth), depth, np.nan)
+    # Surface normal towards the gel (outward) from the depth map's slopes, in the sensor frame.
+    gy, gx = np.gradient(d, sensor.mm_per_px)
+    n_s = np.stack([gx, gy, -np.ones_like(gx)], axis=-1)
+    n_s /= np.linalg.norm(n_s, axis=-1, keepdims=True)
+    idx = np.flatnonzero(on_face & np.isfinite(n_s).all(axis=-1))
+    p_s = np.column_stack([xg.ravel()[idx], yg.ravel()[idx], d.ravel()[idx]])  # mm
+    p_table = np.asarray(contact.point) + (p_s @ axes) / 1000.0  # metres
+    to_obj = np.asarray(frag.meta["table_to_object"], dtype=np.float64)
+    p_obj = p_table @ to_obj[:3, :3].T + to_obj[:3, 3]
+    n_obj = (n_s.reshape(-1, 3)[idx] @ axes) @ to_obj[:3, :3].T
+    disp = relief.displacement(p_obj, n_obj)  # mm, outward
+    cos = np.maximum(np.abs(n_s.reshape(-1, 3)[idx, 2]), 0.5)
+    out = depth.ravel().copy()
+    out[idx] -= disp / cos  # outward = towards the gel = smaller depth
+    return out.reshape(depth.shape)
+
+
+def press_face(frag: SimFragment, point_mm: np.ndarray, inward: np.ndarray, rng: np.random.Generator,
+               cfg: FacePressConfig | None = None, cal=None) -> FacePatch | None:
+    """One side press at fragment-mm outline point ``point_mm``, pressing along unit ``inward``."""
+    cfg = cfg or FacePressConfig()
+    sensor = cfg.sim.sensor
+    inward = np.asarray(inward, dtype=np.float64) / np.linalg.norm(inward)
+    lo, hi = frag.mesh_table.bounds[:, 2]
+    z_mid = 0.5 * (lo + hi)
+    centre_table_mm = np.asarray(point_mm) + frag.offset_mm - cfg.standoff_mm * inward
+    direction = np.array([inward[0], inward[1], 0.0])
+    contact = Contact(point=np.array([*(centre_table_mm / 1000.0), z_mid]), direction=direction, rotation_rad=0.0,
+                      depth_mm=float(rng.uniform(*cfg.depth_mm)))
+    depth = _press_depth_with_relief(frag, contact, cfg)
+    finite = np.isfinite(depth)
+    if not finite.any():
+        return None
+    first = depth[finite].min()
+    pen = np.where(finite, np.clip(contact.depth_mm - (depth - first), 0.0, contact.depth_mm), 0.0)
+    sample = simulate_from_penetration(pen, rng, cfg.sim)
+    if int(sample.contact_mask.sum()) < cfg.min_contact_px:
+        return None
+    if cfg.reconstruct:
+        prof = reconstruct(sample.rgb, sample.background, cal or default_calibration(),
+                           contact_mask=sample.contact_mask)
+        height, mask = prof.height_mm, prof.contact_mask
+    else:
+        height, mask = sample.height_mm, sample.contact_mask
+    axes = sensor_axes(contact.direction, contact.rotation_rad)
+    axis = axes[0, :2] / np.linalg.norm(axes[0, :2])
+    rows_up = bool(axes[1, 2] > 0)
+    # What the robot believes: the true press pose perturbed by its pose error.
+    ang = np.radians(cfg.pose_noise_deg) * rng.normal()
+    c, s = np.cos(ang), np.sin(ang)
+    rot = np.array([[c, -s], [s, c]])
+    # The patch sits where the gel first touched (the finger's stroke at contact tells the robot).
+    face_mm = centre_table_mm - frag.offset_mm + first * inward
+    centre_belief = face_mm + cfg.pose_noise_mm * rng.normal(size=2)
+    z_centre = 1000.0 * (z_mid - 0.5 * (lo + hi)) + cfg.pose_noise_mm * rng.normal() / 3.0
+    patch = face_patch(height, mask, sensor.mm_per_px, centre_belief, rot @ axis, rot @ inward, z_centre,
+                       rows_up=rows_up, config=cfg.face)
+    patch.meta.update(true_centre_mm=face_mm.tolist(), true_axis=axis.tolist(),
+                      contact_px=int(mask.sum()), depth_mm=contact.depth_mm)
+    return patch
+
+
+def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePressConfig | None = None,
+                        contour_mm: np.ndarray | None = None, broken: np.ndarray | None = None) -> list[FacePatch]:
+    """Side presses every ``spacing_mm`` along the broken outline (ground-truth labels unless given)."""
+    from reassembly.matching.edgeset import _circular_runs
+
+    cfg = cfg or FacePressConfig()
+    contour = frag.contour_mm(0.5) if contour_mm is None else np.asarray(contour_mm)
+    flags = frag.fracture_flags(contour) if broken is None else np.asarray(broken, dtype=bool)
+    tangent = np.roll(contour, -4, axis=0) - np.roll(contour, 4, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+    inward = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # CCW contour: interior on the left
+    cal = default_calibration() if cfg.reconstruct else None
+    out: list[FacePatch] = []
+    for run in _circular_runs(flags):
+        if len(run) * 0.5 < cfg.min_run_mm:
+            continue
+        # Centre the presses on the run so its ends are covered as well as its middle.
+        n = max(int(np.ceil(len(run) * 0.5 / cfg.spacing_mm)), 1)
+        picks = run[np.linspace(0, len(run) - 1, n + 2)[1:-1].round().astype(int)] if n > 1 else [run[len(run) // 2]]
+        for i in picks:
+            patch = press_face(frag, contour[i], inward[i], rng, cfg, cal)
+            if patch is not None:
+                patch.meta["contour_index"] = int(i)
+                out.append(patch)
+    return out

@@ -1,0 +1,106 @@
+"""Face relief matching on constructed faces: complementary reliefs interlock, shifted or equal ones do not."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from datagen.geometry.relief import FaceRelief
+from reassembly.face_match import FaceConfig, FacePatch, best_free_agreement, face_score, facing_transform
+from reassembly.geometry import make_transform
+
+STEP = 0.125
+
+
+def _relief(rng: np.random.Generator, s: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """A band-limited random relief r(s, z) (mm), wavelengths 0.6-3 mm."""
+    out = np.zeros((len(z), len(s)))
+    for _ in range(20):
+        lam = rng.uniform(0.6, 3.0)
+        th = rng.uniform(0, 2 * np.pi)
+        out += np.sin(2 * np.pi * (np.cos(th) * s[None, :] + np.sin(th) * z[:, None]) / lam + rng.uniform(0, 6.3))
+    return 0.005 * out
+
+
+def _pair(rng: np.random.Generator, T_ab: np.ndarray, complement: float = -1.0, noise: float = 0.0005):
+    """A's patch on the face y = 0 of A's frame and B's patch of the same face seen from the other side."""
+    s = (np.arange(120) - 59.5) * STEP
+    z = (np.arange(24) - 11.5) * STEP
+    field = lambda ss, zz: _relief(np.random.default_rng(7), ss, zz)  # noqa: E731 - one shared face
+    rel_a = field(s, z) + noise * rng.normal(size=(24, 120))
+    pa = FacePatch(rel_a, STEP, s[0], z[0], np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]))
+    R, t = T_ab[:2, :2], T_ab[:2, 2]
+    Rinv = np.linalg.inv(R)
+    # B's sensor presses from the other side: its columns run the other way along the face.
+    rel_b = complement * field(-s, z) + noise * rng.normal(size=(24, 120))
+    pb = FacePatch(rel_b, STEP, s[0], z[0], Rinv @ (np.zeros(2) - t), Rinv @ np.array([-1.0, 0.0]),
+                   Rinv @ np.array([0.0, -1.0]))
+    return pa, pb
+
+
+def test_complementary_faces_score_above_shifted_and_equal_ones() -> None:
+    rng = np.random.default_rng(0)
+    T = make_transform(0.7, 12.0, -5.0)
+    pa, pb = _pair(rng, T)
+    right = face_score([pa], [pb], T)
+    assert right.n_pairs == 1 and right.score > 0.9
+    # The same pair slid 3 mm along the face: outside the pose-error search, the reliefs disagree.
+    shift = make_transform(0.0, 3.0, 0.0) @ T
+    assert face_score([pa], [pb], shift).score < 0.4
+    # Negative control: B's relief equal to A's (not complementary) does not interlock.
+    pa2, pb_same = _pair(rng, T, complement=+1.0)
+    assert face_score([pa2], [pb_same], T).score < 0.45
+
+
+def test_pose_error_inside_the_search_is_recovered() -> None:
+    rng = np.random.default_rng(1)
+    T = make_transform(-1.2, -4.0, 9.0)
+    pa, pb = _pair(rng, T)
+    off = make_transform(np.radians(0.5), 0.8, 0.1) @ T  # 0.8 mm along the edge, 0.5 deg
+    fs = face_score([pa], [pb], off)
+    assert fs.score > 0.8
+    assert abs(abs(fs.agreements[0][2].shift_s_mm) - 0.8) < 0.3
+
+
+def test_free_search_finds_a_mate_and_rejects_a_stranger() -> None:
+    rng = np.random.default_rng(2)
+    T = make_transform(0.3, 1.0, 2.0)
+    pa, pb = _pair(rng, T)
+    # A stranger: B's geometry with an unrelated relief.
+    s = (np.arange(120) - 59.5) * STEP
+    z = (np.arange(24) - 11.5) * STEP
+    stranger = FacePatch(_relief(np.random.default_rng(99), s, z), STEP, s[0], z[0], pb.centre_mm, pb.axis,
+                         pb.normal)
+    mate = best_free_agreement(pa, pb)
+    other = best_free_agreement(pa, stranger)
+    assert mate is not None and other is not None
+    assert mate.ncc > 0.9 > 0.5 > other.ncc
+
+
+def test_facing_transform_puts_normals_against_each_other() -> None:
+    rng = np.random.default_rng(3)
+    pa, pb = _pair(rng, make_transform(2.0, 3.0, 4.0))
+    for reflect in (False, True):
+        T = facing_transform(pa, pb, reflect)
+        assert np.isclose(np.linalg.det(T[:2, :2]), -1.0 if reflect else 1.0)
+        assert np.allclose(T[:2, :2] @ pb.normal, -pa.normal)
+        assert np.allclose(T[:2, :2] @ pb.centre_mm + T[:2, 2], pa.centre_mm)
+
+
+def test_relief_field_is_complementary_across_a_shared_face() -> None:
+    relief = FaceRelief.random(0.03, np.random.default_rng(4))
+    pts = np.random.default_rng(5).uniform(-0.05, 0.05, (200, 3))
+    n = np.random.default_rng(6).normal(size=(200, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    d = relief.displacement(pts, n)
+    assert np.allclose(relief.displacement(pts, -n), -d)
+    assert 0.003 < d.std() < 0.03  # tens of micrometres, as configured
+    # Points a few millimetres apart are unrelated (the relief is a fine texture, not an offset).
+    far = relief.displacement(pts + np.array([0.005, 0.0, 0.0]), n)
+    assert abs(np.corrcoef(d, far)[0, 1]) < 0.4
+
+
+@pytest.mark.parametrize("field,value", [("step_mm", 0.0), ("highpass_mm", float("nan")), ("max_axis_deg", 95.0),
+                                         ("search_s_mm", -1.0)])
+def test_face_config_rejects_bad_values(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=f"FaceConfig.{field}"):
+        FaceConfig(**{field: value})
