@@ -86,6 +86,10 @@ def score(presses, cal: Calibration, idx) -> dict[str, Any]:
             rows.append({"press": i, "error": str(exc)})
             continue
         peak = np.unravel_index(int(np.argmax(prof.height_mm)), truth.shape)
+        # Self-consistency, free of the annotation: the cap depth the *detected* contact's radius implies.
+        a_mm = float(np.sqrt(prof.contact_mask.sum() / np.pi)) * presses.mm_per_px
+        r_ball = presses.ball_radius_mm
+        cap_detected = r_ball - np.sqrt(max(r_ball**2 - a_mm**2, 0.0))
         rows.append({
             "press": i,
             "contact_iou": round(_iou(prof.contact_mask, truth), 4),
@@ -94,6 +98,7 @@ def score(presses, cal: Calibration, idx) -> dict[str, Any]:
             "depth_ratio": round(float(prof.height_mm.max()) / presses.cap_depth_mm(i), 4),
             "extremum_inside_contact": bool(truth[peak]),
             "contact_area_over_annotated": round(float(prof.contact_mask.sum() / truth.sum()), 3),
+            "depth_ratio_to_detected_contact_cap": round(float(prof.height_mm.max()) / cap_detected, 4),
         })
     ok = [r for r in rows if "error" not in r]
     ratios = np.array([r["depth_ratio"] for r in ok])
@@ -103,6 +108,8 @@ def score(presses, cal: Calibration, idx) -> dict[str, Any]:
         "mean_depth_ratio": round(float(ratios.mean()), 4) if ok else None,
         "median_depth_ratio": round(float(np.median(ratios)), 4) if ok else None,
         "presses_depth_within_10pct": int(np.sum(np.abs(ratios - 1) <= 0.1)),
+        "mean_depth_ratio_to_detected_contact_cap": round(float(np.mean(
+            [r["depth_ratio_to_detected_contact_cap"] for r in ok])), 4) if ok else None,
         "extremum_inside_contact": f"{sum(r['extremum_inside_contact'] for r in ok)}/{len(rows)}",
         "errors": len(rows) - len(ok),
         "per_press": rows,
@@ -111,10 +118,11 @@ def score(presses, cal: Calibration, idx) -> dict[str, Any]:
 
 def annotation_ceiling(presses) -> dict[str, Any]:
     """Best mean IoU any single circle reaches against the annotations of near-identical presses."""
-    masks = [presses.circle_mask(i) for i in SAME_PRESS]
-    h, w = masks[0].shape
-    yy, xx = np.mgrid[0:h, 0:w]
     cx0, cy0 = np.mean([presses.centres[i] for i in SAME_PRESS], axis=0)
+    # A 100 x 100 px window holds every candidate circle: 30x faster than whole frames, same IoUs.
+    x0, y0 = int(cx0) - 50, int(cy0) - 50
+    masks = [presses.circle_mask(i)[y0:y0 + 100, x0:x0 + 100] for i in SAME_PRESS]
+    yy, xx = np.mgrid[y0:y0 + 100, x0:x0 + 100]
     best = (0.0, None)
     for dx, dy, r in itertools.product(np.arange(-6, 6.1, 0.5), np.arange(-6, 6.1, 0.5), np.arange(20, 30.1, 0.5)):
         m = np.hypot(xx - cx0 - dx, yy - cy0 - dy) <= r
@@ -149,8 +157,13 @@ def panel(presses, cal: Calibration, idx, path: Path) -> None:
         cx, cy, r = presses.circle(i)
         cv2.circle(con, (round(cx), round(cy)), round(r), (0, 0, 255), 1, cv2.LINE_AA)
         hgt = height_image(np.clip(prof.height_mm, 0, None))
+        # A 2x view of the 120 x 120 px around the press: the whole frame makes the contact tiny.
+        x0 = int(np.clip(round(cx) - 60, 0, rgb.shape[1] - 120))
+        y0 = int(np.clip(round(cy) - 60, 0, rgb.shape[0] - 120))
+        rgb, con, hgt = (cv2.resize(np.ascontiguousarray(im[y0:y0 + 120, x0:x0 + 120]), (240, 240),
+                                    interpolation=cv2.INTER_NEAREST) for im in (rgb, con, hgt))
         for img, text in ((rgb, f"press {i}"), (con, "contact / annotated (red)"),
-                          (hgt, f"height, max {prof.height_mm.max():.2f} mm (cap {presses.cap_depth_mm(i):.2f})")):
+                          (hgt, f"max {prof.height_mm.max():.2f} mm, cap {presses.cap_depth_mm(i):.2f}")):
             cv2.putText(img, text, (5, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         rows.append(np.concatenate([rgb, con, hgt], axis=1))
     path.parent.mkdir(parents=True, exist_ok=True)
