@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,32 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0][:160] if text else type(e).__name__
+
+
+def _load_safetensors(path: Path) -> dict[str, Any]:
+    """Weights and hyper-parameters of our export; random bytes, a truncated file or foreign metadata are
+    one line naming the file (safetensors raises its own, multi-line-prone error types)."""
+    from safetensors import SafetensorError, safe_open
+    from safetensors.torch import load_file
+
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+        state = load_file(str(path))
+    except (SafetensorError, OSError, ValueError, RuntimeError) as e:
+        raise TransFragInputError(f"checkpoint={path}: not a readable .safetensors file ({_first_line(e)})") from None
+    try:
+        hp = json.loads(meta.get("hyper_parameters", "{}"))
+    except json.JSONDecodeError as e:
+        raise TransFragInputError(f"checkpoint={path}: metadata hyper_parameters is not JSON ({e.msg})") from None
+    if not isinstance(hp, dict):
+        raise TransFragInputError(f"checkpoint={path}: metadata hyper_parameters is not a JSON object")
+    return {"state_dict": state, "hyper_parameters": hp, "prefixed": False}
+
+
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Return a checkpoint dict with at least ``state_dict`` and ``hyper_parameters``.
 
@@ -37,13 +64,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise TransFragInputError(f"checkpoint={path}: no such file")
     if path.suffix == ".safetensors":
-        from safetensors import safe_open
-        from safetensors.torch import load_file
-
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-        hp = json.loads(meta.get("hyper_parameters", "{}"))
-        return {"state_dict": load_file(str(path)), "hyper_parameters": hp, "prefixed": False}
+        return _load_safetensors(path)
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
@@ -52,8 +73,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
             f"refusing to load {path}: it needs arbitrary pickled objects or code, which weights_only "
             f"loading forbids ({first[:160]})"
         ) from None
-    except (RuntimeError, EOFError) as e:
-        raise TransFragInputError(f"checkpoint={path}: not a readable torch checkpoint ({e})") from None
+    except (RuntimeError, EOFError, ValueError, OSError, zipfile.BadZipFile) as e:
+        raise TransFragInputError(f"checkpoint={path}: not a readable torch checkpoint ({_first_line(e)})") from None
     if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
         raise TransFragInputError(f"checkpoint={path}: no 'state_dict' entry (not a Lightning checkpoint)")
     ckpt["prefixed"] = True
@@ -70,6 +91,8 @@ def model_from_checkpoint(
     hp = dict(ckpt.get("hyper_parameters") or {})
     if "model" not in hp:
         raise TransFragInputError(f"checkpoint={path}: hyper_parameters has no 'model' field")
+    if not isinstance(hp["model"], dict):
+        raise TransFragInputError(f"checkpoint={path}: hyper_parameters.model is not a mapping")
     model_cfg = dict(hp["model"])
     model_cfg["weights"] = None  # the checkpoint already carries the trained backbone
     for key in ("visual_init", "tactile_init"):  # staged fusion: the branches are in the checkpoint too
@@ -77,11 +100,20 @@ def model_from_checkpoint(
             model_cfg[key] = None
     # Only construction options the model already has (e.g. deform_impl) can be overridden.
     model_cfg.update({k: v for k, v in (model_overrides or {}).items() if k in model_cfg})
-    net = build_model(model_cfg)
+    try:
+        net = build_model(model_cfg)
+    except (ValueError, TypeError) as e:  # an unknown model name or constructor option stored in the file
+        raise TransFragInputError(f"checkpoint={path}: cannot rebuild its model ({_first_line(e)})") from None
     sd = ckpt["state_dict"]
+    if not isinstance(sd, dict):
+        raise TransFragInputError(f"checkpoint={path}: state_dict is not a mapping of tensors")
     if ckpt.get("prefixed"):
-        sd = {k[len("net.") :]: v for k, v in sd.items() if k.startswith("net.")}
-    missing, unexpected = net.load_state_dict(sd, strict=False)
+        sd = {k[len("net.") :]: v for k, v in sd.items() if isinstance(k, str) and k.startswith("net.")}
+    try:
+        missing, unexpected = net.load_state_dict(sd, strict=False)
+    except RuntimeError as e:  # same names, other shapes (e.g. a different width)
+        raise TransFragInputError(f"checkpoint={path}: weights do not fit model {model_cfg.get('name')} "
+                                  f"({_first_line(e)})") from None
     if missing or unexpected:
         raise TransFragInputError(
             f"checkpoint={path}: weights do not fit model {model_cfg.get('name')} "

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from training import fileio
 from training.datamodules.datasets import discover, load_sample, split_samples
 from training.errors import TransFragInputError
 from training.metrics import corner_errors, mask_iou
@@ -95,8 +96,13 @@ def suite_sets(root: str | Path) -> tuple[dict[str, str], dict[str, list[str]], 
     path = root / "testsets.json"
     if not path.is_file():
         raise TransFragInputError(f"--suite {root}: no testsets.json (render it with benchmarks/make_seg_testsets.py)")
-    doc = json.loads(path.read_text())
+    doc = _read_json(path, "--suite")
     entries = doc.get("sets") or {}
+    if not isinstance(entries, dict) or not all(isinstance(e, dict) for e in entries.values()):
+        raise TransFragInputError(f"--suite {path}: 'sets' must map set names to objects")
+    for name, e in entries.items():
+        if name.startswith(ILLUM_PREFIX) and not _is_number(e.get("lux")):
+            raise TransFragInputError(f"--suite {path}: sets.{name}.lux must be a number, got {e.get('lux')!r}")
     sets: dict[str, str] = {}
     info: dict[str, dict[str, Any]] = {}
     for name in ("test_synthetic", "test_backgrounds"):
@@ -114,12 +120,36 @@ def suite_sets(root: str | Path) -> tuple[dict[str, str], dict[str, list[str]], 
     return sets, groups, info
 
 
+def _is_number(v: Any) -> bool:
+    if isinstance(v, bool) or not isinstance(v, int | float | str):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except ValueError:
+        return False
+
+
+def _read_json(path: Path, flag: str) -> dict[str, Any]:
+    """A JSON object from ``path``, or one line naming the flag and file."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise TransFragInputError(f"{flag} {path}: cannot be read ({e})") from None
+    except json.JSONDecodeError as e:
+        raise TransFragInputError(f"{flag} {path}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    if not isinstance(doc, dict):
+        raise TransFragInputError(f"{flag} {path}: expected a JSON object, got {type(doc).__name__}")
+    return doc
+
+
 def models_from_results(path: str | Path) -> dict[str, str]:
     """NAME -> checkpoint from a ``benchmarks/bench_seg_budget.py`` result file (paths relative to the repo)."""
     p = Path(path)
     if not p.is_file():
         raise TransFragInputError(f"--models-from {p}: no such file")
-    results = json.loads(p.read_text()).get("figures", {}).get("results", {})
+    results = (_read_json(p, "--models-from").get("figures") or {}).get("results") or {}
+    if not isinstance(results, dict) or not all(isinstance(r, dict) for r in results.values()):
+        raise TransFragInputError(f"--models-from {p}: figures.results must map model names to objects")
     repo = Path(__file__).resolve().parents[1]
     out = {}
     for name, res in results.items():
@@ -221,8 +251,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tta", action="store_true")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args(argv)
+    out: Path | None = None
+    created = False
     try:
         from training.infer.predictor import Predictor
+
+        if args.max_images is not None and args.max_images < 1:
+            # 0 used to mean "all" and -1 silently dropped the last image of every set
+            raise TransFragInputError(f"--max-images={args.max_images}: must be >= 1 (omit it for all images)")
 
         models: dict[str, str] = {}
         for path in args.models_from:
@@ -242,6 +278,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise TransFragInputError(f"--group {g}: unknown test set {unknown[0] if unknown else '(empty)'!r}")
             if g in sets:
                 raise TransFragInputError(f"--group {g}: the name is already a test set")
+        for sname, d in sets.items():  # before any model is loaded: a typo must not cost an evaluation
+            if not Path(d).is_dir():
+                raise TransFragInputError(f"--test-set {sname}={d}: no such directory")
+        for mname, ckpt in models.items():
+            if not Path(ckpt).expanduser().is_file():
+                raise TransFragInputError(f"--model {mname}={ckpt}: no such file")
+        out, created = fileio.ensure_dir(args.out, "--out")
         set_info = {s: {"dir": d, "dataset_seeds": _dataset_seeds(d),
                         **{k: v for k, v in info.get(s, {}).items() if k in ("role", "lux", "environment.strength",
                                                                              "lights.power", "background_ids",
@@ -271,11 +314,19 @@ def main(argv: list[str] | None = None) -> int:
                 report["results"][mname][g] = pooled
                 print(f"{mname} on {g} (pooled): IoU {pooled['mean_iou']:.4f}, "
                       f"corner {pooled['corner_px_mean']:.2f} px", flush=True)
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "report.json").write_text(json.dumps(finite_json(report), indent=1, default=str))
-        (out / "report.md").write_text(to_markdown(report))
+        # Both files or neither: staged next to their final names, renamed only once both are written.
+        report_json = fileio.json_text(finite_json(report), str(out / "report.json"), indent=1, default=str)
+        staged = [fileio.stage_bytes(out / "report.json", report_json.encode())]
+        try:
+            staged.append(fileio.stage_bytes(out / "report.md", to_markdown(report).encode()))
+            fileio.commit(staged[0], out / "report.json")
+            fileio.commit(staged[1], out / "report.md")
+        except TransFragInputError:
+            fileio.discard(*staged)
+            raise
     except TransFragInputError as e:
+        if out is not None and created:
+            fileio.remove_if_empty(out)
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import sys
 import warnings
 from collections.abc import Sequence
@@ -21,7 +22,10 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from training.errors import TransFragInputError
+from training import fileio
+from training.errors import TransFragInputError, check_postprocess, check_threshold
+
+DEFORM_IMPLS = ("torchvision", "grid_sample")
 
 
 def set_onnx_metadata(onnx_path: Path, meta: dict[str, Any]) -> None:
@@ -44,16 +48,25 @@ def export(
     postprocess: dict[str, Any] | None = None,
     parity: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Export a checkpoint; returns the metadata dict (also written as ``<stem>.json``)."""
-    import torch
-    from safetensors.torch import save_file
+    """Export a checkpoint; returns the metadata dict (also written as ``model.json``).
 
-    from training.checkpoint_io import model_from_checkpoint, sha256_file
-    from training.datamodules.transforms import IMAGENET_MEAN, IMAGENET_STD
+    The three files are written into a hidden staging folder beside ``out_dir`` and moved in only when
+    all exist, so an export that fails half-way leaves no ONNX file without its metadata.
+    """
+    from training.checkpoint_io import model_from_checkpoint
     from training.postprocess import PostprocessParams
 
+    # Argument checks before the (slow) model rebuild and export.
+    if deform_impl not in DEFORM_IMPLS:
+        raise TransFragInputError(f"deform_impl={deform_impl!r}: must be one of {list(DEFORM_IMPLS)}")
+    check_opset(opset, "opset")
+    if threshold is not None:
+        check_threshold(threshold, "threshold")
+    check_parity(parity, "parity")
     ckpt = Path(checkpoint).expanduser()
     net, hp = model_from_checkpoint(ckpt, {"deform_impl": deform_impl})
+    if hp["model"].get("deform_impl") == "torchvision" and opset < 19:
+        raise TransFragInputError(f"opset={opset}: deform_impl=torchvision needs opset >= 19 (ONNX DeformConv)")
     dm = hp.get("data_meta") or {}
     size = int(dm.get("img_size", hp["model"].get("img_size", 224)))
     # Non-square or non-RGB inputs (the tactile U-Net: 6 channels at 240x320) say so in data_meta.
@@ -62,9 +75,58 @@ def export(
     pp = {**(hp.get("postprocess") or {}), **(postprocess or {})}
     if threshold is not None:
         pp["threshold"] = float(threshold)
-    params = PostprocessParams.from_dict(pp)
-    out = Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        params = PostprocessParams.from_dict(pp)
+    except (TypeError, ValueError) as e:
+        raise TransFragInputError(f"postprocess: {e}") from None
+    check_postprocess(params.to_dict(), "postprocess")
+    out, created = fileio.ensure_dir(Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem, "out_dir")
+    with fileio.staging_dir(out, created) as stage:
+        meta = _export_into(stage, net, hp, dm, hw, channels, params, ckpt, opset, parity)
+        fileio.publish(stage, out, ["model.onnx", "model.safetensors", "model.json"])
+    return meta
+
+
+def check_parity(parity: object, name: str) -> None:
+    """The parity-check options: known keys, batch >= 1, finite atol > 0, disagreement in [0, 1]."""
+    if parity is None:
+        return
+    if not isinstance(parity, dict):
+        raise TransFragInputError(f"{name}={parity!r}: must be a mapping")
+    known = {"batch", "seed", "atol", "max_mask_disagreement"}
+    unknown = sorted(set(parity) - known)
+    if unknown:
+        raise TransFragInputError(f"{name}.{unknown[0]}: unknown option (known: {sorted(known)})")
+    for key, value in parity.items():
+        number = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+        low = 1 if key == "batch" else 0
+        if key in ("batch", "seed") and not (number and isinstance(value, int) and value >= low):
+            raise TransFragInputError(f"{name}.{key}={value!r}: must be an integer >= {low}")
+        if key == "atol" and not (number and value > 0):
+            raise TransFragInputError(f"{name}.atol={value!r}: must be a finite number > 0")
+        if key == "max_mask_disagreement" and not (number and 0 <= value <= 1):
+            raise TransFragInputError(f"{name}.max_mask_disagreement={value!r}: must lie in [0, 1]")
+
+
+def check_opset(opset: object, name: str) -> int:
+    """An ONNX opset this onnx package knows (the exporters fail with long traces otherwise)."""
+    import onnx
+
+    top = int(onnx.defs.onnx_opset_version())
+    if isinstance(opset, bool) or not isinstance(opset, int) or not 7 <= opset <= top:
+        raise TransFragInputError(f"{name}={opset!r}: must be an integer opset between 7 and {top}")
+    return opset
+
+
+def _export_into(out: Path, net: Any, hp: dict[str, Any], dm: dict[str, Any], hw: list[int], channels: int,
+                 params: Any, ckpt: Path, opset: int, parity: dict[str, Any] | None) -> dict[str, Any]:
+    """Write model.onnx, model.safetensors and model.json into ``out`` (a staging folder)."""
+    import torch
+    from safetensors.torch import save_file
+
+    from training.checkpoint_io import sha256_file
+    from training.datamodules.transforms import IMAGENET_MEAN, IMAGENET_STD
+
     onnx_path, st_path, meta_path = out / "model.onnx", out / "model.safetensors", out / "model.json"
 
     meta: dict[str, Any] = {
@@ -105,7 +167,7 @@ def export(
 
     meta["parity"] = parity_check(net, onnx_path, hw, **{"channels": channels, **(parity or {})})
     meta["files"] = {"onnx": onnx_path.name, "safetensors": st_path.name}
-    meta_path.write_text(json.dumps(meta, indent=2))
+    fileio.write_json(meta_path, meta, indent=2)
     return meta
 
 
@@ -138,10 +200,14 @@ def main(cfg: DictConfig) -> None:
     for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):  # per-initializer INFO lines drown the result
         logging.getLogger(noisy).setLevel(logging.WARNING)
     try:
+        if OmegaConf.is_missing(cfg, "checkpoint"):
+            raise TransFragInputError("checkpoint: missing; give checkpoint=PATH (a .ckpt or .safetensors)")
+        if cfg.postprocess is not None and not isinstance(cfg.postprocess, DictConfig):
+            raise TransFragInputError(f"postprocess={cfg.postprocess!r}: must be a mapping of overrides or null")
         meta = export(
-            cfg.checkpoint, cfg.out_dir, int(cfg.opset), str(cfg.deform_impl), cfg.threshold,
+            cfg.checkpoint, cfg.out_dir, cfg.opset, str(cfg.deform_impl), cfg.threshold,
             OmegaConf.to_container(cfg.postprocess) if cfg.postprocess else None,
-            OmegaConf.to_container(cfg.parity),
+            OmegaConf.to_container(cfg.parity) if isinstance(cfg.parity, DictConfig) else cfg.parity,
         )
     except TransFragInputError as e:
         print(f"error: {e}", file=sys.stderr)

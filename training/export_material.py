@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -20,8 +21,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from training import fileio
 from training.errors import TransFragInputError
-from training.export import set_onnx_metadata
+from training.export import check_opset, set_onnx_metadata
 from training.infer.material_onnx import MATERIAL_FORMAT
 
 INPUTS = {"fused": ("visual", "tactile", "has_tactile"), "visual": ("visual",), "tactile": ("tactile",)}
@@ -87,9 +89,9 @@ def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, o
     faster to export, same graph for this network: plain convs, no custom ops)."""
     if exporter not in ("dynamo", "legacy"):
         raise TransFragInputError(f"exporter={exporter!r} must be dynamo or legacy")
-    from safetensors.torch import save_file
-
-    from training.checkpoint_io import model_from_checkpoint, sha256_file
+    check_opset(opset, "opset")
+    _check_parity(parity)
+    from training.checkpoint_io import model_from_checkpoint
 
     ckpt = Path(checkpoint).expanduser()
     net, hp = model_from_checkpoint(ckpt)
@@ -98,8 +100,35 @@ def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, o
         raise TransFragInputError(f"checkpoint={ckpt}: not a material_fusion model (model {hp['model'].get('name')})")
     dm = hp.get("data_meta") or {}
     vs, ts = int(dm.get("visual_size", 224)), int(dm.get("tactile_size", 128))
-    out = Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem
-    out.mkdir(parents=True, exist_ok=True)
+    if len(hp.get("class_names") or []) != int(hp["model"].get("num_classes", 0)):
+        raise TransFragInputError(f"checkpoint={ckpt}: class_names do not match the model's output width")
+    out, created = fileio.ensure_dir(Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem, "--out")
+    # Built in a hidden staging folder and moved in only when complete (model.json last).
+    with fileio.staging_dir(out, created) as stage:
+        meta = _export_into(stage, net, hp, ckpt, variant, vs, ts, opset, exporter, parity)
+        fileio.publish(stage, out, ["model.onnx", "model.safetensors", "model.json"])
+    return meta
+
+
+def _check_parity(parity: dict[str, Any] | None) -> None:
+    if parity is None:
+        return
+    unknown = sorted(set(parity) - {"batch", "seed", "atol"})
+    if unknown:
+        raise TransFragInputError(f"parity.{unknown[0]}: unknown option")
+    atol = parity.get("atol", 1e-4)
+    if isinstance(atol, bool) or not isinstance(atol, int | float) or not (math.isfinite(atol) and atol > 0):
+        raise TransFragInputError(f"--atol={atol!r}: must be a finite number > 0")
+
+
+def _export_into(out: Path, net: nn.Module, hp: dict[str, Any], ckpt: Path, variant: str, vs: int, ts: int,
+                 opset: int, exporter: str, parity: dict[str, Any] | None) -> dict[str, Any]:
+    """Write model.onnx, model.safetensors and model.json into ``out`` (a staging folder)."""
+    from safetensors.torch import save_file
+
+    from training.checkpoint_io import sha256_file
+
+    dm = hp.get("data_meta") or {}
     onnx_path, st_path, meta_path = out / "model.onnx", out / "model.safetensors", out / "model.json"
     names = list(INPUTS[variant])
     shapes = {"visual": ["batch", 3, vs, vs], "tactile": ["batch", 3, ts, ts], "has_tactile": ["batch"]}
@@ -130,8 +159,6 @@ def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, o
         "opset": opset,
         "exporter": exporter,
     }
-    if len(meta["class_names"]) != int(hp["model"].get("num_classes", 0)):
-        raise TransFragInputError(f"checkpoint={ckpt}: class_names do not match the model's output width")
 
     graph = GRAPHS[variant](net).eval()
     xs = tuple(torch.from_numpy(x) for x in _example(variant, 2, vs, ts, 0))  # batch 2: 0/1 would specialise
@@ -153,7 +180,7 @@ def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, o
               metadata={"hyper_parameters": hp_json, "source_checkpoint_sha256": meta["source_checkpoint_sha256"]})
     meta["parity"] = parity_check(graph, onnx_path, variant, vs, ts, **(parity or {}))
     meta["files"] = {"onnx": onnx_path.name, "safetensors": st_path.name}
-    meta_path.write_text(json.dumps(meta, indent=2))
+    fileio.write_json(meta_path, meta, indent=2)
     return meta
 
 

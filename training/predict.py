@@ -6,15 +6,15 @@ area, bbox) and <stem>_overlay.png.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from training import fileio
 from training.datamodules.datasets import IMAGE_EXTS, read_image
-from training.errors import TransFragInputError
+from training.errors import TransFragInputError, check_device, check_threshold
 
 
 def list_images(path: Path) -> list[Path]:
@@ -37,25 +37,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threshold", type=float, default=None, help="override the checkpoint's threshold")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args(argv)
+    out: Path | None = None
+    created = False
     try:
         from dataclasses import replace
+
+        # Cheap checks first: a bad threshold or device must not cost a model load.
+        if args.threshold is not None:
+            check_threshold(args.threshold, "--threshold")
+        check_device(args.device, "--device")
+        images = list_images(Path(args.input))
 
         from training.infer.predictor import Predictor
         from training.postprocess import overlay
 
-        images = list_images(Path(args.input))
         pred = Predictor.from_checkpoint(args.checkpoint, tta=args.tta, device=args.device)
         if args.threshold is not None:
             pred.params = replace(pred.params, threshold=args.threshold)
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+        out, created = fileio.ensure_dir(args.out, "--out")
         for img_path in images:
             rgb = read_image(img_path)
             res = pred(rgb)
             stem = img_path.stem
-            cv2.imwrite(str(out / f"{stem}_mask.png"), res.mask.astype(np.uint8) * 255)
             vis = overlay(rgb, res.mask, res.fragments)
-            cv2.imwrite(str(out / f"{stem}_overlay.png"), cv2.cvtColor(vis, cv2.COLOR_RGB2BGR))
             doc = {
                 "image": str(img_path),
                 "size_hw": list(rgb.shape[:2]),
@@ -64,13 +68,36 @@ def main(argv: list[str] | None = None) -> int:
                 "source": pred.source,
                 "fragments": [f.to_json() for f in res.fragments],
             }
-            (out / f"{stem}.json").write_text(json.dumps(doc))
+            files = {
+                out / f"{stem}_mask.png": fileio.encode_image(out / f"{stem}_mask.png",
+                                                              res.mask.astype(np.uint8) * 255),
+                out / f"{stem}_overlay.png": fileio.encode_image(out / f"{stem}_overlay.png",
+                                                                 cv2.cvtColor(vis, cv2.COLOR_RGB2BGR)),
+                out / f"{stem}.json": fileio.json_text(doc, str(out / f"{stem}.json")).encode(),
+            }
+            _write_all(files)
             print(f"{img_path.name}: {len(res.fragments)} fragment(s)")
     except TransFragInputError as e:
+        if out is not None and created:
+            fileio.remove_if_empty(out)
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0
 
+
+def _write_all(files: dict[Path, bytes]) -> None:
+    """Write one image's mask, overlay and JSON: all three or none (a mask without its JSON is a half result)."""
+    staged: dict[Path, Path] = {}
+    done: list[Path] = []
+    try:
+        for final, data in files.items():
+            staged[final] = fileio.stage_bytes(final, data)
+        for final, tmp in staged.items():
+            fileio.commit(tmp, final)
+            done.append(final)
+    except TransFragInputError:
+        fileio.discard(*staged.values(), *done)
+        raise
 
 if __name__ == "__main__":
     sys.exit(main())

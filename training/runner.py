@@ -7,15 +7,26 @@ the one-line CLI error live here once.
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from training.errors import TransFragInputError
+from training.errors import TransFragInputError, check_postprocess, check_threshold
+
+# Optimisers and schedulers each LightningModule's configure_optimizers accepts; checked up front because
+# configure_optimizers only runs inside trainer.fit, after the data is loaded and the model is built.
+_SEG_OPTIM = (("adam", "adamw"), (None, "none", "cosine"))
+_MATERIAL_OPTIM = (("adam",), (None, "none", "plateau"))
+# Augmentation probabilities and [low, high] ranges, by key (shared by all data modules).
+_PROB_KEYS = ("hflip", "vflip", "blur_p")
+_RANGE_KEYS = {"crop_scale": (0.0, 1.0), "blur_sigma": (0.0, math.inf), "scale": (0.0, math.inf)}
+_NONNEG_KEYS = ("rotation_deg", "brightness", "contrast", "saturation", "shear_deg")
 
 
 def container(node: Any) -> Any:
@@ -34,8 +45,141 @@ def pin_job_device(cfg: DictConfig) -> None:
     os.environ["CUDA_VISIBLE_DEVICES"] = str(list(devices)[int(num) % len(devices)])
 
 
+def _num(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(float(value))
+
+
+def _int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _bad(key: str, value: Any, reason: str) -> TransFragInputError:
+    shown = list(value) if isinstance(value, ListConfig) else value
+    return TransFragInputError(f"{key}={shown!r}: {reason}")
+
+
+def _check_augment(aug: Any, prefix: str) -> None:
+    """Probabilities in [0, 1], magnitudes >= 0, ranges [low, high] with low <= high (nested groups too)."""
+    if not isinstance(aug, DictConfig):
+        return
+    for key, value in aug.items():
+        name = f"{prefix}.{key}"
+        if isinstance(value, DictConfig):
+            _check_augment(value, name)
+        elif key in _PROB_KEYS and not (_num(value) and 0.0 <= value <= 1.0):
+            raise _bad(name, value, "must be a probability in [0, 1]")
+        elif key in _NONNEG_KEYS and not (_num(value) and value >= 0):
+            raise _bad(name, value, "must be a finite number >= 0")
+        elif key == "hue" and not (_num(value) and 0.0 <= value <= 0.5):
+            raise _bad(name, value, "must lie in [0, 0.5]")
+        elif key in _RANGE_KEYS:
+            lo_ok, hi_ok = _RANGE_KEYS[key]
+            if not (isinstance(value, Sequence | ListConfig) and len(value) == 2 and all(_num(v) for v in value)):
+                raise _bad(name, value, "must be [low, high]")
+            lo, hi = float(value[0]), float(value[1])
+            if lo > hi:
+                raise _bad(name, value, f"low {lo:g} > high {hi:g}")
+            if not (lo_ok < lo and hi <= hi_ok):
+                raise _bad(name, value, f"must lie in ({lo_ok:g}, {hi_ok:g}]")
+
+
+def validate_config(cfg: DictConfig) -> None:
+    """One-line errors for bad values, before anything is loaded, built, written or trained.
+
+    Covers what every entry point shares (seed, optimiser, trainer epochs, data loader, augmentation,
+    threshold and post-processing, model and loss names, data root) so that a negative lr or a swapped
+    range fails now, not as a traceback inside ``trainer.fit`` or as a silently odd run.
+    """
+    seed = cfg.get("seed")
+    if not (_int(seed) and 0 <= seed < 2**32):
+        raise _bad("seed", seed, "must be an integer in [0, 2**32)")
+    if "threshold" in cfg:
+        check_threshold(cfg.threshold, "threshold")
+    if isinstance(cfg.get("postprocess"), DictConfig):
+        check_postprocess(dict(cfg.postprocess), "postprocess")
+    for key in ("img_size", "visual_size", "tactile_size"):
+        if key in cfg and not (_int(cfg[key]) and cfg[key] >= 16):
+            raise _bad(key, cfg[key], "must be an integer >= 16 (pixels)")
+    if "label_smoothing" in cfg and not (_num(cfg.label_smoothing) and 0 <= cfg.label_smoothing < 1):
+        raise _bad("label_smoothing", cfg.label_smoothing, "must lie in [0, 1)")
+
+    model = cfg.get("model") or {}
+    from training.models import list_models
+
+    if model.get("name") not in list_models():
+        raise _bad("model.name", model.get("name"), f"must be one of {list_models()}")
+    names, scheds = _MATERIAL_OPTIM if model.get("name") == "material_fusion" else _SEG_OPTIM
+    loss = cfg.get("loss")
+    if loss is not None:
+        from training.losses import _LOSSES
+
+        if loss.get("name") not in _LOSSES:
+            raise _bad("loss.name", loss.get("name"), f"must be one of {sorted(_LOSSES)}")
+
+    optim = cfg.get("optim") or {}
+    if str(optim.get("name", "adam")).lower() not in names:
+        raise _bad("optim.name", optim.get("name"), f"must be one of {list(names)}")
+    if optim.get("scheduler") not in scheds:
+        raise _bad("optim.scheduler", optim.get("scheduler"), f"must be one of {list(scheds)}")
+    if not (_num(optim.get("lr")) and optim.get("lr") > 0):
+        raise _bad("optim.lr", optim.get("lr"), "must be a finite number > 0")
+    wd = optim.get("weight_decay", 0.0)
+    if not (_num(wd) and wd >= 0):
+        raise _bad("optim.weight_decay", wd, "must be a finite number >= 0")
+    for part, scale in (optim.get("lr_scale") or {}).items():
+        if not (_num(scale) and scale > 0):
+            raise _bad(f"optim.lr_scale.{part}", scale, "must be a finite number > 0")
+    plateau = optim.get("plateau") or {}
+    if "factor" in plateau and not (_num(plateau.factor) and 0 < plateau.factor < 1):
+        raise _bad("optim.plateau.factor", plateau.factor, "must lie in (0, 1)")
+    if "patience" in plateau and not (_int(plateau.patience) and plateau.patience >= 0):
+        raise _bad("optim.plateau.patience", plateau.patience, "must be an integer >= 0")
+
+    trainer = cfg.get("trainer") or {}
+    max_epochs, max_steps = trainer.get("max_epochs"), trainer.get("max_steps", -1)
+    if max_steps is not None and not (_int(max_steps) and (max_steps == -1 or max_steps >= 1)):
+        raise _bad("trainer.max_steps", max_steps, "must be -1 (no limit) or an integer >= 1")
+    if max_epochs is not None:
+        # -1 is Lightning's "no epoch limit": only sensible with a step limit, else the run never ends.
+        unlimited = max_epochs == -1 and _int(max_steps) and max_steps >= 1
+        if not (_int(max_epochs) and (max_epochs >= 1 or unlimited)):
+            raise _bad("trainer.max_epochs", max_epochs, "must be an integer >= 1 (or -1 with trainer.max_steps)")
+    min_epochs = trainer.get("min_epochs")
+    if min_epochs is not None:
+        if not (_int(min_epochs) and min_epochs >= 0):
+            raise _bad("trainer.min_epochs", min_epochs, "must be an integer >= 0")
+        if _int(max_epochs) and max_epochs >= 1 and min_epochs > max_epochs:
+            raise _bad("trainer.min_epochs", min_epochs, f"is greater than trainer.max_epochs={max_epochs}")
+
+    data = cfg.get("data") or {}
+    root = data.get("root")
+    if root is None or str(root).strip() == "":
+        raise _bad("data.root", root, "missing; give data.root=DIR")
+    if not Path(str(root)).expanduser().is_dir():
+        raise _bad("data.root", str(root), "directory does not exist")
+    bs = data.get("batch_size")
+    if bs is not None and not (_int(bs) and bs >= 1):
+        raise _bad("data.batch_size", bs, "must be an integer >= 1")
+    nw = data.get("num_workers")
+    if nw is not None and not (_int(nw) and nw >= 0):
+        raise _bad("data.num_workers", nw, "must be an integer >= 0")
+    split = data.get("split")
+    if split is not None and not (len(split) == 3 and all(_num(f) and f >= 0 for f in split)
+                                  and abs(sum(split) - 1.0) < 1e-6):
+        raise _bad("data.split", split, "must be three fractions >= 0 summing to 1")
+    for key in ("tactile_dropout", "tactile_keep_fraction"):
+        val = data.get(key)
+        if val is not None and not (_num(val) and 0 <= val <= 1):
+            raise _bad(f"data.{key}", val, "must lie in [0, 1]")
+    _check_augment(data.get("augment"), "data.augment")
+    ckpt = cfg.get("ckpt_path")
+    if ckpt not in (None, "last") and not Path(str(ckpt)).expanduser().is_file():
+        raise _bad("ckpt_path", ckpt, "no such checkpoint file (or use last)")
+
+
 def prepare(cfg: DictConfig) -> Path:
-    """Pin the device, seed everything and create the run's output dir."""
+    """Validate the config, pin the device, seed everything and create the run's output dir."""
+    validate_config(cfg)
     pin_job_device(cfg)
     import lightning as L
 
@@ -87,11 +231,30 @@ def write_metrics(out_dir: Path, metrics: dict[str, Any]) -> None:
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
 
 
+def _remove_empty_run_dir(cfg: DictConfig) -> None:
+    """After a refused run, remove its output dir if it holds nothing but Hydra's own bookkeeping.
+
+    Hydra creates the run dir (``.hydra/``, ``<task>.log``) before the config is even looked at; a
+    rejected config should not leave a run folder that looks like a run. A dir with anything else in
+    it (a resumed run's checkpoints, a user's files) is kept.
+    """
+    try:
+        out = Path(str(cfg.paths.output_dir))
+    except Exception:  # noqa: BLE001 - no resolvable output dir (e.g. outside Hydra): nothing to clean
+        return
+    if not out.is_dir():
+        return
+    entries = list(out.iterdir())
+    if all((p.name == ".hydra" and p.is_dir()) or (p.suffix == ".log" and p.is_file()) for p in entries):
+        shutil.rmtree(out, ignore_errors=True)
+
+
 def cli(run: Callable[[DictConfig], dict[str, Any]], cfg: DictConfig) -> float | None:
     """Run, turning bad input into a one-line error and exit 2; return the sweeper's metric."""
     try:
         metrics = run(cfg)
     except (TransFragInputError, FileNotFoundError) as e:
+        _remove_empty_run_dir(cfg)
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
     name = cfg.get("optimized_metric")

@@ -97,10 +97,10 @@ def test_predict_and_evaluate_cli(tiny_ckpt: Path, ours_root: Path, tmp_path: Pa
 
     out = tmp_path / "pred"
     assert predict.main(["--checkpoint", str(tiny_ckpt), "--input", str(ours_root / "images"), "--out", str(out),
-                         "--tta", "--threshold", "0.0"]) == 0
+                         "--tta", "--threshold", "1e-12"]) == 0
     doc = json.loads((out / "00000.json").read_text())
     assert doc["tta"] and doc["source"]["seed"] == 5 and len(doc["source"]["sha256"]) == 64
-    frag = doc["fragments"][0]  # threshold 0 -> the whole image is one fragment: corners of the image
+    frag = doc["fragments"][0]  # threshold ~0 -> the whole image is one fragment: corners of the image
     assert sorted(map(tuple, np.round(frag["points"]).astype(int).tolist())) in ([(0, 0), (63, 63)],
                                                                                  [(0, 63), (63, 0)])
     assert (out / "00000_overlay.png").is_file() and (out / "00000_mask.png").is_file()

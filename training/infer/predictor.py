@@ -14,6 +14,7 @@ from torch import nn
 
 from training.checkpoint_io import model_from_checkpoint, sha256_file
 from training.datamodules.transforms import IMAGENET_MEAN, IMAGENET_STD
+from training.errors import TransFragInputError, check_postprocess
 from training.infer.tta import tta_predict
 from training.postprocess import Fragment, PostprocessParams, postprocess
 
@@ -49,9 +50,16 @@ class Predictor:
     def from_checkpoint(cls, path: str | Path, tta: bool = False, device: str = "cpu") -> Predictor:
         net, hp = model_from_checkpoint(path)
         dm = hp.get("data_meta") or {}
-        pp = PostprocessParams.from_dict(hp.get("postprocess"))
-        p = cls(net, dm.get("img_size", hp["model"].get("img_size", 224)), dm.get("mean", IMAGENET_MEAN),
-                dm.get("std", IMAGENET_STD), pp, tta, device)
+        try:
+            pp = PostprocessParams.from_dict(hp.get("postprocess"))
+        except (TypeError, ValueError) as e:
+            raise TransFragInputError(f"checkpoint={path}: stored {e}") from None
+        # A threshold of 5 stored in a checkpoint silently gives empty masks, as --threshold 5 did.
+        check_postprocess(pp.to_dict(), f"checkpoint={path}: postprocess")
+        size = dm.get("img_size", hp["model"].get("img_size", 224))
+        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+            raise TransFragInputError(f"checkpoint={path}: data_meta.img_size={size!r} is not a positive integer")
+        p = cls(net, size, dm.get("mean", IMAGENET_MEAN), dm.get("std", IMAGENET_STD), pp, tta, device)
         p.source = {"checkpoint": str(path), "sha256": sha256_file(path), "seed": hp.get("seed")}
         return p
 
