@@ -90,7 +90,7 @@ def build_rig(cfg: RigConfig, rng: np.random.Generator | None = None) -> Rig:
         raw_arm, raw_gripper, tactile, camera, calibration = _build_real(cfg)
         observe = np.asarray(cfg.arm.observe_joints, dtype=np.float64)
     fk, ik = _ik_checker(tcp_offset, cfg)
-    arm = SafeArm(raw_arm, cfg.safety, cfg.run.dry_run, fk=fk, ik=ik, log_=commands)
+    arm = SafeArm(raw_arm, cfg.safety, cfg.run.dry_run, fk=fk, ik=ik, log_=commands, chain=kin.ArmChain(tcp_offset))
     gripper = SafeGripper(raw_gripper, cfg.safety, cfg.run.dry_run, log_=commands)
     return Rig(arm, gripper, tactile, camera, calibration, cfg, observe, commands, raw_arm, raw_gripper, world)
 
@@ -140,7 +140,12 @@ def _build_sim(cfg: RigConfig, tcp_offset: np.ndarray, rng: np.random.Generator)
         observe = np.asarray(cfg.arm.observe_joints, dtype=np.float64)
     else:  # put the in-hand camera exactly where the dataset image was rendered
         flange = scene.cam_in_base @ invert(calibration.cam_in_flange)
-        observe = kin.ik(flange, world.q, joint_min=lo, joint_max=hi)
+        # On the branch that reaches the table on straight lines (the safety layer checks moves
+        # along their path): tool down over the scene origin, at the approach height.
+        work = np.diag([1.0, -1.0, -1.0, 1.0])
+        work[:3, 3] = np.clip(scene.world_in_base[:3, 3], cfg.safety.workspace_min, cfg.safety.workspace_max)
+        work[2, 3] = cfg.safety.workspace_min[2] + cfg.motion.approach_height
+        observe = kin.ArmChain(tcp_offset).ik_on_work_branch(flange @ tcp_offset, work, world.q, lo, hi)
         if observe is None:
             raise RigConfigError("rig.sim.world_in_base: the rendered camera pose is out of the UR5's reach "
                                  "within the joint limits; move the scene closer")

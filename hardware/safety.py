@@ -16,6 +16,7 @@ import numpy as np
 
 from hardware.errors import SafetyViolation
 from hardware.interfaces import Arm, Gripper, GripState
+from hardware.sim.kinematics import ARM_POINTS, ArmChain
 from hardware.transforms import is_rigid
 
 log = logging.getLogger(__name__)
@@ -28,12 +29,35 @@ def _vec(v: Sequence[float], n: int, name: str) -> np.ndarray:
     return a
 
 
+# Sane ranges every limit must lie in: (low, high, low allowed?, unit).  A limit outside is a typo
+# or an attempt to switch a check off (inf, nan) and is refused when the config loads.
+_RANGES: dict[str, tuple[float, float, bool, str]] = {
+    "max_linear_speed": (0.0, 1.0, False, "m/s"),  # a UR5's TCP tops out near 1 m/s
+    "max_linear_accel": (0.0, 5.0, False, "m/s^2"),
+    "max_joint_speed": (0.0, 3.15, False, "rad/s"),  # UR5 joints: 180 deg/s
+    "max_joint_accel": (0.0, 15.0, False, "rad/s^2"),
+    "max_tool_tilt_deg": (0.0, 180.0, True, "deg"),
+    "max_gripper_force": (0.0, 100.0, False, "%"),
+    "min_gripper_force": (0.0, 100.0, False, "%"),
+    "path_tolerance": (1e-4, 0.01, True, "m"),
+}
+_BOX_RANGE = 2.0  # m: a box corner further from the base than this is no UR5 cell (reach 0.85 m)
+_JOINT_RANGE = 2 * np.pi + 1e-3  # rad: UR joints turn +-360 deg
+
+
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Limits in the robot base frame: metres, radians, seconds; gripper force in percent."""
+    """Limits in the robot base frame: metres, radians, seconds; gripper force in percent.
+
+    ``workspace_min/max`` bound the TCP along every move, ``arm_min/max`` the elbow, the three
+    wrist joints and the flange (its floor keeps them off the table); ``path_tolerance`` is how
+    far, at most, any of them can stray between two checked samples of a move (docs/hardware.md,
+    "Safety layer")."""
 
     workspace_min: tuple[float, float, float] = (-0.45, -0.75, 0.005)
     workspace_max: tuple[float, float, float] = (0.45, -0.15, 0.60)
+    arm_min: tuple[float, float, float] = (-1.2, -1.2, 0.03)
+    arm_max: tuple[float, float, float] = (1.2, 1.2, 1.2)
     joint_min: tuple[float, ...] = (-2 * np.pi,) * 6
     joint_max: tuple[float, ...] = (2 * np.pi,) * 6
     max_linear_speed: float = 0.25
@@ -43,22 +67,34 @@ class SafetyLimits:
     max_tool_tilt_deg: float = 180.0  # angle between the tool z axis and straight down
     max_gripper_force: float = 30.0  # percent; AG-95 20 % is about 45 N
     min_gripper_force: float = 20.0
+    path_tolerance: float = 0.001
 
     def __post_init__(self) -> None:
-        lo, hi = _vec(self.workspace_min, 3, "workspace_min"), _vec(self.workspace_max, 3, "workspace_max")
-        for i in range(3):
-            if lo[i] >= hi[i]:
-                raise ValueError(f"safety.workspace_min[{i}]: {lo[i]} >= safety.workspace_max[{i}] {hi[i]}")
-        jlo, jhi = _vec(self.joint_min, 6, "joint_min"), _vec(self.joint_max, 6, "joint_max")
-        for i in range(6):
-            if jlo[i] >= jhi[i]:
-                raise ValueError(f"safety.joint_min[{i}]: {jlo[i]} >= safety.joint_max[{i}] {jhi[i]}")
-        for name in ("max_linear_speed", "max_linear_accel", "max_joint_speed", "max_joint_accel"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"safety.{name}: must be > 0, got {getattr(self, name)}")
-        if not 0 < self.min_gripper_force <= self.max_gripper_force <= 100:
-            raise ValueError(f"safety.max_gripper_force: need 0 < min_gripper_force ({self.min_gripper_force}) "
-                             f"<= max_gripper_force ({self.max_gripper_force}) <= 100")
+        for lo_name, hi_name, n, bound in (("workspace_min", "workspace_max", 3, _BOX_RANGE),
+                                           ("arm_min", "arm_max", 3, _BOX_RANGE),
+                                           ("joint_min", "joint_max", 6, _JOINT_RANGE)):
+            lo, hi = _vec(getattr(self, lo_name), n, lo_name), _vec(getattr(self, hi_name), n, hi_name)
+            for name, v in ((lo_name, lo), (hi_name, hi)):
+                for i in range(n):
+                    if not (np.isfinite(v[i]) and -bound <= v[i] <= bound):
+                        raise ValueError(f"safety.{name}[{i}]: must be finite and within +-{bound:.4g}, got {v[i]}")
+            for i in range(n):
+                if lo[i] >= hi[i]:
+                    raise ValueError(f"safety.{lo_name}[{i}]: {lo[i]} >= safety.{hi_name}[{i}] {hi[i]}")
+        for name, (lo_, hi_, lo_ok, unit) in _RANGES.items():
+            v = getattr(self, name)
+            finite = isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
+            if not (finite and (lo_ <= v if lo_ok else lo_ < v) and v <= hi_):
+                rng = f"{lo_} <= v <= {hi_}" if lo_ok else f"{lo_} < v <= {hi_}"
+                raise ValueError(f"safety.{name}: must be finite with {rng} {unit}, got {v}")
+        if self.min_gripper_force > self.max_gripper_force:
+            raise ValueError(f"safety.max_gripper_force: {self.max_gripper_force} below "
+                             f"safety.min_gripper_force {self.min_gripper_force}")
+
+
+def _tilt_deg(R: np.ndarray) -> np.ndarray:
+    """Angle (deg) between the tool z axis and straight down, for (n, 3, 3) rotations."""
+    return np.degrees(np.arccos(np.clip(-R[:, 2, 2], -1.0, 1.0)))
 
 
 @dataclass
@@ -80,19 +116,29 @@ class CommandLog:
 class SafeArm:
     """An Arm that checks every command against SafetyLimits before forwarding it.
 
-    ``fk`` (joints -> TCP pose) lets joint moves be checked against the workspace box too, and
-    ``ik`` (pose, seed joints -> joints or None) lets linear moves be checked against joint
-    limits; both come from the UR5 kinematics in hardware.sim.kinematics.
+    With ``chain`` (the UR5 chain + TCP offset, hardware.sim.kinematics.ArmChain) the whole swept
+    path of a move is checked, not only its target: a joint move is the straight line in joint
+    space (what URScript movej does at any speed), sampled so finely that no tracked point (tool,
+    elbow, wrists, flange) moves more than ``2 * limits.path_tolerance`` between two samples; a
+    linear move is tracked along its Cartesian line on the arm's current IK branch.  ``fk``
+    (joints -> TCP pose) alone checks only a joint move's target, ``ik`` (pose, seed joints ->
+    joints or None) the reachability of a linear move's target within the joint limits.
     """
+
+    MAX_SAMPLES_PER_CHUNK = 4000  # bounded memory on long moves; an early violation ends the check early
+    LINE_STEP_M, LINE_STEP_RAD = 0.005, np.radians(2.0)  # knots of the tracked Cartesian line
+    LINE_MAX_JOINT_STEP = 0.3  # rad between knots: more means a singularity or a branch flip
 
     def __init__(self, arm: Arm, limits: SafetyLimits, dry_run: bool = False,
                  fk: Callable[[np.ndarray], np.ndarray] | None = None,
                  ik: Callable[[np.ndarray, np.ndarray], np.ndarray | None] | None = None,
-                 log_: CommandLog | None = None) -> None:
+                 log_: CommandLog | None = None, chain: ArmChain | None = None) -> None:
         self._arm = arm
         self.limits = limits
         self.dry_run = dry_run
-        self.fk, self.ik = fk, ik
+        self.chain = chain
+        self.fk = fk if fk is not None or chain is None else chain.fk
+        self.ik = ik
         self.log = log_ or CommandLog()
         self._virtual_pose: np.ndarray | None = None
         self._virtual_joints: np.ndarray | None = None
@@ -108,7 +154,7 @@ class SafeArm:
                if not lo[i] <= p[i] <= hi[i]]
         if out:
             raise SafetyViolation(f"arm: refused pose outside the workspace box ({'; '.join(out)})")
-        tilt = np.degrees(np.arccos(np.clip(-pose[2, 2], -1.0, 1.0)))  # tool z vs base -z
+        tilt = _tilt_deg(pose[None, :3, :3])[0]
         if tilt > self.limits.max_tool_tilt_deg:
             raise SafetyViolation(f"arm: refused pose with tool tilt {tilt:.1f} deg > {self.limits.max_tool_tilt_deg}")
 
@@ -127,14 +173,105 @@ class SafeArm:
         if not (np.isfinite(accel) and 0 < accel <= amax):
             raise SafetyViolation(f"arm: refused {kind} acceleration {accel} (limit 0 < a <= {amax})")
 
+    def _start_joints(self, cmd: str) -> np.ndarray:
+        q = np.asarray(self.joints(), dtype=np.float64).reshape(-1)
+        if q.shape != (6,) or not np.isfinite(q).all():
+            raise SafetyViolation(f"arm: refused {cmd}: the arm reports no valid current joints ({q.tolist()})")
+        return q
+
+    def _excess(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """How far (m) each tracked point lies outside its box: (n, points) for (n, points, 3)."""
+        lim = self.limits
+        lo = np.array([lim.arm_min] * (P.shape[1] - 1) + [lim.workspace_min])
+        hi = np.array([lim.arm_max] * (P.shape[1] - 1) + [lim.workspace_max])
+        over = np.maximum(lo - P, P - hi)  # > 0 where outside, per axis
+        return np.maximum(over, 0.0).max(axis=2), over
+
+    def check_joint_path(self, waypoints: np.ndarray, cmd: str = "move_j") -> None:
+        """Check the joint-space polyline through ``waypoints`` (k, 6) against the boxes and the tilt.
+
+        Each segment is sampled so that no tracked point moves more than ``2 * path_tolerance``
+        between samples (joint i turning by dq moves a point at most dq times its reach from the
+        axis, ArmChain.reach), so the continuous path is within ``path_tolerance`` of a checked
+        sample.  A move that starts outside a box (the arm was jogged there) may leave no point
+        further out than it started, so that it can come back in; a path that goes further out is
+        refused, naming the point, the axis and where along the path it happens.
+        """
+        if self.chain is None:
+            return
+        W = np.asarray(waypoints, dtype=np.float64).reshape(-1, 6)
+        lim, R = self.limits, self.chain.reach()
+        P0, R0 = self.chain.points(W[:1])
+        allowed = self._excess(P0)[0][0] + 1e-9
+        tilt_allowed = max(lim.max_tool_tilt_deg, float(_tilt_deg(R0)[0])) + 1e-6
+        seg_len = [float((np.abs(b - a) @ R).max()) for a, b in zip(W[:-1], W[1:], strict=True)]
+        seg_rot = [float(np.abs(b - a).sum()) for a, b in zip(W[:-1], W[1:], strict=True)]
+        total = sum(seg_len) or 1.0
+        done = 0.0
+        for (a, b), L, A in zip(zip(W[:-1], W[1:], strict=True), seg_len, seg_rot, strict=True):
+            # tool rotation per sample <= the sum of the joint steps: keep the tilt within 0.25 deg
+            n = max(1, int(np.ceil(L / (2 * lim.path_tolerance))), int(np.ceil(np.degrees(A) / 0.25)))
+            for c0 in range(0, n, self.MAX_SAMPLES_PER_CHUNK):
+                t = np.arange(c0 + 1, min(n, c0 + self.MAX_SAMPLES_PER_CHUNK) + 1) / n
+                Q = a + t[:, None] * (b - a)
+                P, Rt = self.chain.points(Q)
+                ex, over = self._excess(P)
+                bad = np.argwhere(ex > allowed)
+                tilt = _tilt_deg(Rt)
+                bad_tilt = np.flatnonzero(tilt > tilt_allowed)
+                j = int(bad[:, 0].min()) if bad.size else None
+                if bad_tilt.size and (j is None or bad_tilt[0] < j):
+                    frac = (done + t[bad_tilt[0]] * L) / total
+                    raise SafetyViolation(f"arm: refused {cmd}: the tool tilts {tilt[bad_tilt[0]]:.1f} deg > "
+                                          f"{lim.max_tool_tilt_deg} at {100 * frac:.0f}% of the path")
+                if j is not None:
+                    k = int(bad[bad[:, 0] == j, 1][np.argmax(ex[j, bad[bad[:, 0] == j, 1]])])
+                    axis = int(np.argmax(over[j, k]))
+                    box = "workspace" if ARM_POINTS[k] == "tool" else "arm"
+                    lo, hi = getattr(lim, f"{box}_min")[axis], getattr(lim, f"{box}_max")[axis]
+                    v = P[j, k, axis]
+                    rel = f"< {lo:.4f}" if v < lo else f"> {hi:.4f}"
+                    frac = (done + t[j] * L) / total
+                    name = "workspace box" if box == "workspace" else "arm box (safety.arm_min/max)"
+                    raise SafetyViolation(f"arm: refused {cmd}: the {ARM_POINTS[k]} leaves the {name} at "
+                                          f"{100 * frac:.0f}% of the path ({'xyz'[axis]}={v:.4f} {rel}, "
+                                          f"at {np.array2string(P[j, k], precision=3)})")
+            done += L
+
+    def track_line(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Joint knots (k, 6) of a linear move from joints ``q0`` to TCP pose ``target``.
+
+        The TCP moves on the straight line (orientation by slerp) as URScript movel does, and the
+        joints follow the branch the arm is on (ArmChain.track_line).  A line the joints cannot
+        follow (a singularity, a configuration change) or that takes a joint out of its limits is
+        refused."""
+        assert self.chain is not None
+        knots, done = self.chain.track_line(q0, target, self.LINE_STEP_M, self.LINE_STEP_RAD,
+                                            self.LINE_MAX_JOINT_STEP)
+        if done < 1.0:
+            raise SafetyViolation(f"arm: refused move_l: the line passes a singularity or needs an arm "
+                                  f"configuration change at {100 * done:.0f}% of the path; use move_j")
+        lo, hi = np.asarray(self.limits.joint_min), np.asarray(self.limits.joint_max)
+        out = np.argwhere((knots < lo) | (knots > hi))
+        if out.size:
+            k, i = (int(v) for v in out[0])
+            raise SafetyViolation(f"arm: refused move_l: joint q{i} leaves its limits ({knots[k, i]:.4f} not in "
+                                  f"[{lo[i]:.4f}, {hi[i]:.4f}]) at {100 * k / (len(knots) - 1):.0f}% of the path")
+        return knots
+
     # --- Arm interface ---------------------------------------------------------------------------
     def move_l(self, pose: np.ndarray, speed: float, accel: float) -> None:
         entry = {"cmd": "move_l", "pose": np.asarray(pose).tolist(), "speed": speed, "accel": accel}
+        end_q = None
         try:
             self._check_motion(speed, accel, self.limits.max_linear_speed, self.limits.max_linear_accel, "linear")
             self.check_pose(pose)
-            # The box is convex and the start pose was checked when we moved there, so the straight
-            # segment stays inside; the end pose must also be reachable within the joint limits.
+            # The box is convex, so the straight TCP segment to an in-box target never goes further
+            # out than its start; the tilt and the rest of the arm are checked along the line.
+            if self.chain is not None:
+                knots = self.track_line(self._start_joints("move_l"), pose)
+                self.check_joint_path(knots, "move_l")
+                end_q = knots[-1]
             if self.ik is not None:
                 q = self.ik(np.asarray(pose, dtype=np.float64), self.joints())
                 if q is None:
@@ -146,6 +283,7 @@ class SafeArm:
         self._send(entry, lambda: self._arm.move_l(pose, speed, accel))
         if self.dry_run:
             self._virtual_pose = np.asarray(pose, dtype=np.float64).copy()
+            self._virtual_joints = end_q if end_q is not None else self._virtual_joints
 
     def move_j(self, joints: np.ndarray, speed: float, accel: float) -> None:
         q = np.asarray(joints, dtype=np.float64).reshape(-1)
@@ -155,6 +293,8 @@ class SafeArm:
             self.check_joints(q)
             if self.fk is not None:
                 self.check_pose(self.fk(q))
+            if self.chain is not None:
+                self.check_joint_path(np.stack([self._start_joints("move_j"), q]), "move_j")
         except SafetyViolation as e:
             self.log.add(status="refused", reason=str(e), **entry)
             raise
