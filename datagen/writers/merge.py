@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from datagen.writers.atomic import atomic_link_or_copy, atomic_write_json
-from datagen.writers.finalize import finalize_dataset
+from datagen.writers.finalize import check_dataset_dir, finalize_dataset
 from datagen.writers.layout import (
     ANNOTATIONS_DIR,
     DATASET_JSON,
@@ -185,6 +185,10 @@ def _verify_shards(shards: list[Path]) -> dict[Path, dict[str, str]]:
     """Full verify of each shard (manifest checksums included); returns {resolved file: sha256}."""
     certified: dict[Path, dict[str, str]] = {}
     for shard in shards:
+        check_dataset_dir(shard, "shard")
+        if not (shard / MANIFEST_JSON).is_file():
+            raise DatasetFileError(f"merge_shards: shard {shard} has no {MANIFEST_JSON}: it was never finalised "
+                                   f"(let its job finish, or check it and run `datagen finalize {shard}`)")
         problems = verify_dataset(shard)
         if problems:
             raise DatasetFileError(

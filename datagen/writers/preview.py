@@ -106,10 +106,10 @@ def render_preview(
 def check_preview_out(out_png: str | Path) -> Path:
     """``out_png`` if a PNG can be written there, else a one-line ValueError naming it."""
     out = Path(out_png)
-    if out.suffix.lower() != ".png":
-        raise ValueError(f"preview --out: {out} must end in .png")
     if out.is_dir():
         raise ValueError(f"preview --out: {out} is a directory; give a file name like {out / PREVIEW_PNG}")
+    if out.suffix.lower() != ".png":
+        raise ValueError(f"preview --out: {out} must end in .png")
     parent = out.parent
     if not parent.exists():
         raise ValueError(f"preview --out: parent directory {parent} does not exist")

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -57,3 +58,26 @@ def test_export_empty(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no complete samples"):
         export_authors_layout(tmp_path / "ds", tmp_path / "out")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+def test_reexport_replaces_the_old_export_whole(tmp_path: Path, make_dataset) -> None:
+    root = make_dataset(tmp_path / "ds", [0, 1])
+    out = export_authors_layout(root, tmp_path / "authors")
+    (root / "meta" / "000001.json").unlink()  # the sample is gone: a new export must not keep it
+    export_authors_layout(root, out)
+    assert sorted(p.name for p in (out / "rgb").iterdir()) == ["000000.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["authors", "ds"]
+
+
+def test_failed_export_keeps_the_earlier_export(tmp_path: Path, make_dataset) -> None:
+    root = make_dataset(tmp_path / "ds", [0, 1])
+    out = export_authors_layout(root, tmp_path / "authors")
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    img = root / "images" / "000001.png"
+    # Truncated (the manifest and the decoder both object); replaced, not edited: the old export links it.
+    (tmp_path / "cut.png").write_bytes(img.read_bytes()[:100])
+    os.replace(tmp_path / "cut.png", img)
+    with pytest.raises(DatasetFileError, match="000001.png"):
+        export_authors_layout(root, out)
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["authors", "ds"]

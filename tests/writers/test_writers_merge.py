@@ -108,3 +108,71 @@ def test_merge_into_parent_of_shards(tmp_path: Path, make_dataset) -> None:
     # a second merge would clobber the first
     with pytest.raises(ValueError, match="already holds"):
         merge_shards([a, b], out)
+
+
+def _edit_meta(root: Path, stem: str, **changes: str) -> None:
+    p = root / "meta" / f"{stem}.json"
+    meta = json.loads(p.read_text())
+    meta["fragments"][0].update(changes)
+    p.write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("changes", [
+    {"fragment_id": "../../../x/pwn"},
+    {"fragment_id": ".hidden"},
+    {"mesh_file": "../../secret.ply"},
+])
+def test_merge_checks_every_name_before_writing(tmp_path: Path, make_dataset, monkeypatch, changes) -> None:
+    # Even when shard verification is bypassed, the plan refuses names that leave the output.
+    import datagen.writers.merge as merge
+
+    shard = make_dataset(tmp_path / "a" / "b" / "s0", [0, 1])
+    _edit_meta(shard, "000001", **changes)
+    (tmp_path / "a" / "secret.ply").write_bytes(b"ply\n")
+    monkeypatch.setattr(merge, "_verify_shards", lambda shards: {})
+    before = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*"))
+    with pytest.raises(DatasetFileError, match=r"fragment_id|mesh_file"):
+        merge_shards([shard], tmp_path / "a" / "b" / "out")
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == before
+
+
+def test_merge_refuses_bytes_changed_after_verification(tmp_path: Path, make_dataset, monkeypatch) -> None:
+    # A file that changes between the shard check and the link must not get certified by the merge.
+    import datagen.writers.merge as merge
+
+    shard = make_dataset(tmp_path / "s0", [0])
+    real_verify = merge._verify_shards
+
+    def verify_then_rot(shards):
+        certified = real_verify(shards)
+        p = shard / "meshes" / "000000_o0_f01.ply"
+        data = bytearray(p.read_bytes())
+        data[-1] ^= 0xFF
+        p.write_bytes(bytes(data))
+        return certified
+
+    monkeypatch.setattr(merge, "_verify_shards", verify_then_rot)
+    with pytest.raises(DatasetFileError, match=r"000000_o0_f01.ply changed during the merge"):
+        merge_shards([shard], tmp_path / "out")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s0"]
+
+
+def test_merge_into_shard_parent_rolls_back_a_failed_move(tmp_path: Path, make_dataset, monkeypatch) -> None:
+    import datagen.writers.merge as merge
+
+    out = tmp_path / "out"
+    a = make_dataset(out / "shards" / "shard_000", [0])
+    real_rename, calls = merge.os.rename, []
+
+    def failing_rename(src, dst):
+        calls.append(dst)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device", str(dst))
+        return real_rename(src, dst)
+
+    monkeypatch.setattr(merge.os, "rename", failing_rename)
+    with pytest.raises(OSError, match="No space left"):
+        merge_shards([a], out)
+    assert sorted(p.name for p in out.iterdir()) == ["shards"]  # nothing half merged
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert verify_dataset(a) == []
