@@ -24,6 +24,16 @@ def _validate(cfg: dict[str, Any]) -> None:
     if not isinstance(manifest, str) or not manifest:
         raise ConfigError(f"assets_manifest: expected a file path, got {manifest!r}")
     load_assets(Path(manifest))
+    from datagen.pipeline import _check_existing, shard_root
+
+    root = shard_root(cfg)
+    try:  # an output_dir that holds another config's dataset: refused before Hydra writes its logs there
+        _check_existing(root, cfg)
+    except ConfigError:
+        raise
+    except (ValueError, OSError) as exc:  # unreadable / not JSON
+        raise ConfigError(f"output_dir: {root / 'dataset.json'} cannot be read ({' '.join(str(exc).split())})"
+                          ) from None
 
 
 def _error(message: str) -> None:

@@ -6,6 +6,7 @@ manifest was written (bit rot must be reported by ``verify``, not blessed by a f
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from datagen.writers.coco import build_coco
@@ -46,12 +47,34 @@ def changed_since_manifest(root: Path) -> list[str]:
     return problems
 
 
+def verify_leftovers(root: Path) -> list[str]:
+    """Writer temp files and data files without a meta (samples a killed run never finished)."""
+    from datagen.writers.layout import IMAGES_DIR, INSTANCES_DIR, MASKS_DIR, SKIPPED_TOP_DIRS, is_temp_name
+
+    out = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        if Path(dirpath) == root:
+            dirnames[:] = [d for d in dirnames if d not in SKIPPED_TOP_DIRS]
+        out += [f"temp file {(Path(dirpath) / n).relative_to(root).as_posix()}" for n in filenames if is_temp_name(n)]
+    complete = set(list_complete_stems(root))
+    for sub in (IMAGES_DIR, MASKS_DIR, INSTANCES_DIR):
+        d = root / sub
+        if d.is_dir():
+            out += [f"incomplete sample {sub}/{p.name}" for p in sorted(d.glob("*.png")) if p.stem not in complete]
+    return sorted(out)
+
+
 def finalize_dataset(root: str | Path, max_preview: int = 24) -> Path:
     """Check every sample, then write COCO, preview and manifest (last, so it covers the others)."""
     from datagen.writers.atomic import atomic_save_png, atomic_write_json
     from datagen.writers.manifest import write_manifest
 
     root = check_dataset_dir(root)
+    # Leftovers of a killed run are not data: certifying them would make `verify` fail on its own manifest.
+    leftovers = verify_leftovers(root)
+    if leftovers:
+        raise DatasetFileError(f"{root}: {len(leftovers)} leftover(s) of an interrupted run (first: {leftovers[0]}); "
+                               "rerun the job to finish it before finalising")
     changed = changed_since_manifest(root)
     if changed:
         raise DatasetFileError(

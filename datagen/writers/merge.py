@@ -197,6 +197,18 @@ def _verify_shards(shards: list[Path]) -> dict[Path, dict[str, str]]:
             )
         root = shard.resolve()
         certified[root] = {rel: e.sha256 for rel, e in load_manifest(shard).items()}
+    # Shards of one job share the content hash (it leaves out shard.*): others were rendered differently.
+    hashes = {}
+    for shard in shards:
+        info = read_json(shard / DATASET_JSON) if (shard / DATASET_JSON).is_file() else None
+        if isinstance(info, dict) and info.get("content_hash") is not None:
+            hashes[shard] = info["content_hash"]
+    items = list(hashes.items())
+    if len({h for _s, h in items}) > 1:
+        (a, ha) = items[0]
+        (b, hb) = next((s, h) for s, h in items if h != ha)
+        raise DatasetFileError(f"merge_shards: shards {a} and {b} were made with different configs "
+                               f"({DATASET_JSON} content_hash {ha} != {hb}); merge only shards of one job")
     return certified
 
 

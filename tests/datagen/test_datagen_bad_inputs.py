@@ -122,6 +122,14 @@ def _merge_mesh_file_outside(t: Path) -> list[str]:
     return ["merge", str(t / "out"), "--shards", str(s)]
 
 
+def _merge_mixed_configs(t: Path) -> list[str]:
+    a, b = _dataset(t / "s0", (0,)), _dataset(t / "s1", (1,))
+    for shard, digest in ((a, "aaaa"), (b, "bbbb")):
+        atomic_write_json(shard / "dataset.json", {"content_hash": digest})
+        write_manifest(shard)
+    return ["merge", str(t / "out"), "--shards", str(a), str(b)]
+
+
 def _export_truncated_rgb(t: Path) -> list[str]:
     # Issue 15, fault 5: the truncated PNG used to be hard-linked into the export with exit code 0.
     ds = _dataset(t / "ds")
@@ -230,6 +238,24 @@ def _finalize_corrupt_depth(t: Path) -> list[str]:
     return ["finalize", str(ds)]
 
 
+def _finalize_incomplete_sample(t: Path) -> list[str]:
+    ds = _dataset(t / "ds", (0, 1), finalize=False)
+    (ds / "meta" / "000001.json").unlink()  # a killed run: data files without their meta
+    return ["finalize", str(ds)]
+
+
+def _gen_corrupt_dataset_json(t: Path) -> list[str]:
+    (t / "out").mkdir()
+    (t / "out" / "dataset.json").write_text("{not json")
+    return [*_GEN_SAFE, f"output_dir={t / 'out'}"]
+
+
+def _gen_other_config_output(t: Path) -> list[str]:
+    (t / "out").mkdir()
+    (t / "out" / "dataset.json").write_text('{"content_hash": "0123456789abcdef"}')
+    return [*_GEN_SAFE, f"output_dir={t / 'out'}"]
+
+
 _GEN_SAFE = ["num_images=1", "resolution=[64,48]", "render.samples=1",
              f"assets_manifest={REPO / 'assets_manifest.yaml'}"]
 
@@ -276,6 +302,7 @@ CASES = [
     Case("merge-shard-listed-twice", "cli", _merge_twice_listed, "listed twice"),
     Case("merge-out-inside-shard", "cli", _merge_out_inside_shard, "must not be a shard"),
     Case("merge-mesh-file-outside-shard", "cli", _merge_mesh_file_outside, "mesh_file"),
+    Case("merge-shards-of-different-configs", "cli", _merge_mixed_configs, "content_hash aaaa != bbbb"),
     Case("export-truncated-rgb", "cli", _export_truncated_rgb, "images/000001.png"),
     Case("export-truncated-rgb-no-manifest", "cli", _export_truncated_rgb_no_manifest, "images/000001.png"),
     Case("export-flipped-rgb-byte", "cli", _export_flipped_rgb, "images/000000.png"),
@@ -297,6 +324,7 @@ CASES = [
     Case("finalize-missing-dir", "cli", _finalize_missing_dir, "absent"),
     Case("finalize-changed-mesh", "cli", _finalize_changed_mesh, "meshes/000000_o0_f00.ply"),
     Case("finalize-corrupt-depth", "cli", _finalize_corrupt_depth, "depth/000001.npy"),
+    Case("finalize-incomplete-sample", "cli", _finalize_incomplete_sample, "images/000001.png"),
     Case("gen-unknown-object-kind", "gen", _gen("objects.kinds.teapot=1.0"), "objects.kinds.teapot"),
     Case("gen-unknown-material", "gen", _gen("materials.weights.wood=1.0"), "materials.weights.wood"),
     Case("gen-unknown-material-section", "gen", _gen("materials.wood.ior=[1.4,1.5]"), "materials.wood"),
@@ -311,6 +339,8 @@ CASES = [
     Case("gen-unparsable-override", "gen", _gen("lights.power=[1,"), "lights.power"),
     Case("gen-bad-sweep-combination", "gen", _gen("-m", "shard.count=2", "shard.index=0,1,2"), "shard.index"),
     Case("gen-missing-assets-manifest", "gen", _gen("assets_manifest=/nonexistent/assets.yaml"), "assets.yaml"),
+    Case("gen-corrupt-dataset-json-in-output", "gen", _gen_corrupt_dataset_json, "dataset.json"),
+    Case("gen-output-holds-other-config", "gen", _gen_other_config_output, "different config"),
     Case("tdata-missing-dataset-dir", "tdata", _tdata(dataset=False), "dataset_dir"),
     Case("tdata-unknown-key", "tdata", _tdata("sensorr.width_px=3"), "sensorr"),
     Case("tdata-output-inside-dataset", "tdata", _tdata("output_dir={t}/ds/images"), "output_dir"),

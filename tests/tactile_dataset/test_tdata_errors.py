@@ -25,6 +25,9 @@ from tests.tactile_dataset.conftest import REPO, make_cfg
     ({"optics": "toy"}, "optics: expected one of lambertian, taxim"),
     ({"markers.enabled": "yes"}, "markers.enabled: expected true or false"),
     ({"markers.radius_mm": [0.5, 1.0]}, "markers.radius_mm: dots would touch"),
+    ({"depth_range_mm": [float("nan"), 1.0]}, "depth_range_mm: range bounds must be finite numbers"),
+    ({"variation.led_gain": [1.0, float("inf")]}, "variation.led_gain: range bounds must be finite numbers"),
+    ({"sensor.mm_per_px": float("inf")}, "sensor.mm_per_px: expected a number >= 0.0001"),
 ])
 def test_bad_config(visual_dataset: Path, override: dict, message: str) -> None:
     with pytest.raises(ConfigError, match="^" + message.replace("[", r"\[").replace("]", r"\]")):
@@ -64,3 +67,14 @@ def test_cli_one_line_error(tmp_path: Path) -> None:
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert lines[-1].startswith("error: dataset_dir: directory does not exist")
     assert not (tmp_path / "absent").exists()
+
+
+def test_output_dir_must_not_pollute_the_visual_dataset(visual_dataset: Path, tmp_path: Path) -> None:
+    # Frames anywhere in the visual dataset but tactile/ would be files its manifest does not list.
+    for out in (visual_dataset, visual_dataset / "images" / "t"):
+        with pytest.raises(ConfigError, match="^output_dir: .* is inside the visual dataset"):
+            validate_tactile_config(make_cfg(visual_dataset, output_dir=out))
+    validate_tactile_config(make_cfg(visual_dataset, output_dir=visual_dataset / "tactile" / "v2"))
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(ConfigError, match=r"^output_dir: .*afile is not a directory"):
+        validate_tactile_config(make_cfg(visual_dataset, output_dir=tmp_path / "afile" / "out"))
