@@ -27,10 +27,11 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, verification_summary, write_result  # noqa: E402
+from common import RESULTS, bootstrap_auc, verification_summary, write_result  # noqa: E402
 
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
+from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
 from reassembly.sim_scenes import (  # noqa: E402
     MATERIAL_MODELS,
     SimObject,
@@ -69,21 +70,33 @@ def _pool_verification(blocks: list[dict]) -> dict:
     return out
 
 
-def evaluate_object(obj: SimObject, contours: dict, use: dict | None) -> dict:
+TERMS = ("total", "edge", "gradient", "height", "face")
+
+
+def _terms(m) -> dict:
+    """A match's score terms (0 for a rejected match; None for a term with no data)."""
+    sc = m.scores
+    vals = {"total": sc.total, "edge": sc.edge, "gradient": sc.grad, "height": sc.height, "face": sc.face}
+    return {k: (0.0 if not m.accepted else v) for k, v in vals.items()}
+
+
+def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dict | None = None) -> dict:
     """Pairwise scores on true neighbours, transform errors, and the assembly's placement errors."""
     frags = {f.id: f for f in obj.fragments}
     t0 = time.perf_counter()
-    pairs = compute_pair_matches(contours, None, None, use)
+    pairs = compute_pair_matches(contours, None, None, use, faces)
     pair_s = (time.perf_counter() - t0) / max(len(pairs), 1)
     neighbours = set(true_neighbours(obj.fragments))
-    rows, false_totals = [], []
+    rows, false_totals, false_terms = [], [], []
     for (a, b), m in sorted(pairs.items()):
         if (a, b) not in neighbours:
             false_totals.append(m.scores.total if m.accepted else 0.0)
+            false_terms.append(_terms(m))
             continue
         r, t = pose_error(m.transform, gt_pair_transform(frags[a], frags[b]), frags[b])
         rows.append({"a": a, "b": b, "accepted": m.accepted, "edge": m.scores.edge, "gradient": m.scores.grad,
                      "height": m.scores.height, "total": m.scores.total, "coverage": m.scores.coverage,
+                     "face": m.scores.face, "terms": _terms(m),
                      "rot_err_deg": r, "trans_err_mm": t, "correct": bool(r <= ROT_TOL and t <= TRANS_TOL)})
     plan = plan_assembly(contours, pairs, None, None, use)
     gt = {f.id: f.gt_pose for f in obj.fragments}
@@ -109,11 +122,13 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None) -> dict:
         "unplaced": sorted(plan.unplaced),
         "placement_errors": {k: {"rot_deg": r, "trans_mm": t} for k, (r, t) in errs.items()},
         "pairs": rows,
+        "false_pair_terms": false_terms,
     }, plan, best
 
 
-def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.random.Generator) -> dict:
-    """Both runs again with segmentation-like visual masks; the presses (and their pose errors) are kept."""
+def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.random.Generator,
+                  faces: dict | None = None) -> dict:
+    """The runs again with segmentation-like visual masks; the presses (and their pose errors) are kept."""
     from dataclasses import replace
 
     frags = [replace(f, mask=degrade_mask(f.mask, rng, noise_px)) for f in obj.fragments]
@@ -123,9 +138,47 @@ def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.rando
     vis = {f.id: vision_contour(f)[0] for f in frags}
     vis_use = {f.id: f.fracture_flags(vis[f.id].points_mm, tol) for f in frags}
     out = {}
-    for run, contours, use in (("visual_tactile", fused, fused_use), ("vision_only", vis, vis_use)):
-        res, _, _ = evaluate_object(obj, contours, use)  # ground truth (neighbours, poses) from the clean object
-        out[run] = {k: v for k, v in res.items() if k not in ("pairs", "placement_errors")}
+    runs = [("visual_tactile", fused, fused_use, None), ("vision_only", vis, vis_use, None)]
+    if faces is not None:
+        runs.append(("visual_tactile_faces", fused, fused_use, faces))
+    for run, contours, use, fc in runs:
+        res, _, _ = evaluate_object(obj, contours, use, fc)  # ground truth (neighbours, poses) from the clean object
+        out[run] = {k: v for k, v in res.items() if k not in ("placement_errors",)}
+    return out
+
+
+def _auc_block(results: list[tuple[int, dict]]) -> dict:
+    """ROC AUC of true pairs against false pairs, per score term, pooled over objects (bootstrap by object).
+
+    True pairs are scored at the transform the matcher returned for them, false pairs at theirs: the
+    question is whether the score the planner sees tells a mate from a stranger.
+    """
+    rng = np.random.default_rng(0)
+    out = {}
+    for term in TERMS:
+        pos = [(oi, r["terms"][term]) for oi, res in results for r in res["pairs"] if r["terms"][term] is not None]
+        neg = [(oi, t[term]) for oi, res in results for t in res["false_pair_terms"] if t[term] is not None]
+        if pos and neg:
+            out[term] = bootstrap_auc(pos, neg, rng)
+    return out
+
+
+def _run_summary(rows: list[dict]) -> dict:
+    keys = ("true_pairs_correct_transform", "placed_within_1mm_2deg", "placed_within_1mm_2deg_excluding_anchor",
+            "seconds_per_pair")
+    out = {k: _mean([r[k] for r in rows]) for k in keys}
+    out["mean_total_true_pairs"] = _mean([r["mean_scores_true_pairs"]["total"] for r in rows])
+    out["mean_total_other_pairs"] = _mean([r["mean_total_other_pairs"] for r in rows])
+    placed = [r["placed_within_1mm_2deg"] for r in rows]
+    n = [r["n_fragments"] for r in rows]
+    out["placed_pieces"] = f"{round(sum(p * k for p, k in zip(placed, n, strict=True)))} of {sum(n)}"
+    if len(rows) > 1:  # bootstrap over objects of the pooled placed share
+        rng = np.random.default_rng(1)
+        w = np.array(n, float)
+        v = np.array(placed, float) * w
+        boots = [v[i].sum() / w[i].sum() for i in (rng.integers(0, len(rows), len(rows)) for _ in range(2000))]
+        out["placed_share_pooled"] = float(v.sum() / w.sum())
+        out["placed_share_ci95"] = [float(x) for x in np.percentile(boots, [2.5, 97.5])]
     return out
 
 
@@ -136,115 +189,131 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mm-per-px", type=float, default=0.25)
     ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--mask-noise-mm", type=float, default=0.75, help="boundary noise of the degraded pass (0: skip)")
+    ap.add_argument("--objects", type=int, default=5,
+                    help="broken objects; materials cycle, kinds change every 5 (default: one dish per material)")
+    ap.add_argument("--kinds", default="dish", help="comma-separated flat kinds, in turn per 5 objects (dish,pane,lid)")
+    ap.add_argument("--no-faces", action="store_true", help="skip the side presses on the fracture faces and their run")
     args = ap.parse_args(argv)
-    materials = MATERIALS[:2] if args.quick else MATERIALS
+    kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
+    n_obj = 2 if args.quick else args.objects
     pieces = (4, 4) if args.quick else (5, 5)
     sampling = TactileSampling()
+    face_cfg = FacePressConfig()
     args.out.mkdir(parents=True, exist_ok=True)
-    per_material, tiles = {}, []
+    per_object, tiles = {}, []
     t_start = time.perf_counter()
-    for k, material in enumerate(materials):
-        rng = np.random.default_rng([args.seed, k])  # one stream per material: results do not shift with --quick
-        obj = break_object(f"{material}_dish", "dish", material, rng, "complete", args.mm_per_px, pieces)
+    for k in range(n_obj):
+        material, kind = MATERIALS[k % len(MATERIALS)], kinds[(k // len(MATERIALS)) % len(kinds)]
+        name = f"{material}_{kind}" if k < len(MATERIALS) * len(kinds) else f"{material}_{kind}_{k}"
+        rng = np.random.default_rng([args.seed, k])  # one stream per object: results do not shift with --quick
+        obj = break_object(name, kind, material, rng, "complete", args.mm_per_px, pieces)
         t0 = time.perf_counter()
         profiles = {f.id: sample_edge_profiles(f, rng, sampling) for f in obj.fragments}
         fused = {f.id: fused_contour(f, profiles[f.id]) for f in obj.fragments}
         t_tactile = time.perf_counter() - t0
+        faces, t_faces = None, 0.0
+        if not args.no_faces:
+            t0 = time.perf_counter()
+            frng = np.random.default_rng([args.seed, k, 7])  # its own stream: the other runs are unchanged by it
+            cover: dict = {}
+            faces = {f.id: sample_face_presses(f, frng, face_cfg, report=cover.setdefault(f.id, {}))
+                     for f in obj.fragments}
+            t_faces = time.perf_counter() - t0
         vis = {f.id: vision_contour(f) for f in obj.fragments}
         # Ground-truth broken-outline labels on the fused contour too (as for the vision-only baseline):
         # the matcher needs the whole broken outline, of which the presses touch only part.
         fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm) for f in obj.fragments}
         fused_res, plan, best = evaluate_object(obj, fused, fused_use)
         vis_res, _, _ = evaluate_object(obj, {i: v[0] for i, v in vis.items()}, {i: v[1] for i, v in vis.items()})
+        faces_res = None
+        if faces is not None:
+            faces_res, plan_f, best_f = evaluate_object(obj, fused, fused_use, faces)
+            plan, best = plan_f, best_f  # the picture shows the run with every cue
         degraded = None
         if args.mask_noise_mm > 0:
             degraded = degraded_pass(obj, profiles, args.mask_noise_mm / args.mm_per_px,
-                                     np.random.default_rng([args.seed, k, 99]))
+                                     np.random.default_rng([args.seed, k, 99]), faces)
         n_prof = sum(len(p) for p in profiles.values())
         accepted = sum(a.accepted for c in fused.values() for a in c.alignments)
-        per_material[material] = {
+        per_object[name] = {
+            "material": material,
             "object": {"kind": obj.kind, "n_fragments": len(obj.fragments), **{kk: obj.meta[kk] for kk in
-                                                                                 ("params", "jagged_amplitude_m")}},
+                                                                                 ("params", "jagged_amplitude_m",
+                                                                                  "relief")}},
             "material_model": vars(MATERIAL_MODELS[material]),
             "fragments": {f.id: {"flipped": f.flipped, "tilt_deg": f.tilt_deg, "planar_rms_mm": f.planar_rms_mm}
                           for f in obj.fragments},
             "tactile": {"presses": n_prof, "accepted_by_fusion": accepted,
                         "touch_share_of_contour": float(np.mean([c.touch.mean() for c in fused.values()])),
-                        "seconds": t_tactile},
+                        "seconds": t_tactile,
+                        "side_presses": None if faces is None else sum(len(v) for v in faces.values()),
+                        "edge_sampling": None if faces is None else cover,
+                        "side_press_seconds": t_faces},
             "visual_tactile": fused_res, "vision_only": vis_res,
         }
+        if faces_res is not None:
+            per_object[name]["visual_tactile_faces"] = faces_res
         if degraded is not None:
-            per_material[material]["degraded_masks"] = degraded
-        path = args.out / f"exp5_{material}.png"
+            per_object[name]["degraded_masks"] = degraded
+        path = args.out / f"exp5_{name}.png"
         gt = {f.id: f.gt_pose for f in obj.fragments}
-        if best is not None:
+        if best is not None and len(tiles) < 10:
             from reassembly.assembly import AssemblyPlan
             img = render_assembly(AssemblyPlan([best], plan.unplaced, {}), fused, path, gt, size_px=400)
-            cv2.putText(img, material, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+            cv2.putText(img, name, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
             tiles.append(img)
             path.unlink()
+        print(f"[{k + 1}/{n_obj}] {name}: {time.perf_counter() - t_start:.0f} s", flush=True)
     name = "exp5_complete_quick" if args.quick else "exp5_complete"  # a quick run never overwrites the full one
+    if args.objects != 5 and not args.quick:
+        name = f"exp5_complete_{args.objects}"
     if tiles:
-        cv2.imwrite(str(args.out / f"{name}.png"), np.hstack(tiles))
-    vt = [m["visual_tactile"] for m in per_material.values()]
-    vo = [m["vision_only"] for m in per_material.values()]
-    summary = {
-        "total_per_material": {m: r["visual_tactile"]["mean_scores_true_pairs"]["total"]
-                               for m, r in per_material.items()},
-        "visual_tactile": {
-            "mean_total_true_pairs": _mean([r["mean_scores_true_pairs"]["total"] for r in vt]),
-            "mean_total_other_pairs": _mean([r["mean_total_other_pairs"] for r in vt]),
-            "true_pairs_correct_transform": _mean([r["true_pairs_correct_transform"] for r in vt]),
-            "placed_within_1mm_2deg": _mean([r["placed_within_1mm_2deg"] for r in vt]),
-            "placed_within_1mm_2deg_excluding_anchor": _mean([r["placed_within_1mm_2deg_excluding_anchor"]
-                                                              for r in vt]),
-            "seconds_per_pair": _mean([r["seconds_per_pair"] for r in vt]),
-        },
-        "vision_only": {
-            "mean_total_true_pairs": _mean([r["mean_scores_true_pairs"]["total"] for r in vo]),
-            "true_pairs_correct_transform": _mean([r["true_pairs_correct_transform"] for r in vo]),
-            "placed_within_1mm_2deg": _mean([r["placed_within_1mm_2deg"] for r in vo]),
-            "placed_within_1mm_2deg_excluding_anchor": _mean([r["placed_within_1mm_2deg_excluding_anchor"]
-                                                              for r in vo]),
-            "seconds_per_pair": _mean([r["seconds_per_pair"] for r in vo]),
-        },
-    }
-    if args.mask_noise_mm > 0:
-        summary["degraded_masks"] = {"mask_noise_mm": args.mask_noise_mm, **{
-            run: {key: _mean([m["degraded_masks"][run][key] for m in per_material.values()])
-                  for key in ("true_pairs_correct_transform", "placed_within_1mm_2deg",
-                              "placed_within_1mm_2deg_excluding_anchor")}
-            for run in ("vision_only", "visual_tactile")}}
-        for run in ("vision_only", "visual_tactile"):
-            summary["degraded_masks"][run]["mean_total_true_pairs"] = _mean(
-                [m["degraded_masks"][run]["mean_scores_true_pairs"]["total"] for m in per_material.values()])
-    for run, rows in (("visual_tactile", vt), ("vision_only", vo)):
+        rows_img = [np.hstack(tiles[i:i + 5] + [np.full_like(tiles[0], 255)] * (5 - len(tiles[i:i + 5])))
+                    for i in range(0, len(tiles), 5)]
+        cv2.imwrite(str(args.out / f"{name}.png"), np.vstack(rows_img))
+    runs = ["visual_tactile", "vision_only"] + ([] if args.no_faces else ["visual_tactile_faces"])
+    objs = list(per_object.values())
+    summary: dict = {"total_per_object": {m: r["visual_tactile"]["mean_scores_true_pairs"]["total"]
+                                          for m, r in per_object.items()}}
+    for run in runs:
+        rows = [o[run] for o in objs]
+        summary[run] = _run_summary(rows)
+        summary[run]["auc_true_vs_false_pairs"] = _auc_block(list(enumerate(rows)))
         summary[run]["placements_on_consistent_loops"] = _pool_verification(
             [r["placements_on_consistent_loops"] for r in rows])
+    if args.mask_noise_mm > 0:
+        summary["degraded_masks"] = {"mask_noise_mm": args.mask_noise_mm}
+        for run in runs:
+            rows = [o["degraded_masks"][run] for o in objs]
+            summary["degraded_masks"][run] = _run_summary(rows)
+            summary["degraded_masks"][run]["auc_true_vs_false_pairs"] = _auc_block(list(enumerate(rows)))
     figures = {
         "seed": args.seed, "mask_noise_mm": args.mask_noise_mm, "quick": args.quick, "mm_per_px": args.mm_per_px,
+        "objects": n_obj, "kinds": kinds,
         "tolerance": {"rot_deg": ROT_TOL, "trans_mm": TRANS_TOL},
         "tactile_sampling": {k: v for k, v in vars(sampling).items() if k != "sim"},
+        "side_presses": None if args.no_faces else {**{k: v for k, v in vars(face_cfg).items()
+                                                       if k not in ("sim", "face", "plan")},
+                                                    "plan": vars(face_cfg.plan)},
         "notes": ("The GelSight simulator models a rigid indenter: material enters only through the fracture "
-                  "geometry (jag amplitude / scale, thickness; MATERIAL_MODELS, an assumption). Scores are "
-                  "those of the transform the matcher returns for each truly adjacent pair, right or wrong."),
-        "paper": PAPER, "summary": summary, "per_material": per_material,
+                  "geometry (jag amplitude / scale, thickness, face relief amplitude; MATERIAL_MODELS and "
+                  "RELIEF_AMPLITUDE_MM, assumptions). Scores are those of the transform the matcher returns for "
+                  "each pair, right or wrong. visual_tactile_faces adds side presses on the fracture faces and "
+                  "the face term (reassembly/matching/face.py)."),
+        "paper": PAPER, "summary": summary, "per_object": per_object,
         "wall_seconds": time.perf_counter() - t_start,
     }
     out = write_result(name, figures, args.out)
     print(out)
-    for m, r in per_material.items():
-        s = r["visual_tactile"]
-        sc = s["mean_scores_true_pairs"]
-        print(f"{m:18s} total {sc['total']:.3f} (edge {sc['edge']:.3f}) "
-              f"correct pairs {s['true_pairs_correct_transform']:.2f} placed {s['placed_within_1mm_2deg']:.2f} | "
-              f"vision-only correct {r['vision_only']['true_pairs_correct_transform']:.2f} "
-              f"placed {r['vision_only']['placed_within_1mm_2deg']:.2f}")
-        if "degraded_masks" in r:
-            d = r["degraded_masks"]
-            print(f"{'':18s} degraded masks: visual-tactile placed "
-                  f"{d['visual_tactile']['placed_within_1mm_2deg']:.2f}, "
-                  f"vision-only placed {d['vision_only']['placed_within_1mm_2deg']:.2f}")
+    for run in runs:
+        sm = summary[run]
+        auc = sm["auc_true_vs_false_pairs"].get("total", {}).get("auc", float("nan"))
+        line = (f"{run:22s} pairs right {sm['true_pairs_correct_transform']:.2f} placed {sm['placed_pieces']} "
+                f"AUC(total) {auc:.3f}")
+        if "degraded_masks" in summary:
+            d = summary["degraded_masks"][run]
+            line += f" | noisy masks: placed {d['placed_pieces']}, pairs right {d['true_pairs_correct_transform']:.2f}"
+        print(line)
     return 0
 
 

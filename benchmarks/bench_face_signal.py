@@ -12,8 +12,9 @@ face patch (high-passed relief, ``reassembly.face_match``). Then:
 * **press pairs of strangers**: presses of fragments that do not touch (same object and other objects),
   placed face to face with the free search (both ways up, any slide up to 8 mm): the best a stranger
   can reach;
-* **fragment pairs**: a mate pair's face score at the true transform against a stranger pair's best
-  press-pair agreement (a conservative comparison: a mean against a maximum).
+* **fragment pairs of mates**: the face score at the true transform (overlap-weighted mean over every
+  facing press pair; 0 under 30 mm2 of facing relief). Fragment pairs against strangers are scored at the
+  matcher's own transforms in ``bench_exp5_complete.py --faces`` (ROC AUC of true against false pairs).
 
 Controls on the first ``--controls`` objects: the same presses with no face relief (the generator's
 smooth sheets only), with half the relief amplitude, and the simulator's ground-truth height (no optics
@@ -35,47 +36,13 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.common import RESULTS, write_result  # noqa: E402
+from benchmarks.common import RESULTS, bootstrap_auc, write_result  # noqa: E402
 from reassembly.face_match import best_free_agreement, face_score  # noqa: E402
 from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
 from reassembly.sim_scenes import break_object, gt_pair_transform, true_neighbours  # noqa: E402
 from reassembly.types import MATERIALS  # noqa: E402
 
 KINDS = ("dish", "pane", "bowl", "lid", "cup", "beaker", "wine_glass")
-
-
-def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
-    """P(score of a random positive > a random negative), ties counted half (Mann-Whitney)."""
-    pos, neg = np.asarray(pos, float), np.asarray(neg, float)
-    if len(pos) == 0 or len(neg) == 0:
-        return float("nan")
-    allv = np.concatenate([pos, neg])
-    order = allv.argsort(kind="mergesort")
-    ranks = np.empty(len(allv))
-    ranks[order] = np.arange(1, len(allv) + 1)
-    for val in np.unique(allv):  # average ranks over ties
-        sel = allv == val
-        if sel.sum() > 1:
-            ranks[sel] = ranks[sel].mean()
-    return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
-
-
-def bootstrap_auc(pos: list[tuple[int, float]], neg: list[tuple[int, float]], rng: np.random.Generator,
-                  n_boot: int = 1000) -> dict:
-    """AUC with a 95 % interval from resampling objects (cluster bootstrap); items are (object, score)."""
-    objs = sorted({o for o, _ in pos} | {o for o, _ in neg})
-    pos_by = {o: [s for oo, s in pos if oo == o] for o in objs}
-    neg_by = {o: [s for oo, s in neg if oo == o] for o in objs}
-    point = roc_auc([s for _, s in pos], [s for _, s in neg])
-    boots = []
-    for _ in range(n_boot):
-        pick = rng.choice(objs, len(objs), replace=True)
-        p = [s for o in pick for s in pos_by[o]]
-        n = [s for o in pick for s in neg_by[o]]
-        if p and n:
-            boots.append(roc_auc(p, n))
-    lo, hi = (np.percentile(boots, [2.5, 97.5]) if boots else (float("nan"), float("nan")))
-    return {"auc": point, "ci95": [float(lo), float(hi)], "n_pos": len(pos), "n_neg": len(neg)}
 
 
 def _stats(xs: list[float]) -> dict:
@@ -87,48 +54,41 @@ def _stats(xs: list[float]) -> dict:
 
 
 def measure(objects: list, presses: dict, rng: np.random.Generator, strangers_per_object: int) -> dict:
-    """Scores of mates and strangers over the given objects (index, SimObject) and their presses."""
-    out: dict[str, list] = {k: [] for k in ("mate_truth", "mate_free", "stranger_free", "frag_mate", "frag_stranger")}
-    all_ids = [(oi, f.id) for oi, obj in objects for f in obj.fragments]
+    """Scores of mates and strangers over the given objects (index, SimObject) and their presses.
+
+    Strangers come from *other* objects: two fragments of one object that are not listed as neighbours
+    may still share a short wall (under ``true_neighbours``' 8 mm), which a 20 mm press can reach.
+    """
+    keys = ("mate_truth", "mate_free", "stranger_free", "frag_mate_truth")
+    out: dict[str, list] = {k: [] for k in keys}
     frag = {f.id: f for _, obj in objects for f in obj.fragments}
-    mates = set()
+    owner = {f.id: oi for oi, obj in objects for f in obj.fragments}
+    pressed = [fid for fid in frag if presses[fid]]
     for oi, obj in objects:
         for a, b in true_neighbours(obj.fragments):
-            mates.add((a, b))
             T = gt_pair_transform(frag[a], frag[b])
             fs = face_score(presses[a], presses[b], T)
             if fs.n_pairs:
-                out["frag_mate"].append((oi, fs.score))
+                out["frag_mate_truth"].append((oi, fs.score if fs.overlap_mm2 >= 30.0 else 0.0))
             for i, j, ag in fs.agreements:
                 out["mate_truth"].append((oi, ag.ncc))
                 free = best_free_agreement(presses[a][i], presses[b][j])
                 if free is not None:
                     out["mate_free"].append((oi, free.ncc))
-    # Strangers: random press pairs of fragments that do not touch (same object or another one).
     for oi, obj in objects:
         own = [f.id for f in obj.fragments if presses[f.id]]
+        others = [fid for fid in pressed if owner[fid] != oi]
+        if not own or not others:
+            continue
         n_done, tries = 0, 0
-        while n_done < strangers_per_object and tries < 20 * strangers_per_object and own:
+        while n_done < strangers_per_object and tries < 20 * strangers_per_object:
             tries += 1
-            a = own[int(rng.integers(len(own)))]
-            _, b = all_ids[int(rng.integers(len(all_ids)))]
-            if a == b or tuple(sorted((a, b))) in mates or not presses[b]:
-                continue
-            pa = presses[a][int(rng.integers(len(presses[a])))]
-            pb = presses[b][int(rng.integers(len(presses[b])))]
-            ag = best_free_agreement(pa, pb)
+            a, b = own[int(rng.integers(len(own)))], others[int(rng.integers(len(others)))]
+            ag = best_free_agreement(presses[a][int(rng.integers(len(presses[a])))],
+                                     presses[b][int(rng.integers(len(presses[b])))])
             if ag is not None:
                 out["stranger_free"].append((oi, ag.ncc))
                 n_done += 1
-        # Fragment pairs of one object that do not touch: their best press pair.
-        for i, a in enumerate(own):
-            for b in own[i + 1:]:
-                if tuple(sorted((a, b))) in mates:
-                    continue
-                best = max((ag.ncc for pa in presses[a][:6] for pb in presses[b][:6]
-                            if (ag := best_free_agreement(pa, pb)) is not None), default=None)
-                if best is not None:
-                    out["frag_stranger"].append((oi, max(best, 0.0)))
     return out
 
 
@@ -136,17 +96,38 @@ def summarise(scores: dict, rng: np.random.Generator) -> dict:
     return {
         "press_pairs_at_truth_vs_strangers": bootstrap_auc(scores["mate_truth"], scores["stranger_free"], rng),
         "press_pairs_free_vs_strangers": bootstrap_auc(scores["mate_free"], scores["stranger_free"], rng),
-        "fragment_pairs": bootstrap_auc(scores["frag_mate"], scores["frag_stranger"], rng),
+
         "ncc": {k: _stats([s for _, s in v]) for k, v in scores.items()},
     }
 
 
-def press_all(objects: list, rng: np.random.Generator, cfg: FacePressConfig, desc: str) -> dict:
+def press_all(objects: list, rng: np.random.Generator, cfg: FacePressConfig, desc: str,
+              coverage: dict | None = None) -> dict:
     frags = [f for _, obj in objects for f in obj.fragments]
     out = {}
     for f in tqdm(frags, desc=desc, unit="frag"):
-        out[f.id] = sample_face_presses(f, rng, cfg)
+        rep: dict = {}
+        out[f.id] = sample_face_presses(f, rng, cfg, report=rep)
+        if coverage is not None:
+            coverage[f.id] = rep
     return out
+
+
+def _coverage_summary(coverage: dict) -> dict:
+    """Edge-sampling plan and touched share of the broken outline over all fragments."""
+    reps = [r for r in coverage.values() if r.get("broken_length_mm", 0) > 0]
+    if not reps:
+        return {"fragments": 0}
+    meas = np.array([r["measured_coverage"] for r in reps])
+    w = np.array([r["broken_length_mm"] for r in reps])
+    return {"fragments": len(reps), "planned_coverage_mean": float(np.mean([r["planned_coverage"] for r in reps])),
+            "measured_coverage_mean": float(meas.mean()), "measured_coverage_length_weighted": float((meas * w).sum()
+                                                                                                     / w.sum()),
+            "measured_coverage_p10": float(np.percentile(meas, 10)),
+            "fragments_at_or_above_80pct": float((meas >= 0.8).mean()),
+            "grasps_per_fragment": float(np.mean([r["grasps"] for r in reps])),
+            "presses_per_fragment": float(np.mean([r["presses"] for r in reps])),
+            "rig_seconds_per_fragment": float(np.mean([r["rig_seconds"] for r in reps]))}
 
 
 def _hist_panel(groups: list[tuple[str, list[float], tuple[int, int, int]]], xlabel: str,
@@ -183,9 +164,8 @@ def plot(scores: dict, path: Path, title: str) -> None:
                         ("mates, free search", [s for _, s in scores["mate_free"]], blue),
                         ("strangers, free search", [s for _, s in scores["stranger_free"]], red)],
                        "NCC of relief A with -relief B, press pairs")
-    right = _hist_panel([("mate pairs: face score", [s for _, s in scores["frag_mate"]], green),
-                         ("stranger pairs: best press pair", [s for _, s in scores["frag_stranger"]], red)],
-                        "fragment-pair face score")
+    right = _hist_panel([("mate pairs, true transform", [s for _, s in scores["frag_mate_truth"]], green)],
+                        "fragment-pair face score (0: under 30 mm2 of facing relief)")
     img = np.concatenate([left, right], axis=1)
     img = np.concatenate([np.full((24, img.shape[1], 3), 255, np.uint8), img], axis=0)
     cv2.putText(img, title, (10, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
@@ -213,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
                            orientation="flat")
         objects.append((k, obj))
     cfg = FacePressConfig()
-    presses = press_all(objects, rng, cfg, "side presses")
+    coverage: dict = {}
+    presses = press_all(objects, rng, cfg, "side presses", coverage)
     scores = measure(objects, presses, rng, args.strangers)
     figures: dict = {
         "seed": args.seed, "objects": n_obj,
@@ -221,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
         "fragments": sum(len(obj.fragments) for _, obj in objects),
         "presses": sum(len(v) for v in presses.values()),
         "press_config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(cfg).items()
-                         if k not in ("sim", "face")},
+                         if k not in ("sim", "face", "plan")},
+        "edge_sampling": vars(cfg.plan), "coverage": _coverage_summary(coverage),
         "face_config": vars(cfg.face),
         "relief": {"model": "datagen.geometry.relief (an assumption: hackle / rib marks)",
                    "amplitude_mm": {obj.material: obj.meta["relief"]["amplitude_mm"] for _, obj in objects}},
@@ -255,13 +237,13 @@ def main(argv: list[str] | None = None) -> int:
     path = write_result(name, figures, out_dir)
     m = figures["main"]
     print(f"wrote {path}")
-    for k in ("press_pairs_at_truth_vs_strangers", "press_pairs_free_vs_strangers", "fragment_pairs"):
+    for k in ("press_pairs_at_truth_vs_strangers", "press_pairs_free_vs_strangers"):
         print(f"  {k}: AUC {m[k]['auc']:.3f} [{m[k]['ci95'][0]:.3f}, {m[k]['ci95'][1]:.3f}] "
               f"({m[k]['n_pos']} vs {m[k]['n_neg']})")
     for label, c in figures.get("controls", {}).items():
         if isinstance(c, dict):
             print(f"  control {label}: press AUC {c['press_pairs_at_truth_vs_strangers']['auc']:.3f}, "
-                  f"fragment AUC {c['fragment_pairs']['auc']:.3f}")
+                  f"free AUC {c['press_pairs_free_vs_strangers']['auc']:.3f}")
     return 0
 
 

@@ -10,6 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 # TRANSFRAG_BENCH_RESULTS redirects every output (tests use it so they never touch the committed results).
 RESULTS = Path(os.environ.get("TRANSFRAG_BENCH_RESULTS") or Path(__file__).resolve().parent / "results")
 
@@ -54,3 +56,37 @@ def verification_summary(assemblies: list, errors: dict[str, tuple[float, float]
         out[key] = len(ps)
         out[f"{key}_within_tol"] = sum(ok) / len(ok) if ok else None
     return out
+
+
+def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
+    """P(score of a random positive > a random negative), ties counted half (Mann-Whitney)."""
+    pos, neg = np.asarray(pos, float), np.asarray(neg, float)
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    allv = np.concatenate([pos, neg])
+    order = allv.argsort(kind="mergesort")
+    ranks = np.empty(len(allv))
+    ranks[order] = np.arange(1, len(allv) + 1)
+    for val in np.unique(allv):  # average ranks over ties
+        sel = allv == val
+        if sel.sum() > 1:
+            ranks[sel] = ranks[sel].mean()
+    return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
+
+
+def bootstrap_auc(pos: list[tuple[int, float]], neg: list[tuple[int, float]], rng: np.random.Generator,
+                  n_boot: int = 1000) -> dict:
+    """AUC with a 95 % interval from resampling objects (cluster bootstrap); items are (object, score)."""
+    objs = sorted({o for o, _ in pos} | {o for o, _ in neg})
+    pos_by = {o: [s for oo, s in pos if oo == o] for o in objs}
+    neg_by = {o: [s for oo, s in neg if oo == o] for o in objs}
+    point = roc_auc([s for _, s in pos], [s for _, s in neg])
+    boots = []
+    for _ in range(n_boot):
+        pick = rng.choice(objs, len(objs), replace=True)
+        p = [s for o in pick for s in pos_by[o]]
+        n = [s for o in pick for s in neg_by[o]]
+        if p and n:
+            boots.append(roc_auc(p, n))
+    lo, hi = (np.percentile(boots, [2.5, 97.5]) if boots else (float("nan"), float("nan")))
+    return {"auc": point, "ci95": [float(lo), float(hi)], "n_pos": len(pos), "n_neg": len(neg)}

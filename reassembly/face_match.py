@@ -44,7 +44,7 @@ class FaceConfig:
     erode_mm: float = 0.25
     search_s_mm: float = 1.5
     search_z_mm: float = 0.5
-    min_overlap_mm2: float = 8.0
+    min_overlap_mm2: float = 15.0
     max_axis_deg: float = 25.0
     max_gap_mm: float = 3.0
 
@@ -79,6 +79,12 @@ class FacePatch:
 
     def area_mm2(self) -> float:
         return float(self.valid.sum()) * self.step_mm**2
+
+    def touched_points_mm(self) -> np.ndarray:
+        """Top-view points (fragment mm) of the patch's touched columns: where the press met the edge."""
+        cols = np.flatnonzero(self.valid.any(axis=0))
+        s = self.s0_mm + cols * self.step_mm
+        return self.centre_mm[None, :] + s[:, None] * self.axis[None, :]
 
 
 def _normalised_blur(img: np.ndarray, valid: np.ndarray, sigma_px: float) -> np.ndarray:
@@ -286,3 +292,4 @@ def best_free_agreement(pa: FacePatch, pb: FacePatch, config: FaceConfig | None 
         if ag is not None and (best is None or ag.ncc > best.ncc):
             best = ag
     return best
+

@@ -19,6 +19,7 @@ import numpy as np
 from datagen.tactile_sim import Contact, SimConfig, sensor_axes, simulate_from_penetration
 from datagen.tactile_sim.depth import mesh_to_sensor_mm, rasterize_depth
 from reassembly import _validate as v
+from reassembly.edge_sampling import EdgeSamplingConfig, plan_edge_sampling
 from reassembly.face_match import FaceConfig, FacePatch, face_patch
 from reassembly.sim_scenes import SimFragment
 from reassembly.tactile import default_calibration, reconstruct
@@ -28,21 +29,20 @@ from reassembly.tactile import default_calibration, reconstruct
 class FacePressConfig:
     """Where and how the side presses are made."""
 
-    spacing_mm: float = 14.0  # press centres along the broken outline (the pad is ~20 mm wide)
     standoff_mm: float = 4.0  # the sensor starts this far outside the outline and advances to touch
     # press depth past first touch (the AG-95's gel squeeze, hardware/sim/world.py)
     depth_mm: tuple[float, float] = (0.6, 1.1)
     pose_noise_mm: float = 0.3
     pose_noise_deg: float = 1.0
-    min_run_mm: float = 6.0
     min_contact_px: int = 400
     reconstruct: bool = True  # False: the simulator's ground-truth height (no optics, no noise)
     relief: bool = True  # False: the faces as the mesh has them (no hackle or rib marks), a control
     sim: SimConfig = field(default_factory=SimConfig)
     face: FaceConfig = field(default_factory=FaceConfig)
+    plan: EdgeSamplingConfig = field(default_factory=EdgeSamplingConfig)
 
     def __post_init__(self) -> None:
-        v.positive(self, "spacing_mm", "standoff_mm", "min_run_mm")
+        v.positive(self, "standoff_mm")
         v.non_negative(self, "pose_noise_mm", "pose_noise_deg")
 
 
@@ -127,27 +127,38 @@ def press_face(frag: SimFragment, point_mm: np.ndarray, inward: np.ndarray, rng:
 
 
 def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePressConfig | None = None,
-                        contour_mm: np.ndarray | None = None, broken: np.ndarray | None = None) -> list[FacePatch]:
-    """Side presses every ``spacing_mm`` along the broken outline (ground-truth labels unless given)."""
-    from reassembly.matching.edgeset import _circular_runs
+                        contour_mm: np.ndarray | None = None, broken: np.ndarray | None = None,
+                        report: dict | None = None) -> list[FacePatch]:
+    """Side presses planned by ``plan_edge_sampling`` over the broken outline (ground-truth labels unless given).
 
+    ``report`` (a dict) receives the plan (presses, grasps, planned coverage, rig seconds) and the
+    coverage measured from the presses' actual contact: broken-outline points within 0.5 mm of a touched
+    column of some patch, as a share of the broken length.
+    """
     cfg = cfg or FacePressConfig()
     contour = frag.contour_mm(0.5) if contour_mm is None else np.asarray(contour_mm)
     flags = frag.fracture_flags(contour) if broken is None else np.asarray(broken, dtype=bool)
-    tangent = np.roll(contour, -4, axis=0) - np.roll(contour, 4, axis=0)
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
-    inward = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # CCW contour: interior on the left
+    plan = plan_edge_sampling(contour, flags, cfg.plan)
     cal = default_calibration() if cfg.reconstruct else None
     out: list[FacePatch] = []
-    for run in _circular_runs(flags):
-        if len(run) * 0.5 < cfg.min_run_mm:
-            continue
-        # Centre the presses on the run so its ends are covered as well as its middle.
-        n = max(int(np.ceil(len(run) * 0.5 / cfg.spacing_mm)), 1)
-        picks = run[np.linspace(0, len(run) - 1, n + 2)[1:-1].round().astype(int)] if n > 1 else [run[len(run) // 2]]
-        for i in picks:
-            patch = press_face(frag, contour[i], inward[i], rng, cfg, cal)
-            if patch is not None:
-                patch.meta["contour_index"] = int(i)
-                out.append(patch)
+    for i, n in zip(plan.indices, plan.normals, strict=True):
+        patch = press_face(frag, contour[i], n, rng, cfg, cal)
+        if patch is not None:
+            patch.meta["contour_index"] = int(i)
+            out.append(patch)
+    if report is not None:
+        seg = np.linalg.norm(np.roll(contour, -1, axis=0) - contour, axis=1)
+        length = 0.5 * (seg + np.roll(seg, 1))
+        touched = np.zeros(len(contour), dtype=bool)
+        if out:
+            from scipy.spatial import cKDTree
+
+            pts = np.vstack([p.touched_points_mm() for p in out])
+            if len(pts):
+                d, _ = cKDTree(pts).query(contour, k=1)
+                touched = d < 0.5
+        total = float(length[flags].sum())
+        report.update(plan.to_json())
+        report.update(planned_coverage=plan.coverage, measured_coverage=float(length[flags & touched].sum() / total)
+                      if total > 0 else 1.0, frames=len(out))
     return out
