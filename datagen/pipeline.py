@@ -120,6 +120,10 @@ def run(cfg: Mapping[str, Any], progress: bool = True) -> dict:
     """Render the missing images of this shard, then (optionally) finalise it. Returns a summary."""
     validate_config(cfg)
     lib = load_assets(cfg["assets_manifest"])
+    if str(cfg["render"]["device"]).upper() == "GPU":  # no GPU: one-line error before anything is written
+        from datagen.blender.render import check_device
+
+        check_device(cfg["render"])
     root = shard_root(cfg)
     root.mkdir(parents=True, exist_ok=True)
     _check_existing(root, cfg)

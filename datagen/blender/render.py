@@ -22,6 +22,7 @@ import numpy as np
 import OpenEXR
 
 from datagen.blender.scene import build_scene
+from datagen.ranges import ConfigError
 from datagen.scene import SceneSpec
 from datagen.tonemap import exposure_for_mean, to_display
 
@@ -67,8 +68,17 @@ def _enable_gpu() -> str:
             for d in prefs.devices:
                 d.use = d.type == backend
             return backend
-    raise RuntimeError("render.device: GPU was asked for but Cycles found no GPU (tried "
-                       + ", ".join(GPU_BACKENDS) + "); use render.device=CPU")
+    raise ConfigError("render.device: GPU was asked for but Cycles found no GPU (tried "
+                      + ", ".join(GPU_BACKENDS) + "); use render.device=CPU")
+
+
+def check_device(render_cfg: Mapping[str, Any]) -> str:
+    """The Cycles backend ``render.device`` will use ("CPU", "CUDA", ...); a ConfigError if there is none.
+
+    The dataset job calls this before it writes anything, so a GPU run on a machine without one
+    stops with a one-line error instead of failing at its first frame.
+    """
+    return _enable_gpu() if str(render_cfg["device"]).upper() == "GPU" else "CPU"
 
 
 def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:

@@ -190,6 +190,31 @@ def test_config_error_stops_before_rendering(tmp_path: Path):
     assert not (out / "images").exists()
 
 
+def test_gpu_without_a_gpu_is_a_one_line_error_before_anything_is_written(tmp_path: Path):
+    import bpy
+
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    backends = [b for b in ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI") if _has_devices(prefs, b)]
+    if backends:
+        pytest.skip(f"this machine has a Cycles GPU ({backends[0]}); the error path needs none")
+    out = tmp_path / "gpu"
+    result = _generate(out, "render.device=GPU", "num_images=1", check=False)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1].startswith("error: render.device: GPU was asked for")
+    assert "Traceback" not in result.stderr
+    # only Hydra's own log dir (made before the job starts), no dataset
+    assert not (out / "dataset.json").exists() and not (out / "images").exists()
+
+
+def _has_devices(prefs, backend: str) -> bool:
+    try:
+        prefs.compute_device_type = backend
+    except TypeError:
+        return False
+    prefs.get_devices()
+    return any(d.type == backend for d in prefs.devices)
+
+
 def test_changed_config_into_same_dir_is_refused(reference: Path):
     result = _generate(reference, "num_images=4", "seed=99", check=False)
     assert result.returncode == 2
