@@ -25,12 +25,20 @@ from datagen.tactile_sim.sensor import MINI, SensorSpec
 
 
 def find_taxim_calibration(name: str = "gelsight_mini") -> Path | None:
-    """Path to taxim's calibration folder for ``name`` if taxim is installed (without importing it)."""
+    """Taxim's calibration folder for ``name``: the installed package's (not imported), else the cached copy."""
     spec = importlib.util.find_spec("taxim")
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    folder = Path(next(iter(spec.submodule_search_locations))) / "calib" / name
-    return folder if (folder / "polycalib.npz").is_file() else None
+    if spec is not None and spec.submodule_search_locations:
+        folder = Path(next(iter(spec.submodule_search_locations))) / "calib" / name
+        if (folder / "polycalib.npz").is_file():
+            return folder
+    if name == "gelsight_mini":
+        # The fetch-and-cache copy of the same files (reassembly.tactile.taxim_data; never downloads here).
+        from reassembly.tactile.taxim_data import cache_dir
+
+        folder = cache_dir()
+        if (folder / "polycalib.npz").is_file() and (folder / "dataPack.npz").is_file():
+            return folder
+    return None
 
 
 @dataclass
@@ -63,8 +71,11 @@ class TaximTableOptics:
     def _lookup(self, gradient: np.ndarray) -> np.ndarray:
         gx, gy = gradient[..., 0], gradient[..., 1]
         mag = np.arctan(np.hypot(gx, gy))
-        # taxim bins the gradient of the negated height, row derivative first.
-        direction = np.arctan2(-gy, -gx)
+        # Direction binning checked against the real recordings (benchmarks/bench_tactile_real.py): of the
+        # eight sign/axis/R-B conventions, atan2(dH/dy, dH/dx) of our into-gel height with this channel
+        # order fits the calibration-half presses best (mean residual 0.075 in I/B - 1, against 0.209 for
+        # the atan2(-dH/dy, -dH/dx) this module used before, which was worse than predicting no change).
+        direction = np.arctan2(gy, gx)
         i_mag = np.clip((mag / (0.5 * np.pi / (self._bins - 1))).astype(np.int64), 0, self._bins - 1)
         i_dir = np.clip(
             ((direction + np.pi) / (2 * np.pi / (self._bins - 1))).astype(np.int64), 0, self._bins - 1

@@ -36,6 +36,7 @@ TAXIM_WHEEL_SHA256 = "dba5b71468631781ed9e9339bcb3f7a6cd8e070402b3664320ec9f19b2
 _MEMBERS = {
     "taxim/calib/gelsight_mini/dataPack.npz": "dataPack.npz",
     "taxim/calib/gelsight_mini/params.json": "params.json",
+    "taxim/calib/gelsight_mini/polycalib.npz": "polycalib.npz",  # Taxim's measured optics tables
     f"taxim-{TAXIM_VERSION}.dist-info/licenses/LICENSE": "LICENSE",
 }
 PROVENANCE = (
@@ -63,7 +64,7 @@ def _cached(folder: Path) -> bool:
 
 
 def fetch_taxim_mini(folder: Path | None = None, download: bool = True, timeout_s: float = 300.0) -> Path:
-    """Folder holding ``dataPack.npz``, ``params.json`` and ``LICENSE``; downloads them once if needed."""
+    """Folder holding ``dataPack.npz``, ``params.json``, ``polycalib.npz`` and ``LICENSE``; downloads once."""
     folder = Path(folder) if folder is not None else cache_dir()
     if _cached(folder):
         return folder
