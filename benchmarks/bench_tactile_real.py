@@ -147,6 +147,46 @@ def annotation_ceiling(presses) -> dict[str, Any]:
     }
 
 
+def sim_optics(presses) -> dict[str, Any]:
+    """Simulator optics against the real presses at the annotated geometry: per-channel residual of D."""
+    from datagen.tactile_sim import TaximTableOptics
+    from datagen.tactile_sim.fit_real import RatioLambertian, ball_press_gradient, channel_residual, fit_lambertian
+    from reassembly.tactile.calibration import normalised_difference
+    from reassembly.tactile.taxim_data import fetch_taxim_mini
+
+    diffs = [normalised_difference(f, presses.background) for f in presses.frames]
+    shape = presses.background.shape[:2]
+    bg_dn = presses.background.astype(np.float64)
+    test_d = [diffs[i] for i in TEST_SPLIT]
+    test_c = [presses.circle(i) for i in TEST_SPLIT]
+
+    def grad(k: int, sigma: float) -> np.ndarray:
+        return ball_press_gradient(shape, presses.circle(TEST_SPLIT[k]), presses.ball_radius_mm, presses.mm_per_px,
+                                   sigma)
+
+    fitted, sigma, fit_rms = fit_lambertian([diffs[i] for i in CALIB_SPLIT], [presses.circle(i) for i in CALIB_SPLIT],
+                                            presses.ball_radius_mm, presses.mm_per_px)
+    nominal = RatioLambertian.from_vector(RatioLambertian.nominal_vector())
+    taxim = TaximTableOptics(calib_dir=fetch_taxim_mini())
+    tb = taxim.background()
+    out = {
+        "compared_on": "test half, within 2.5 annotated contact radii, D = I/B - 1 (and DN = D x real background)",
+        "no_model_signal": channel_residual(lambda k: np.zeros(shape + (3,)), test_d, test_c, bg_dn),
+        "lambertian_nominal_gel_sigma_0.12": channel_residual(lambda k: nominal.ratio(grad(k, 0.12)), test_d, test_c,
+                                                              bg_dn),
+        "lambertian_fitted_on_calibration_half": channel_residual(lambda k: fitted.ratio(grad(k, sigma)), test_d,
+                                                                  test_c, bg_dn),
+        "taxim_tables_gel_sigma_fitted": channel_residual(lambda k: taxim.render(grad(k, sigma)) / tb - 1.0, test_d,
+                                                          test_c, bg_dn),
+        "fitted": {"gel_sigma_mm": sigma, "fit_rms_ratio": round(fit_rms, 4),
+                   "azimuth_deg": np.round(fitted.azimuth_deg, 1).tolist(),
+                   "elevation_deg": np.round(fitted.elevation_deg, 1).tolist(),
+                   "ambient": np.round(fitted.ambient, 3).tolist(), "intensity": np.round(fitted.intensity, 3).tolist(),
+                   "crosstalk": np.round(fitted.crosstalk, 3).tolist()},
+    }
+    return out
+
+
 def panel(presses, cal: Calibration, idx, path: Path) -> None:
     rows = []
     for i in idx:
@@ -202,6 +242,7 @@ def main(argv: list[str] | None = None) -> int:
         "test_linear": score(presses, linear, TEST_SPLIT),
         "test_sim_default_calibration": score(presses, sim_default, TEST_SPLIT),
         "annotation_ceiling": annotation_ceiling(presses),
+        "sim_optics": sim_optics(presses),
     }
     out = write_result("tactile_real", figures)
     panel(presses, poly, TEST_SPLIT[::2], RESULTS / "tactile_real.png")

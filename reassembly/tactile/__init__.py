@@ -12,6 +12,8 @@ from reassembly.tactile.calibration import (
     default_calibration,
     detect_contact_circle,
     normalised_difference,
+    resolve_calibration,
+    shipped_calibration,
 )
 from reassembly.tactile.errors import TactileInputError
 from reassembly.tactile.figure import profile_figure, save_profile_npz, write_profile_figure
@@ -32,7 +34,9 @@ __all__ = [
     "poisson_dct",
     "profile_figure",
     "reconstruct",
+    "resolve_calibration",
     "save_profile_npz",
+    "shipped_calibration",
     "threshold_contact",
     "write_profile_figure",
 ]
