@@ -210,6 +210,9 @@ def main(cfg: DictConfig) -> None:
             OmegaConf.to_container(cfg.parity) if isinstance(cfg.parity, DictConfig) else cfg.parity,
         )
     except TransFragInputError as e:
+        from hydra.core.hydra_config import HydraConfig
+
+        fileio.remove_run_dir_if_bare(HydraConfig.get().runtime.output_dir)  # only Hydra's own log in it
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
     par = meta["parity"]

@@ -50,6 +50,21 @@ def remove_if_empty(path: Path) -> None:
         path.rmdir()
 
 
+def remove_run_dir_if_bare(path: str | Path) -> None:
+    """Remove a Hydra run dir that holds nothing but Hydra's own bookkeeping (``.hydra/``, ``*.log``).
+
+    Hydra creates it before the config is even looked at; a refused command should not leave a run
+    folder that looks like a run. A dir with anything else in it (a resumed run's checkpoints, a
+    user's files) is kept.
+    """
+    out = Path(path)
+    if not out.is_dir():
+        return
+    entries = list(out.iterdir())
+    if all((p.name == ".hydra" and p.is_dir()) or (p.suffix == ".log" and p.is_file()) for p in entries):
+        shutil.rmtree(out, ignore_errors=True)
+
+
 def _tmp_path(final: Path) -> Path:
     fd, name = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
     os.close(fd)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -232,21 +231,14 @@ def write_metrics(out_dir: Path, metrics: dict[str, Any]) -> None:
 
 
 def _remove_empty_run_dir(cfg: DictConfig) -> None:
-    """After a refused run, remove its output dir if it holds nothing but Hydra's own bookkeeping.
+    """After a refused run, remove its output dir if Hydra's bookkeeping is all it holds."""
+    from training.fileio import remove_run_dir_if_bare
 
-    Hydra creates the run dir (``.hydra/``, ``<task>.log``) before the config is even looked at; a
-    rejected config should not leave a run folder that looks like a run. A dir with anything else in
-    it (a resumed run's checkpoints, a user's files) is kept.
-    """
     try:
         out = Path(str(cfg.paths.output_dir))
     except Exception:  # noqa: BLE001 - no resolvable output dir (e.g. outside Hydra): nothing to clean
         return
-    if not out.is_dir():
-        return
-    entries = list(out.iterdir())
-    if all((p.name == ".hydra" and p.is_dir()) or (p.suffix == ".log" and p.is_file()) for p in entries):
-        shutil.rmtree(out, ignore_errors=True)
+    remove_run_dir_if_bare(out)
 
 
 def cli(run: Callable[[DictConfig], dict[str, Any]], cfg: DictConfig) -> float | None:

@@ -361,3 +361,42 @@ def test_predict_writes_all_three_files(assets: dict[str, Path], tmp_path: Path)
     assert sorted(p.name for p in out.iterdir()) == ["a.json", "a_mask.png", "a_overlay.png"]
     assert json.loads((out / "a.json").read_text())["postprocess"]["threshold"] == 0.5
     assert cv2.imread(str(out / "a_mask.png"), cv2.IMREAD_UNCHANGED).shape == (40, 40)
+
+
+# --- ONNX runtimes (library classes: TransFragInputError) ------------------------------------------------------
+
+def test_onnx_runtimes_refuse_random_bytes_with_the_file(assets: dict[str, Path]) -> None:
+    from training.infer.material_onnx import MaterialClassifier
+    from training.infer.onnx_runner import OnnxSegmenter
+
+    bad = assets["dir"] / "random.onnx"
+    bad.write_bytes(np.random.default_rng(RNG_SEED + 1).bytes(2048))
+    for make in (OnnxSegmenter, MaterialClassifier):
+        with pytest.raises(TransFragInputError) as ei:
+            make(bad)
+        assert "\n" not in str(ei.value) and "random.onnx" in str(ei.value), str(ei.value)
+        with pytest.raises(TransFragInputError, match="no such file"):
+            make(assets["dir"] / "nope.onnx")
+
+
+# --- the real command lines (Hydra): one line on stderr, exit 2, no run folder left ---------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["training.train", "experiment=smoke", "optim.lr=-1"], "optim.lr"),
+    (["training.export"], "checkpoint"),  # checkpoint=??? (mandatory, not given)
+    (["training.export", "checkpoint={ckpt}", "threshold=nan"], "threshold"),
+])
+def test_hydra_cli_bad_value(assets: dict[str, Path], tmp_path: Path, argv: list[str], needle: str) -> None:
+    import subprocess
+    import sys
+
+    run_dir = tmp_path / "hydra_run"
+    args = [a.replace("{ckpt}", str(assets["ckpt"])) for a in argv]
+    if args[0] == "training.train":
+        args.append(f"data.root={assets['toy']}")
+    proc = subprocess.run([sys.executable, "-m", *args, f"hydra.run.dir={run_dir}"], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    _error_line(proc.stderr, needle)
+    assert not run_dir.exists(), sorted(run_dir.rglob("*"))

@@ -137,7 +137,11 @@ class OnnxMaterialModel:
         path = Path(onnx_path).expanduser()
         if not path.is_file():
             raise TransFragInputError(f"material model: no such file {path}")
-        self.session = ort.InferenceSession(str(path), providers=providers or ["CPUExecutionProvider"])
+        try:
+            self.session = ort.InferenceSession(str(path), providers=providers or ["CPUExecutionProvider"])
+        except Exception as e:  # noqa: BLE001 - onnxruntime raises its own pybind error types for bad files
+            first = (str(e).strip().splitlines() or [type(e).__name__])[0][:160]
+            raise TransFragInputError(f"material model {path}: not a loadable ONNX model ({first})") from None
         self.meta: dict[str, Any] = {}
         for k, v in self.session.get_modelmeta().custom_metadata_map.items():
             try:

@@ -11,6 +11,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from training.errors import TransFragInputError, check_postprocess
 from training.postprocess import Fragment, PostprocessParams, postprocess
 
 
@@ -18,7 +19,14 @@ class OnnxSegmenter:
     def __init__(self, onnx_path: str | Path, providers: list[str] | None = None) -> None:
         import onnxruntime as ort
 
-        self.session = ort.InferenceSession(str(onnx_path), providers=providers or ["CPUExecutionProvider"])
+        path = Path(onnx_path).expanduser()
+        if not path.is_file():
+            raise TransFragInputError(f"segmenter {path}: no such file")
+        try:
+            self.session = ort.InferenceSession(str(path), providers=providers or ["CPUExecutionProvider"])
+        except Exception as e:  # noqa: BLE001 - onnxruntime raises its own pybind error types for bad files
+            first = (str(e).strip().splitlines() or [type(e).__name__])[0][:160]
+            raise TransFragInputError(f"segmenter {path}: not a loadable ONNX model ({first})") from None
         raw = self.session.get_modelmeta().custom_metadata_map
         self.meta: dict[str, Any] = {}
         for k, v in raw.items():
@@ -26,10 +34,17 @@ class OnnxSegmenter:
                 self.meta[k] = json.loads(v)
             except json.JSONDecodeError:
                 self.meta[k] = v
-        self.h, self.w = self.meta["input_size_hw"]
-        self.mean = np.asarray(self.meta["mean"], np.float32).reshape(1, 3, 1, 1)
-        self.std = np.asarray(self.meta["std"], np.float32).reshape(1, 3, 1, 1)
-        self.params = PostprocessParams.from_dict(self.meta["postprocess"])
+        missing = [k for k in ("input_size_hw", "mean", "std", "postprocess") if k not in self.meta]
+        if missing:
+            raise TransFragInputError(f"segmenter {path}: metadata lacks {missing} (export it with training.export)")
+        try:
+            self.h, self.w = (int(v) for v in self.meta["input_size_hw"])
+            self.mean = np.asarray(self.meta["mean"], np.float32).reshape(1, 3, 1, 1)
+            self.std = np.asarray(self.meta["std"], np.float32).reshape(1, 3, 1, 1)
+            self.params = PostprocessParams.from_dict(self.meta["postprocess"])
+        except (TypeError, ValueError) as e:
+            raise TransFragInputError(f"segmenter {path}: malformed metadata ({e})") from None
+        check_postprocess(self.params.to_dict(), f"segmenter {path}: postprocess")
 
     def probability(self, rgb: np.ndarray) -> np.ndarray:
         """RGB uint8 (H, W, 3) -> probability (H, W) at the original size."""
