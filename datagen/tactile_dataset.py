@@ -57,6 +57,7 @@ from datagen.tactile_sim import (
 from datagen.writers.atomic import atomic_save_npy, atomic_save_png, atomic_write_json, cleanup_partial
 from datagen.writers.layout import TACTILE_DIR, DatasetFileError
 from datagen.writers.manifest import write_manifest
+from datagen.writers.meta import MetaError, check_fragment_id
 from datagen.writers.readers import read_json
 from datagen.writers.sample import list_complete_stems
 
@@ -262,12 +263,23 @@ class ContactPlan:
 def discover_fragments(dataset_dir: Path) -> list[FragmentJob]:
     """Every fragment of every complete image, sorted by fragment id (the processing order)."""
     jobs: dict[str, FragmentJob] = {}
+    base = dataset_dir.resolve()
     for stem in list_complete_stems(dataset_dir):
-        meta = read_json(dataset_dir / "meta" / f"{stem}.json")
-        for frag in meta.get("fragments", []):
-            fid = str(frag["fragment_id"])
+        meta_path = dataset_dir / "meta" / f"{stem}.json"
+        meta = read_json(meta_path)
+        frags = meta.get("fragments", []) if isinstance(meta, dict) else None
+        if not isinstance(frags, list) or not all(isinstance(f, dict) for f in frags):
+            raise DatasetFileError(f"{meta_path}: expected an object whose 'fragments' is a list of objects")
+        for i, frag in enumerate(frags):
+            try:  # fragment ids become frame file names: an id like "../x" must never reach a writer
+                fid = check_fragment_id(frag.get("fragment_id"), f"{meta_path}: fragments[{i}].fragment_id")
+            except MetaError as exc:
+                raise DatasetFileError(str(exc)) from None
             mesh_file = str(frag.get("mesh_file", f"meshes/{fid}.ply"))
             path = dataset_dir / mesh_file
+            if base not in path.resolve().parents:
+                raise DatasetFileError(f"{meta_path}: mesh_file {mesh_file!r} of fragment {fid} lies outside "
+                                       f"{dataset_dir}")
             if not path.is_file():
                 raise DatasetFileError(f"mesh file missing: {path} (fragment {fid} of meta/{stem}.json)")
             labels = {k: frag.get(k) for k in ("material", "object_id", "object_kind", "shape_class",
@@ -535,17 +547,18 @@ def run(cfg: Mapping[str, Any], after_frame: Callable[[str], None] | None = None
     """
     settings = validate_tactile_config(cfg)
     root = settings.output_dir
-    root.mkdir(parents=True, exist_ok=True)
     source_hash = _source_hash(settings.dataset_dir)
     digest = content_hash(settings, source_hash)
     _check_existing(root, digest)
-    cleanup_partial(root)
-    atomic_write_json(root / DATASET_JSON, _dataset_info(settings, digest, source_hash, {"status": "running"}))
+    # Every source meta is read before the output exists: a broken one must not leave a half-made root.
     jobs = discover_fragments(settings.dataset_dir)
     if settings.limit_fragments is not None:
         jobs = jobs[:settings.limit_fragments]
     if not jobs:
         raise DatasetFileError(f"dataset_dir: no complete images with fragments under {settings.dataset_dir}")
+    root.mkdir(parents=True, exist_ok=True)
+    cleanup_partial(root)
+    atomic_write_json(root / DATASET_JSON, _dataset_info(settings, digest, source_hash, {"status": "running"}))
     results: list[FragmentResult] = []
     start = time.perf_counter()
     bar = tqdm(total=len(jobs), desc=f"tactile {root.name}", unit="frag", disable=not settings.progress)
@@ -620,7 +633,15 @@ def main(argv: list[str] | None = None) -> None:
 
     args = sys.argv[1:] if argv is None else list(argv)
     # Before @hydra.main: it would print a multi-line error for an unknown key and make its run dir first.
-    message = preflight("tactile_dataset", args, validate_tactile_config)
+    discovered: set[Path] = set()
+
+    def validate(cfg: dict) -> None:
+        settings = validate_tactile_config(cfg)
+        if settings.dataset_dir not in discovered:  # every source meta, once per dataset of a sweep
+            discover_fragments(settings.dataset_dir)
+            discovered.add(settings.dataset_dir)
+
+    message = preflight("tactile_dataset", args, validate)
     if message is not None:
         print(f"error: {message}", file=sys.stderr)
         sys.exit(2)

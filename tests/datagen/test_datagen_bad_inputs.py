@@ -282,6 +282,22 @@ def _tdata(*overrides: str, dataset: bool = True) -> Callable[[Path], list[str]]
     return setup
 
 
+def _tdata_corrupt_meta(t: Path) -> list[str]:
+    _dataset(t / "ds", (0, 1))
+    (t / "ds" / "meta" / "000001.json").write_text("{broken")
+    return [f"dataset_dir={t / 'ds'}", "progress=false"]
+
+
+def _tdata_traversal(t: Path) -> list[str]:
+    ds = _dataset(t / "ds", (0,))
+    _edit_meta(ds, "000000", lambda m: m["fragments"][0].update(fragment_id="../../x"))
+    return [f"dataset_dir={ds}", "progress=false"]
+
+
+def _cli_usage(*argv: str) -> Callable[[Path], list[str]]:
+    return lambda t: list(argv)
+
+
 @dataclass(frozen=True)
 class Case:
     name: str
@@ -341,6 +357,11 @@ CASES = [
     Case("gen-missing-assets-manifest", "gen", _gen("assets_manifest=/nonexistent/assets.yaml"), "assets.yaml"),
     Case("gen-corrupt-dataset-json-in-output", "gen", _gen_corrupt_dataset_json, "dataset.json"),
     Case("gen-output-holds-other-config", "gen", _gen_other_config_output, "different config"),
+    Case("tdata-corrupt-source-meta", "tdata", _tdata_corrupt_meta, "meta/000001.json"),
+    Case("tdata-traversal-fragment-id", "tdata", _tdata_traversal, "fragment_id"),
+    Case("cli-no-command", "cli", _cli_usage(), "datagen"),
+    Case("cli-merge-without-out", "cli", _cli_usage("merge"), "out"),
+    Case("cli-preview-max-images-not-int", "cli", _cli_usage("preview", "ds", "--max-images", "many"), "many"),
     Case("tdata-missing-dataset-dir", "tdata", _tdata(dataset=False), "dataset_dir"),
     Case("tdata-unknown-key", "tdata", _tdata("sensorr.width_px=3"), "sensorr"),
     Case("tdata-output-inside-dataset", "tdata", _tdata("output_dir={t}/ds/images"), "output_dir"),
@@ -379,7 +400,10 @@ def _run(entry: str, argv: list[str], monkeypatch: pytest.MonkeyPatch) -> int:
     if entry == "cli":
         from datagen.cli import main
 
-        return main(argv)
+        try:
+            return main(argv)
+        except SystemExit as exc:  # argparse usage errors exit from inside the parser
+            return int(exc.code)
     if entry == "gen":
         import datagen.generate as generate
 
@@ -436,6 +460,6 @@ def test_readonly_output_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 
 def test_cases_cover_every_command() -> None:
     assert len(CASES) >= 20
-    commands = {c.setup.__name__.split("_")[1] for c in CASES if c.entry == "cli"}
+    commands = {c.name.split("-")[0] for c in CASES if c.entry == "cli"}
     assert {"merge", "export", "preview", "verify", "finalize"} <= commands
     assert {c.entry for c in CASES} == {"cli", "gen", "tdata"}
