@@ -18,6 +18,23 @@ from reassembly.tactile.imageio import read_mask, read_rgb
 from reassembly.tactile.pipeline import reconstruct
 
 
+def _write(profile, out: Path, stem: str) -> tuple[Path, Path]:
+    """Both outputs or neither: a failed second write removes the first (and a folder made for them)."""
+    made = not out.exists()
+    png = out / f"{stem}_profile.png"
+    npz = out / f"{stem}_profile.npz"
+    try:
+        write_profile_figure(profile, png)
+        save_profile_npz(profile, npz)
+    except OSError:
+        for p in (png, npz):
+            p.unlink(missing_ok=True)
+        if made and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+        raise
+    return png, npz
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m reassembly.tactile.reconstruct_cli", description=__doc__)
     ap.add_argument("frame", type=Path)
@@ -43,9 +60,7 @@ def main(argv: list[str] | None = None) -> int:
             raise TactileInputError(f"--out {args.out}: exists and is not a folder")
         if not np.isfinite(profile.height_mm).all():
             raise TactileInputError(f"{args.calib or 'calibration'}: gives non-finite heights")
-        stem = args.frame.stem
-        png = write_profile_figure(profile, args.out / f"{stem}_profile.png")
-        npz = save_profile_npz(profile, args.out / f"{stem}_profile.npz")
+        png, npz = _write(profile, args.out, args.frame.stem)
     except TactileInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

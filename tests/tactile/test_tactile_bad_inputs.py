@@ -195,3 +195,14 @@ def test_unknown_shipped_calibration_name(press_pngs: Path, tmp_path: Path, caps
                            "--calib", "no_such_sensor", "--out", str(tmp_path / "o")])
     assert rc == 2
     assert "no_such_sensor" in _one_line_error(capsys)
+
+
+@pytest.mark.parametrize("where", ["file", "under_file"])
+def test_reconstruct_out_not_a_folder(where: str, press_pngs: Path, tmp_path: Path, capsys) -> None:
+    (tmp_path / "plain.txt").write_text("x")
+    out = tmp_path / "plain.txt" if where == "file" else tmp_path / "plain.txt" / "sub"
+    rc = reconstruct_main([str(press_pngs / "frame.png"), "--background", str(press_pngs / "bg.png"),
+                           "--out", str(out)])
+    assert rc == 2
+    assert "--out" in _one_line_error(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.txt"]
