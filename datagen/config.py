@@ -238,7 +238,7 @@ def preflight(config_name: str, argv: list[str], validate: Any) -> str | None:
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
-    from omegaconf import OmegaConf
+    from omegaconf import OmegaConf, open_dict
     from omegaconf.errors import OmegaConfBaseException
 
     multirun = any(a in ("-m", "--multirun") for a in argv)
@@ -260,15 +260,21 @@ def preflight(config_name: str, argv: list[str], validate: Any) -> str | None:
             combos = [c for batch in BasicSweeper.split_arguments(parsed, None) for c in batch]
         except HydraException as exc:
             return _hydra_message(exc, overrides)
+    dir_key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
     for combo in combos[:_MAX_SWEEP_CHECKS]:
         try:
             with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-                cfg = compose(config_name=config_name, overrides=list(combo))
+                cfg = compose(config_name=config_name, overrides=list(combo), return_hydra_config=True)
+            hydra_dir = OmegaConf.select(cfg, dir_key, throw_on_resolution_failure=False)
+            with open_dict(cfg):
+                del cfg["hydra"]
             plain = OmegaConf.to_container(cfg, resolve=True)
         except (HydraException, OmegaConfBaseException) as exc:
             return _hydra_message(exc, list(combo))
         try:
             validate(plain)
+            if isinstance(hydra_dir, str):  # Hydra makes this folder (its logs) before the app starts
+                check_output_dir(hydra_dir, field=dir_key)
         except ValueError as exc:  # ConfigError, AssetError: one line naming the field or file
             return " ".join(str(exc).split())
     return None

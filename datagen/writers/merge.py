@@ -63,6 +63,11 @@ def _rekey_id(value: str, old_stem: str, new_stem: str) -> str:
     return value
 
 
+def _content_hash(shard: Path) -> str | None:
+    info = read_json(shard / DATASET_JSON) if (shard / DATASET_JSON).is_file() else None
+    return info.get("content_hash") if isinstance(info, dict) else None
+
+
 def _plan(shards: list[Path]) -> list[_Item]:
     per_shard = [list_complete_stems(s) for s in shards]
     for shard, stems in zip(shards, per_shard, strict=True):
@@ -70,16 +75,24 @@ def _plan(shards: list[Path]) -> list[_Item]:
         skipped = len(metas) - len(stems)
         if skipped:
             warnings.warn(f"merge_shards: {shard}: skipping {skipped} incomplete samples", stacklevel=4)
-    taken: set[int] = set()
+    hashes = [_content_hash(s) for s in shards]
+    taken: dict[int, int] = {}  # image index -> shard that holds it
     items: list[_Item] = []
     collided: list[_Item] = []
     for i, (shard, stems) in enumerate(zip(shards, per_shard, strict=True)):
         for stem in stems:
             item = _Item(i, shard, stem, stem)
             if int(stem) in taken:
+                first = taken[int(stem)]
+                if hashes[i] is not None and hashes[i] == hashes[first]:
+                    # Same config, same index: the very same image (overlapping shard.index ranges).
+                    raise DatasetFileError(
+                        f"merge_shards: shards {shards[first]} and {shard} both hold image {stem} of the same "
+                        f"config (content_hash {hashes[i]}): the same image twice; merge each shard once"
+                    )
                 collided.append(item)
             else:
-                taken.add(int(stem))
+                taken[int(stem)] = i
             items.append(item)
     # Fresh ids start above everything any shard uses, so a re-keyed sample never steals a later id.
     next_id = max(taken, default=-1) + 1
@@ -197,18 +210,6 @@ def _verify_shards(shards: list[Path]) -> dict[Path, dict[str, str]]:
             )
         root = shard.resolve()
         certified[root] = {rel: e.sha256 for rel, e in load_manifest(shard).items()}
-    # Shards of one job share the content hash (it leaves out shard.*): others were rendered differently.
-    hashes = {}
-    for shard in shards:
-        info = read_json(shard / DATASET_JSON) if (shard / DATASET_JSON).is_file() else None
-        if isinstance(info, dict) and info.get("content_hash") is not None:
-            hashes[shard] = info["content_hash"]
-    items = list(hashes.items())
-    if len({h for _s, h in items}) > 1:
-        (a, ha) = items[0]
-        (b, hb) = next((s, h) for s, h in items if h != ha)
-        raise DatasetFileError(f"merge_shards: shards {a} and {b} were made with different configs "
-                               f"({DATASET_JSON} content_hash {ha} != {hb}); merge only shards of one job")
     return certified
 
 

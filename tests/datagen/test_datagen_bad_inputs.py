@@ -122,10 +122,11 @@ def _merge_mesh_file_outside(t: Path) -> list[str]:
     return ["merge", str(t / "out"), "--shards", str(s)]
 
 
-def _merge_mixed_configs(t: Path) -> list[str]:
-    a, b = _dataset(t / "s0", (0,)), _dataset(t / "s1", (1,))
-    for shard, digest in ((a, "aaaa"), (b, "bbbb")):
-        atomic_write_json(shard / "dataset.json", {"content_hash": digest})
+def _merge_same_image_twice(t: Path) -> list[str]:
+    # Two shards of one config holding the same index hold the same image (overlapping shard.index).
+    a, b = _dataset(t / "s0", (0, 1)), _dataset(t / "s1", (1, 2))
+    for shard in (a, b):
+        atomic_write_json(shard / "dataset.json", {"content_hash": "0123456789abcdef"})
         write_manifest(shard)
     return ["merge", str(t / "out"), "--shards", str(a), str(b)]
 
@@ -272,6 +273,11 @@ def _gen_under_file(t: Path) -> list[str]:
     return [*_GEN_SAFE, f"output_dir={t / 'afile' / 'out'}"]
 
 
+def _gen_hydra_dir_under_file(t: Path) -> list[str]:
+    (t / "afile").write_text("x")
+    return [*_GEN_SAFE, f"output_dir={t / 'out'}", f"hydra.run.dir={t / 'afile' / 'logs'}"]
+
+
 def _tdata(*overrides: str, dataset: bool = True) -> Callable[[Path], list[str]]:
     def setup(t: Path) -> list[str]:
         if dataset:
@@ -318,7 +324,7 @@ CASES = [
     Case("merge-shard-listed-twice", "cli", _merge_twice_listed, "listed twice"),
     Case("merge-out-inside-shard", "cli", _merge_out_inside_shard, "must not be a shard"),
     Case("merge-mesh-file-outside-shard", "cli", _merge_mesh_file_outside, "mesh_file"),
-    Case("merge-shards-of-different-configs", "cli", _merge_mixed_configs, "content_hash aaaa != bbbb"),
+    Case("merge-same-image-twice", "cli", _merge_same_image_twice, "both hold image 000001"),
     Case("export-truncated-rgb", "cli", _export_truncated_rgb, "images/000001.png"),
     Case("export-truncated-rgb-no-manifest", "cli", _export_truncated_rgb_no_manifest, "images/000001.png"),
     Case("export-flipped-rgb-byte", "cli", _export_flipped_rgb, "images/000000.png"),
@@ -351,6 +357,8 @@ CASES = [
     Case("gen-huge-resolution", "gen", _gen("resolution=[100000,100000]"), "resolution"),
     Case("gen-unknown-device", "gen", _gen("render.device=TPU"), "render.device"),
     Case("gen-output-under-file", "gen", _gen_under_file, "output_dir"),
+    Case("gen-hydra-run-dir-under-file", "gen", _gen_hydra_dir_under_file, "hydra.run.dir"),
+    Case("tdata-hydra-run-dir-under-file", "tdata", _tdata("hydra.run.dir={t}/ds/dataset.json/logs"), "hydra.run.dir"),
     Case("gen-unknown-preset", "gen", _gen("preset=nope"), "preset"),
     Case("gen-unparsable-override", "gen", _gen("lights.power=[1,"), "lights.power"),
     Case("gen-bad-sweep-combination", "gen", _gen("-m", "shard.count=2", "shard.index=0,1,2"), "shard.index"),

@@ -176,3 +176,20 @@ def test_merge_into_shard_parent_rolls_back_a_failed_move(tmp_path: Path, make_d
     assert sorted(p.name for p in out.iterdir()) == ["shards"]  # nothing half merged
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
     assert verify_dataset(a) == []
+
+
+def test_merge_rekeys_runs_of_different_configs_but_refuses_one_image_twice(tmp_path: Path, make_dataset) -> None:
+    from datagen.writers.atomic import atomic_write_json
+
+    a, b = make_dataset(tmp_path / "seed0", [0, 1]), make_dataset(tmp_path / "seed1", [0, 1])
+    for shard, digest in ((a, "aaaa"), (b, "bbbb")):  # e.g. two runs with different seeds
+        atomic_write_json(shard / "dataset.json", {"content_hash": digest})
+        write_manifest(shard)
+    with pytest.warns(MergeCollisionWarning, match="re-keyed"):
+        merge_shards([a, b], tmp_path / "m")
+    assert list_complete_stems(tmp_path / "m") == ["000000", "000001", "000002", "000003"]
+    atomic_write_json(b / "dataset.json", {"content_hash": "aaaa"})  # now: the same images twice
+    write_manifest(b)
+    with pytest.raises(DatasetFileError, match="both hold image 000000 of the same config"):
+        merge_shards([a, b], tmp_path / "m2")
+    assert not (tmp_path / "m2").exists()
