@@ -22,6 +22,9 @@ database: ${run.out_dir}/fragments.sqlite
 safety:                           # hardware/safety.py: every command is checked against these
   workspace_min: [-0.45, -0.75, 0.005]   # TCP box in the robot base frame (table top at z = 0)
   workspace_max: [0.45, -0.15, 0.60]
+  arm_min: [-1.2, -1.2, 0.03]     # box the elbow, wrists and flange stay in along every move (floor: off the table)
+  arm_max: [1.2, 1.2, 1.2]        # (shrink x/y to keep the arm from a wall or people beside the cell)
+  path_tolerance: 0.001           # m: moves are checked at samples no tracked point moves 2x this between
   joint_min: [-6.2832, -3.1416, -3.1416, -6.2832, -6.2832, -6.2832]
   joint_max: [6.2832, 0.0, 3.1416, 6.2832, 6.2832, 6.2832]
   max_linear_speed: 0.25

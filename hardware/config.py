@@ -156,6 +156,13 @@ class _Reader:
         return tuple(float(x) for x in arr)
 
 
+def _no_unknown(r: _Reader, known: Mapping[str, Any]) -> None:
+    """A misspelt limit (``max_linear_sped``) would silently keep the default: refuse it."""
+    for k in r.data:
+        if k not in known:
+            raise RigConfigError(f"{r.name(str(k))}: unknown key (known: {', '.join(known)})")
+
+
 def _fields(r: _Reader, cls: type, spec: Mapping[str, tuple[type, ...] | type]) -> dict[str, Any]:
     defaults = cls()
     return {k: r.get(k, t, getattr(defaults, k)) for k, t in spec.items()}
@@ -209,9 +216,20 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
         raise RigConfigError(f"rig.tactile.right.serial: same as left ({tactile['left'].serial!r}); "
                              "the two Minis must be told apart")
 
+    if gripper.baudrate <= 0:
+        raise RigConfigError(f"rig.gripper.baudrate: must be > 0, got {gripper.baudrate}")
+    for side in ("left", "right"):
+        for k in ("warmup_frames", "reference_frames"):
+            if getattr(tactile[side], k) < (0 if k == "warmup_frames" else 1):
+                raise RigConfigError(f"rig.tactile.{side}.{k}: must be >= {0 if k == 'warmup_frames' else 1}, "
+                                     f"got {getattr(tactile[side], k)}")
+
     c = rig.sub("camera")
     camera = CameraConfig(serial=c.serial("serial", real), width=c.get("width", int, 640),
                           height=c.get("height", int, 480), fps=c.get("fps", int, 30))
+    for k in ("width", "height", "fps"):
+        if getattr(camera, k) <= 0:
+            raise RigConfigError(f"rig.camera.{k}: must be > 0, got {getattr(camera, k)}")
     calibration = rig.get("calibration", str, None, required=real)
 
     sim = None
@@ -224,25 +242,39 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
             sim = SimRigConfig(sim.dataset, str(sim.stem), sim.world_in_base, sim.tactile_noise)
 
     sf = top.sub("safety")
+    _no_unknown(sf, SafetyLimits.__dataclass_fields__)
     spec = {k: float for k in ("max_linear_speed", "max_linear_accel", "max_joint_speed", "max_joint_accel",
-                               "max_tool_tilt_deg", "max_gripper_force", "min_gripper_force")}
+                               "max_tool_tilt_deg", "max_gripper_force", "min_gripper_force", "path_tolerance")}
     sd = SafetyLimits()
-    try:
-        safety = SafetyLimits(workspace_min=sf.vec("workspace_min", 3, sd.workspace_min),
-                              workspace_max=sf.vec("workspace_max", 3, sd.workspace_max),
-                              joint_min=sf.vec("joint_min", 6, sd.joint_min),
-                              joint_max=sf.vec("joint_max", 6, sd.joint_max), **_fields(sf, SafetyLimits, spec))
+    try:  # SafetyLimits checks every limit is finite and in its sane range (hardware/safety.py)
+        safety = SafetyLimits(**{k: sf.vec(k, n, getattr(sd, k)) for k, n in (
+            ("workspace_min", 3), ("workspace_max", 3), ("arm_min", 3), ("arm_max", 3), ("joint_min", 6),
+            ("joint_max", 6))}, **_fields(sf, SafetyLimits, spec))
     except RigConfigError:
         raise
     except ValueError as e:
         raise RigConfigError(str(e)) from e
+    if arm.observe_joints is not None:
+        for i, (v, lo, hi) in enumerate(zip(arm.observe_joints, safety.joint_min, safety.joint_max, strict=True)):
+            if not lo <= v <= hi:
+                raise RigConfigError(f"rig.arm.observe_joints[{i}]: {v} outside safety.joint_min..joint_max "
+                                     f"[{lo}, {hi}]")
+    tcp = float(np.linalg.norm(arm.tcp_offset[:3]))
+    if tcp > 0.5 or float(np.linalg.norm(arm.tcp_offset[3:])) > np.pi + 1e-9:
+        raise RigConfigError(f"rig.arm.tcp_offset: {list(arm.tcp_offset)} is no gripper on a UR5 flange "
+                             "(translation <= 0.5 m, rotation vector <= pi)")
 
     m = top.sub("motion", required=False)
+    if m:
+        _no_unknown(m, MotionConfig.__dataclass_fields__)
     motion = MotionConfig(**_fields(m, MotionConfig, dict.fromkeys(MotionConfig.__dataclass_fields__, float))) \
         if m else MotionConfig()
     for k, v in vars(motion).items():
-        if not v > 0:
-            raise RigConfigError(f"motion.{k}: must be > 0, got {v}")
+        if not (np.isfinite(v) and v > 0):
+            raise RigConfigError(f"motion.{k}: must be finite and > 0, got {v}")
+    for k, hi in (("approach_height", 0.3), ("place_clearance", 0.05)):
+        if getattr(motion, k) > hi:
+            raise RigConfigError(f"motion.{k}: {getattr(motion, k)} m is more than {hi} m")
     for k, lim in (("linear_speed", safety.max_linear_speed), ("linear_accel", safety.max_linear_accel),
                    ("joint_speed", safety.max_joint_speed), ("joint_accel", safety.max_joint_accel)):
         if getattr(motion, k) > lim:
@@ -256,9 +288,22 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
                                stroke_m=gg.get("stroke_m", float, 0.095),
                                pad_centre_height_m=gg.get("pad_centre_height_m", float, 0.0065)) \
         if gg else GripperGeometry()
+    if abs(float(np.linalg.norm(geometry.closing_axis)) - 1.0) > 1e-3:
+        raise RigConfigError(f"gripper_geometry.closing_axis: must be a unit vector, got {list(geometry.closing_axis)}")
+    if not (np.isfinite(geometry.stroke_m) and 0.0 < geometry.stroke_m <= 0.3):
+        raise RigConfigError(f"gripper_geometry.stroke_m: must be finite, 0 < stroke <= 0.3 m, got {geometry.stroke_m}")
+    if not (np.isfinite(geometry.pad_centre_height_m) and 0.0 <= geometry.pad_centre_height_m <= 0.05):
+        raise RigConfigError("gripper_geometry.pad_centre_height_m: must be finite, 0..0.05 m, got "
+                             f"{geometry.pad_centre_height_m}")
     ru = top.sub("run", required=False)
     run = RunConfig(**_fields(ru, RunConfig, {"out_dir": str, "seed": int, "dry_run": bool, "resume": bool,
                                               "max_fragments": int})) if ru else RunConfig()
+    if run.seed < 0:  # numpy's generators take no negative seed
+        raise RigConfigError(f"run.seed: must be >= 0, got {run.seed}")
+    if run.max_fragments < 1:
+        raise RigConfigError(f"run.max_fragments: must be >= 1, got {run.max_fragments}")
+    if not run.out_dir.strip():
+        raise RigConfigError("run.out_dir: empty path")
     mo = top.sub("models", required=False)
     models = ModelsConfig(**{k: mo.get(k, str, None) for k in ("segmenter", "classifier", "contact_unet")}) \
         if mo else ModelsConfig()
@@ -277,8 +322,9 @@ def compose_rig_config(overrides: Sequence[str] = (), config_dir: str | Path | N
         with initialize_config_dir(version_base=None, config_dir=str(Path(config_dir or CONF_DIR).resolve())):
             return compose(config_name="rig", overrides=list(overrides))
     except (HydraException, OmegaConfBaseException) as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise RigConfigError(f"conf/rig.yaml: {first}") from e
+        lines = [ln.strip() for ln in str(e).strip().splitlines() if ln.strip()] or [type(e).__name__]
+        hint = next((ln for ln in lines[1:] if ln.startswith("To append")), "")  # Hydra's "+key=value" hint
+        raise RigConfigError(f"conf/rig.yaml: {lines[0]}{' ' + hint if hint else ''}") from e
 
 
 def load_rig_config(overrides: Sequence[str] = (), config_dir: str | Path | None = None) -> RigConfig:

@@ -25,3 +25,7 @@ class DriverError(RigError):
 
 class RigConfigError(ValueError):
     """An invalid rig configuration; the message starts with the dotted field name."""
+
+
+class ModelFileError(RigConfigError):
+    """A ``models.*`` file that is missing, not an ONNX model, or not the model the key expects."""

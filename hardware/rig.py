@@ -148,7 +148,8 @@ def _build_sim(cfg: RigConfig, tcp_offset: np.ndarray, rng: np.random.Generator)
         observe = kin.ArmChain(tcp_offset).ik_on_work_branch(flange @ tcp_offset, work, world.q, lo, hi)
         if observe is None:
             raise RigConfigError("rig.sim.world_in_base: the rendered camera pose is out of the UR5's reach "
-                                 "within the joint limits; move the scene closer")
+                                 "within the joint limits (or on no arm branch that reaches the table on a "
+                                 "straight line); move the scene closer")
     world.set_joints(observe)
     arm = SimArm(world, lo, hi)
     gripper = SimGripper(world)

@@ -82,32 +82,68 @@ def _matrix(d: dict, key: str, shape: tuple[int, int], where: str) -> np.ndarray
         raise RigConfigError(f"{where}.{key}: not a numeric matrix") from e
     if m.shape != shape:
         raise RigConfigError(f"{where}.{key}: expected shape {shape}, got {m.shape}")
+    if not np.isfinite(m).all():  # a NaN would pass the rigidity test below and poison every pose
+        raise RigConfigError(f"{where}.{key}: holds non-finite values")
     if shape == (4, 4) and not is_rigid(m, 1e-4):
         raise RigConfigError(f"{where}.{key}: not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
     return m
 
 
+def _mapping(v: Any, where: str) -> dict:
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise RigConfigError(f"{where}: expected a mapping, got {type(v).__name__}")
+    return v
+
+
 def load_calibration(path: str | Path) -> RigCalibration:
-    """Read and check the calibration file; one-line RigConfigError naming the field on problems."""
+    """Read and check the calibration file; one-line RigConfigError naming the file and field."""
     path = Path(path)
     if not path.is_file():
         raise RigConfigError(f"rig.calibration: {path} does not exist (run python -m hardware.cli calibrate-handeye)")
-    d = yaml.safe_load(path.read_text()) or {}
+    try:
+        d = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        raise RigConfigError(f"rig.calibration: {path} is not valid YAML ({str(e).splitlines()[0]})") from None
+    try:
+        return _parse(_mapping(d, "calibration"), path)
+    except RigConfigError as e:
+        msg = str(e)
+        raise RigConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+
+
+def _parse(d: dict, path: Path) -> RigCalibration:
     if d.get("format") != FORMAT:
         raise RigConfigError(f"{path}: format: expected {FORMAT!r}, got {d.get('format')!r}")
-    cam = d.get("camera") or {}
+    cam = _mapping(d.get("camera"), "camera")
     K = _matrix(cam, "K", (3, 3), "camera")
+    if not (K[0, 0] > 0 and K[1, 1] > 0 and np.allclose(K[2], [0.0, 0.0, 1.0]) and K[1, 0] == 0 and K[2, 0] == 0):
+        raise RigConfigError("camera.K: not a camera matrix (need fx, fy > 0 and last row 0 0 1)")
     X = _matrix(cam, "cam_in_flange", (4, 4), "camera")
     tactile = {}
     for side in SIDES:
-        t = (d.get("tactile") or {}).get(side)
+        t = _mapping(d.get("tactile"), "tactile").get(side)
         if t is None:
             raise RigConfigError(f"tactile.{side}: missing from {path}")
-        mm = float(t.get("mm_per_px", 0.0634))
-        if not mm > 0:
-            raise RigConfigError(f"tactile.{side}.mm_per_px: must be > 0, got {mm}")
+        t = _mapping(t, f"tactile.{side}")
+        try:
+            mm = float(t.get("mm_per_px", 0.0634))
+        except (TypeError, ValueError):
+            raise RigConfigError(f"tactile.{side}.mm_per_px: expected a number, got {t.get('mm_per_px')!r}") from None
+        if not (np.isfinite(mm) and 0.0 < mm < 10.0):
+            raise RigConfigError(f"tactile.{side}.mm_per_px: must be finite, 0 < mm_per_px < 10, got {mm}")
         tactile[side] = TactileMount(_matrix(t, "sensor_to_finger", (4, 4), f"tactile.{side}"), mm,
                                      t.get("light_calibration"))
+    try:
+        dist = np.asarray(cam.get("distortion") or np.zeros(5), dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        dist = np.array([np.nan])
+    if dist.size not in (4, 5, 8, 12, 14) or not np.isfinite(dist).all():
+        raise RigConfigError(f"camera.distortion: expected 4, 5, 8, 12 or 14 finite OpenCV coefficients, "
+                             f"got {cam.get('distortion')!r}")
     size = cam.get("image_size")
-    return RigCalibration(K, X, np.asarray(cam.get("distortion") or np.zeros(5), dtype=np.float64),
-                          tuple(size) if size else None, tactile, d.get("checks") or {})
+    if size is not None and not (isinstance(size, list | tuple) and len(size) == 2
+                                 and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
+        raise RigConfigError(f"camera.image_size: expected [width, height] in pixels, got {size!r}")
+    return RigCalibration(K, X, dist, tuple(size) if size else None, tactile, _mapping(d.get("checks"), "checks"))

@@ -43,3 +43,24 @@ def test_limits_and_values_checked():
     assert _err([*REAL_OK, "rig.gripper.unit=300"]).startswith("rig.gripper.unit")
     assert _err(["rig.sim.dataset=/x", "rig.kind=mars"]).startswith("rig.kind")
     assert _err(["rig=nope"]).startswith("conf/rig.yaml:")
+
+
+@pytest.mark.parametrize("override,key", [
+    ("safety.max_linear_speed=inf", "safety.max_linear_speed"),  # issue 15: let a 50 m/s move through
+    ("safety.max_tool_tilt_deg=nan", "safety.max_tool_tilt_deg"),  # issue 15: let an 80 deg tilt through
+    ("safety.max_linear_accel=1e9", "safety.max_linear_accel"),
+    ("safety.path_tolerance=nan", "safety.path_tolerance"),
+    ("safety.joint_min=[-1,-1,-1,-1,-1,-40]", "safety.joint_min[5]"),
+    ("safety.workspace_min=[-9,-0.7,0.0]", "safety.workspace_min[0]"),
+])
+def test_no_safety_limit_can_be_switched_off(override, key):
+    assert _err(["rig.sim.dataset=/x", override]).startswith(f"{key}:")
+
+
+def test_safety_limits_checked_without_the_config_too():
+    from hardware.safety import SafetyLimits
+
+    for kw in ({"max_linear_speed": float("inf")}, {"max_tool_tilt_deg": float("nan")},
+               {"arm_max": (1.0, 1.0, float("inf"))}):
+        with pytest.raises(ValueError, match=f"safety.{next(iter(kw))}"):
+            SafetyLimits(**kw)
