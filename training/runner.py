@@ -82,6 +82,47 @@ def _check_augment(aug: Any, prefix: str) -> None:
                 raise _bad(name, value, f"must lie in ({lo_ok:g}, {hi_ok:g}]")
 
 
+def _check_model(model: Any) -> None:
+    """Widths and rates of the network: a negative fpn_dim used to fail deep inside torch with a traceback."""
+    for key, value in model.items():
+        name = f"model.{key}"
+        if (key.endswith("_dim") or key == "num_classes") and value is not None and not (_int(value) and value >= 1):
+            raise _bad(name, value, "must be an integer >= 1")
+        if key in ("decoder_dims", "hidden", "tactile_channels", "channels") and value is not None and not (
+                isinstance(value, Sequence | ListConfig) and len(value) > 0 and all(_int(v) and v >= 1 for v in value)):
+            raise _bad(name, value, "must be a non-empty list of integers >= 1")
+        if key == "width_mult" and not (_num(value) and value > 0):
+            raise _bad(name, value, "must be a finite number > 0")
+        if key == "dropout":
+            rates = value if isinstance(value, Sequence | ListConfig) else [value]
+            if not all(_num(r) and 0 <= r < 1 for r in rates):
+                raise _bad(name, value, "must be rate(s) in [0, 1)")
+    if model.get("name") == "material_fusion" and model.get("variant") not in ("fused", "visual", "tactile"):
+        raise _bad("model.variant", model.get("variant"), "must be fused, visual or tactile")
+    backbone = model.get("backbone")
+    if backbone is not None:
+        import timm
+
+        if not timm.is_model(str(backbone)):
+            raise _bad("model.backbone", backbone, "is not a timm model name")
+
+
+def _check_loss(loss: Any) -> None:
+    from training.losses import _LOSSES
+
+    name = loss.get("name")
+    if name not in _LOSSES:
+        raise _bad("loss.name", name, f"must be one of {sorted(_LOSSES)}")
+    # Only the chosen loss's parameters matter; the others stay sweepable placeholders.
+    params = loss.get(name) if isinstance(loss.get(name), DictConfig) else loss
+    for key in ("alpha", "beta", "smooth", "bce_weight", "dice_weight"):
+        if key in params and not (_num(params[key]) and params[key] >= 0):
+            raise _bad(f"loss.{name}.{key}", params[key], "must be a finite number >= 0")
+    pw = params.get("pos_weight")
+    if pw is not None and not (_num(pw) and pw > 0):
+        raise _bad(f"loss.{name}.pos_weight", pw, "must be null or a finite number > 0")
+
+
 def validate_config(cfg: DictConfig) -> None:
     """One-line errors for bad values, before anything is loaded, built, written or trained.
 
@@ -107,13 +148,11 @@ def validate_config(cfg: DictConfig) -> None:
 
     if model.get("name") not in list_models():
         raise _bad("model.name", model.get("name"), f"must be one of {list_models()}")
+    _check_model(model)
     names, scheds = _MATERIAL_OPTIM if model.get("name") == "material_fusion" else _SEG_OPTIM
     loss = cfg.get("loss")
     if loss is not None:
-        from training.losses import _LOSSES
-
-        if loss.get("name") not in _LOSSES:
-            raise _bad("loss.name", loss.get("name"), f"must be one of {sorted(_LOSSES)}")
+        _check_loss(loss)
 
     optim = cfg.get("optim") or {}
     if str(optim.get("name", "adam")).lower() not in names:
@@ -230,6 +269,25 @@ def write_metrics(out_dir: Path, metrics: dict[str, Any]) -> None:
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
 
 
+def _one_line(e: BaseException) -> str:
+    """The message of a refused run on one line.
+
+    Hydra wraps an exception raised while building a config target (the data module's own one-line
+    check, Lightning refusing ``trainer.accelerator=tpu``) in a multi-line InstantiationException; the
+    cause's first line and the target are what the user needs.
+    """
+    from hydra.errors import InstantiationException
+
+    if isinstance(e, InstantiationException):
+        cause = e.__cause__
+        if isinstance(cause, TransFragInputError | FileNotFoundError):
+            return str(cause)
+        head = str(e).strip().splitlines()[0] if str(e).strip() else "config"
+        text = str(cause).strip().splitlines() if cause is not None else []
+        return f"{head.rstrip(':')}: {text[0] if text else type(cause).__name__}"
+    return str(e)
+
+
 def _remove_empty_run_dir(cfg: DictConfig) -> None:
     """After a refused run, remove its output dir if Hydra's bookkeeping is all it holds."""
     from training.fileio import remove_run_dir_if_bare
@@ -243,11 +301,13 @@ def _remove_empty_run_dir(cfg: DictConfig) -> None:
 
 def cli(run: Callable[[DictConfig], dict[str, Any]], cfg: DictConfig) -> float | None:
     """Run, turning bad input into a one-line error and exit 2; return the sweeper's metric."""
+    from hydra.errors import InstantiationException
+
     try:
         metrics = run(cfg)
-    except (TransFragInputError, FileNotFoundError) as e:
+    except (TransFragInputError, FileNotFoundError, InstantiationException) as e:
         _remove_empty_run_dir(cfg)
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {_one_line(e)}", file=sys.stderr)
         sys.exit(2)
     name = cfg.get("optimized_metric")
     return metrics.get(name) if name else None
