@@ -226,6 +226,29 @@ def _hydra_message(exc: BaseException, override_list: list[str]) -> str:
     return text or type(exc).__name__
 
 
+def _fast_variant(base: Any, first: list[str], combo: list[str], parser: Any) -> Any:
+    """``base`` (composed from ``first``) with the overrides where ``combo`` differs applied, or None
+    when one of them is not a plain change of an existing key (a config group, ``+``/``~``): then the
+    caller composes. Composing costs ~0.5 s; a 100-shard sweep would otherwise wait a minute."""
+    from omegaconf import OmegaConf
+
+    cfg = base.copy()
+    for text in (o for o in combo if o not in first):
+        ov = parser.parse_override(text)
+        key = ov.key_or_group
+        if (ov.package is not None or ov.is_add() or ov.is_force_add() or ov.is_delete() or ov.is_hydra_override()
+                or OmegaConf.select(cfg, key, default=_MISSING) is _MISSING or "/" in key):
+            return None
+        node = OmegaConf.select(cfg, key)
+        if OmegaConf.is_config(node) and not isinstance(ov.value(), list | dict):
+            return None
+        OmegaConf.update(cfg, key, ov.value(), merge=False)
+    return cfg
+
+
+_MISSING = object()
+
+
 def preflight(config_name: str, argv: list[str], validate: Any) -> str | None:
     """Compose the Hydra config as ``python -m ...`` would and run ``validate`` on it.
 
@@ -261,10 +284,15 @@ def preflight(config_name: str, argv: list[str], validate: Any) -> str | None:
         except HydraException as exc:
             return _hydra_message(exc, overrides)
     dir_key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    base: Any = None  # the first combination, composed; later ones that only change plain keys reuse it
     for combo in combos[:_MAX_SWEEP_CHECKS]:
         try:
-            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-                cfg = compose(config_name=config_name, overrides=list(combo), return_hydra_config=True)
+            cfg = _fast_variant(base, combos[0], combo, parser) if base is not None else None
+            if cfg is None:
+                with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+                    cfg = compose(config_name=config_name, overrides=list(combo), return_hydra_config=True)
+                if base is None:
+                    base = cfg.copy()
             hydra_dir = OmegaConf.select(cfg, dir_key, throw_on_resolution_failure=False)
             with open_dict(cfg):
                 del cfg["hydra"]

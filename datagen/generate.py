@@ -11,6 +11,8 @@ from omegaconf import DictConfig, OmegaConf
 from datagen.assets import AssetError
 from datagen.ranges import ConfigError
 
+_CHECKED_ASSETS: set[str] = set()
+
 
 def _validate(cfg: dict[str, Any]) -> None:
     """Everything ``run`` checks before its first write, so a bad config never reaches Hydra's run dir."""
@@ -23,7 +25,9 @@ def _validate(cfg: dict[str, Any]) -> None:
     manifest = cfg.get("assets_manifest")
     if not isinstance(manifest, str) or not manifest:
         raise ConfigError(f"assets_manifest: expected a file path, got {manifest!r}")
-    load_assets(Path(manifest))
+    if manifest not in _CHECKED_ASSETS:  # hashed once, not once per combination of a sweep
+        load_assets(Path(manifest))
+        _CHECKED_ASSETS.add(manifest)
     from datagen.pipeline import _check_existing, shard_root
 
     root = shard_root(cfg)

@@ -100,6 +100,10 @@ def test_output_dir_checks(tmp_path, monkeypatch):
     (["lights.power=[1,"], "lights.power=[1,: cannot parse this override"),
     (["objects.kinds=[a]"], "objects.kinds: Cannot merge DictConfig with ListConfig"),
     (["-m", "shard.count=2", "shard.index=0,1,2"], "shard.index: expected 0 <= index < shard.count=2, got 2"),
+    # later combinations reuse the first composed config unless a config group changes
+    (["-m", "lights.power=[1,2],[nan,3]"], "lights.power: range bounds must be finite numbers, got [nan, 3]"),
+    (["-m", "preset=fast,nope"], "Could not find 'preset/nope'"),
+    (["-m", "output_dir=/tmp,/dev/null/x"], "output_dir: /dev/null is not a directory"),
 ])
 def test_preflight_one_line(argv, message):
     from datagen.config import preflight, validate_config
