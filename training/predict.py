@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
             check_threshold(args.threshold, "--threshold")
         check_device(args.device, "--device")
         images = list_images(Path(args.input))
+        for img_path in images:  # a header check of every image before any work: no half-done folder
+            if not cv2.haveImageReader(str(img_path)):
+                raise TransFragInputError(f"{img_path}: not a readable image")
 
         from training.infer.predictor import Predictor
         from training.postprocess import overlay

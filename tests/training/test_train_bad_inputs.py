@@ -53,6 +53,10 @@ def assets(tmp_path_factory: pytest.TempPathFactory, save_tiny_checkpoint) -> di
     (d / "empty_dir").mkdir()
     (d / "corrupt.png").write_bytes(b"\x89PNG\r\n\x1a\n" + rng.bytes(200))
     (d / "a_file").write_text("not a folder")
+    mixed = d / "mixed"  # one good image, then one that is not an image at all
+    mixed.mkdir()
+    cv2.imwrite(str(mixed / "a.png"), rng.integers(0, 255, (40, 40, 3), dtype=np.uint8))
+    (mixed / "b.png").write_bytes(rng.bytes(300))
     # 247 characters: <stem>_mask.png is 256 bytes, one more than a file name may have (fault 8)
     long_dir = d / "long"
     long_dir.mkdir()
@@ -115,6 +119,7 @@ PREDICT_CASES: list[tuple[str, Argv, list[str]]] = [
     ("missing_input", _predict("ckpt", "nope.png"), ["--input", "nope.png"]),
     ("empty_input_dir", _predict("ckpt", "empty_dir"), ["--input", "empty_dir"]),
     ("corrupt_image", _predict("ckpt", "corrupt.png"), ["corrupt.png"]),
+    ("folder_with_one_bad_image", _predict("ckpt", "mixed"), ["b.png"]),
     ("device_bogus", _predict("ckpt", "img", "--device", "gpu0"), ["--device"]),
     ("device_missing_cuda", _predict("ckpt", "img", "--device", "cuda:99"), ["--device"]),
     # fault 8: the mask could not be written and predict still exited 0
