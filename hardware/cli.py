@@ -38,6 +38,16 @@ def _board(spec: str, square: float) -> Board:
     return Board(int(cols), int(rows), square)
 
 
+def _check_output(path: Path, what: str) -> None:
+    """Before any work: the folder ``path`` goes into must exist (or be creatable) and be a folder,
+    so that a fit or a recording is not lost at the end for want of a place to write it."""
+    anc = path.parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise NotADirectoryError(f"{what}: cannot write {path}: {anc} is not a folder")
+
+
 def _read_json(path: Path, what: str) -> Any:
     if not path.is_file():
         raise FileNotFoundError(f"{what}: {path} does not exist")
@@ -98,8 +108,9 @@ def _load_views(views_dir: Path, board: Board) -> tuple[list[np.ndarray], list[n
 
 def cmd_calibrate_handeye(a: argparse.Namespace) -> int:
     board = _board(a.board, a.square)
-    flanges, corners, size = _load_views(Path(a.views), board)
     path = Path(a.calibration)
+    _check_output(path, "--calibration")
+    flanges, corners, size = _load_views(Path(a.views), board)
     cal = load_calibration(path) if path.exists() else None
     if a.intrinsics == "calibrate" or cal is None:
         from hardware.calibration.handeye import calibrate_intrinsics
@@ -198,8 +209,7 @@ def cmd_record_handeye(a: argparse.Namespace) -> int:
     out = Path(a.out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise FileExistsError(f"out: {out} exists and is not an empty folder")
-    if not out.parent.is_dir():
-        raise FileNotFoundError(f"out: the parent folder {out.parent} does not exist")
+    _check_output(out, "out")
     # Record into a temporary folder beside the output and rename it at the end: a refused move
     # or a lost sensor half way leaves no half-recorded views.json behind.
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
@@ -271,6 +281,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         except TactileInputError as e:
             raise RigConfigError(f"models.contact_unet: {e}") from None
     # Everything the run needs is checked before the rig moves or the run folder is made.
+    _check_output(Path(cfg.run.out_dir) / "steps", "run.out_dir")
     db_parent = Path(cfg.database).parent
     if not db_parent.is_dir() and db_parent.resolve() != Path(cfg.run.out_dir).resolve():
         raise RigConfigError(f"database: the folder {db_parent} of {cfg.database} does not exist")

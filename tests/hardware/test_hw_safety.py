@@ -63,7 +63,7 @@ def test_joint_limits_and_fk_box(spy_arm):
 
 
 def test_ik_limits_refuse_unreachable(spy_arm):
-    arm = SafeArm(spy_arm, SafetyLimits(workspace_min=(-2, -2, -2), workspace_max=(2, 2, 2)), ik=_ik)
+    arm = SafeArm(spy_arm, SafetyLimits(workspace_min=(-2, -2, 0), workspace_max=(2, 2, 2)), ik=_ik)
     with pytest.raises(SafetyViolation, match="inverse-kinematics"):
         arm.move_l(_down(0.0, -1.5, 0.2), 0.1, 0.1)  # beyond the UR5's reach
     assert spy_arm.calls == []
