@@ -112,6 +112,10 @@ class FragmentRecord:
     fused: FusedContour | None = None
 
     def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Check every field (one-line ValueError naming it); ``insert`` calls it again, as fields are mutable."""
         if not isinstance(self.id, str) or not self.id:
             raise ValueError(f"FragmentRecord.id: must be a non-empty string, got {self.id!r}")
         if self.material is not None and self.material not in MATERIALS:
@@ -278,7 +282,8 @@ class FragmentDB:
 
     # --- writes ---
     def insert(self, rec: FragmentRecord) -> None:
-        """Insert one fragment atomically; raises ValueError if the id exists."""
+        """Insert one fragment atomically; raises ValueError if the id exists or a field is invalid."""
+        rec.validate()  # a field set after construction (rec.mm_per_px = inf) must not reach the file
         d = contour_descriptor(rec.contour_mm)
         c = self._conn
         c.execute("BEGIN IMMEDIATE")

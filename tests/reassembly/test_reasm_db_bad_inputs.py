@@ -96,6 +96,15 @@ def test_bad_record_is_refused_and_nothing_is_stored(db: FragmentDB, kwargs: dic
     assert db.ids() == before and db.verify() == []
 
 
+def test_field_changed_after_construction_is_refused_on_insert(db: FragmentDB) -> None:
+    rec = FragmentRecord(id="late", mask=MASK, mm_per_px=MPP)
+    rec.mm_per_px = float("inf")
+    with pytest.raises(ValueError) as ei:
+        db.insert(rec)
+    _one_line(ei.value, "FragmentRecord.mm_per_px")
+    assert "late" not in db
+
+
 def test_duplicate_id_is_refused_and_the_first_kept(db: FragmentDB) -> None:
     m, _ = _poly_mask(99)
     with pytest.raises(ValueError) as ei:
