@@ -24,6 +24,11 @@ class FaceEvidence:
     b: Sequence[FacePatch]
     config: FaceConfig = field(default_factory=FaceConfig)
     min_ncc: float = 0.3  # patch agreements below this do not steer the slide
+    # The slide is a measurement with an error (each press carries the robot's pose error, and the
+    # agreements scatter); the outline's own pose has one too. The refinement takes the touch slide
+    # weighted by var_outline / (var_outline + var_touch), like the rim slide (rim.rim_centred).
+    outline_slide_sigma_mm: float = 0.5
+    press_pose_sigma_mm: float = 0.3
 
     def __bool__(self) -> bool:
         return bool(self.a) and bool(self.b)
@@ -47,10 +52,14 @@ class FaceEvidence:
             w.append(ag.ncc * ag.overlap_mm2)
         if not rows:
             return T_ab
-        A = np.asarray(rows) * np.sqrt(np.asarray(w))[:, None]
-        y = np.asarray(rhs) * np.sqrt(np.asarray(w))
+        axes, shifts, w = np.asarray(rows), np.asarray(rhs), np.asarray(w)
+        sw = np.sqrt(w)
         # Minimum-norm solution: with all faces parallel only the along-face component is fixed.
-        t, *_ = np.linalg.lstsq(A, y, rcond=1e-3)
+        t, *_ = np.linalg.lstsq(axes * sw[:, None], shifts * sw, rcond=1e-3)
+        n = len(shifts)
+        scatter = float((w * (axes @ t - shifts) ** 2).sum() / w.sum()) if n > 1 else 0.0
+        var_touch = (scatter + 2.0 * self.press_pose_sigma_mm**2) / n  # two presses' pose errors per agreement
+        gain = self.outline_slide_sigma_mm**2 / (self.outline_slide_sigma_mm**2 + var_touch)
         out = np.array(T_ab, dtype=float, copy=True)
-        out[:2, 2] += t
+        out[:2, 2] += gain * t
         return out
