@@ -300,3 +300,28 @@ def test_move_starting_outside_the_box_may_come_back_but_not_go_further_out():
     with pytest.raises(SafetyViolation, match="the tool leaves the workspace box"):
         SafeArm(drv, lim, chain=CHAIN).move_j(long_way, 0.5, 0.5)
     assert drv.calls == []
+
+
+def test_move_l_tilt_is_checked_along_the_line():
+    """Two orientations within the tilt limit can slerp through a larger tilt (up to ~12 deg more):
+    the old check looked at the target only."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    rng = np.random.default_rng(5)
+    lim = RIG_LIMITS
+    for _ in range(2000):
+        a, b = (_tool_down(0.0, -0.45, 0.25, yaw=rng.uniform(-np.pi, np.pi), tilt_deg=rng.uniform(20, 29),
+                           tilt_axis=rng.uniform(-np.pi, np.pi)) for _ in range(2))
+        s = Slerp([0, 1], Rotation.from_matrix([a[:3, :3], b[:3, :3]]))(np.linspace(0, 1, 51)).as_matrix()
+        if np.degrees(np.arccos(np.clip(-s[:, 2, 2], -1, 1))).max() > lim.max_tool_tilt_deg + 2:
+            starts = [q for q in _solutions(a, lim) if CHAIN.points(q)[0][0, 0, 2] > 0.3]
+            if starts:
+                break
+    else:
+        pytest.fail("no test pair found")
+    drv = JointArm(starts[0])
+    arm = SafeArm(drv, lim, chain=CHAIN)
+    arm.check_pose(b)  # the target alone is fine
+    with pytest.raises(SafetyViolation, match=r"move_l: the tool tilts \d+\.\d deg > 30\.0 at \d+% of the path"):
+        arm.move_l(b, 0.1, 0.1)
+    assert drv.calls == []
