@@ -102,6 +102,9 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     _positive(cfg, "shard.count", integer=True)
     if not isinstance(shard_index, int) or not 0 <= shard_index < shard_count:
         raise ConfigError(f"shard.index: expected 0 <= index < shard.count={shard_count}, got {shard_index!r}")
+    if shard_count > get_path(cfg, "num_images"):  # some shards would get no image and fail to finalise
+        raise ConfigError(f"shard.count: {shard_count} shards for num_images={get_path(cfg, 'num_images')} "
+                          "would leave shards empty; use shard.count <= num_images")
 
     for path, (is_int, low, high) in _RANGES.items():
         as_range(path, get_path(cfg, path), integer=is_int, low=low, high=high)

@@ -87,6 +87,10 @@ def load_manifest(root: str | Path) -> dict[str, ManifestEntry]:
         raise DatasetFileError(f"{path}: unsupported manifest version {doc.get('version')!r}")
     out: dict[str, ManifestEntry] = {}
     for rel, entry in doc["files"].items():
+        parts = Path(rel).parts
+        if not parts or Path(rel).is_absolute() or ".." in parts or "\\" in rel:
+            # verify would otherwise hash (read) a file outside the dataset and call it a mismatch
+            raise DatasetFileError(f"{path}: entry {rel!r} is not a path inside the dataset")
         try:
             out[rel] = ManifestEntry(sha256=str(entry["sha256"]), size=int(entry["size"]))
         except (KeyError, TypeError, ValueError):

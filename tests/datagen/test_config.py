@@ -50,10 +50,11 @@ def test_default_and_presets_validate(make_cfg):
         ("resolution=[100000,48]", "resolution: expected [width, height] integers in 8..16384"),
         ("finalize=maybe", "finalize: expected true or false"),
         ("output_dir=''", "output_dir: expected a directory path"),
+        ("num_images=1 shard.count=2", "shard.count: 2 shards for num_images=1 would leave shards empty"),
     ],
 )
 def test_errors_name_the_field(make_cfg, override, message):
-    cfg = make_cfg(override)
+    cfg = make_cfg(*override.split(" "))
     with pytest.raises(ConfigError) as info:
         validate_config(cfg)
     text = str(info.value)
@@ -108,7 +109,7 @@ def test_output_dir_checks(tmp_path, monkeypatch):
 def test_preflight_one_line(argv, message):
     from datagen.config import preflight, validate_config
 
-    got = preflight("dataset", ["num_images=1", *argv], validate_config)
+    got = preflight("dataset", ["num_images=4", *argv], validate_config)
     assert got is not None and message in got and "\n" not in got
 
 

@@ -91,3 +91,13 @@ def test_not_a_dataset(tmp_path: Path) -> None:
     problems = verify_dataset(tmp_path)
     assert "no samples: meta/ is empty or missing" in problems
     assert any("manifest.json" in p for p in problems)
+
+
+def test_manifest_entry_outside_the_dataset_is_refused(tmp_path, make_dataset) -> None:
+    root = make_dataset(tmp_path / "ds", [0])
+    (tmp_path / "outside.txt").write_text("not part of the dataset")
+    doc = json.loads((root / "manifest.json").read_text())
+    doc["files"]["../outside.txt"] = {"sha256": "0" * 64, "size": 23}
+    (root / "manifest.json").write_text(json.dumps(doc))
+    want = f"{root / 'manifest.json'}: entry '../outside.txt' is not a path inside the dataset"
+    assert verify_dataset(root) == [want]
