@@ -278,9 +278,15 @@ def main(argv: list[str] | None = None) -> int:
                 raise TransFragInputError(f"--group {g}: unknown test set {unknown[0] if unknown else '(empty)'!r}")
             if g in sets:
                 raise TransFragInputError(f"--group {g}: the name is already a test set")
+        if args.split_seed < 0:
+            raise TransFragInputError(f"--split-seed={args.split_seed}: must be an integer >= 0")
         for sname, d in sets.items():  # before any model is loaded: a typo must not cost an evaluation
             if not Path(d).is_dir():
                 raise TransFragInputError(f"--test-set {sname}={d}: no such directory")
+            try:
+                discover(d, args.layout)
+            except TransFragInputError as e:  # the data module's message names data.root; say which set
+                raise TransFragInputError(f"--test-set {sname}: {e}") from None
         for mname, ckpt in models.items():
             if not Path(ckpt).expanduser().is_file():
                 raise TransFragInputError(f"--model {mname}={ckpt}: no such file")

@@ -170,6 +170,8 @@ EVALUATE_CASES: list[tuple[str, Argv, list[str]]] = [
     ("max_images_zero", _evaluate("--max-images", "0"), ["--max-images"]),
     ("max_images_negative", _evaluate("--max-images", "-1"), ["--max-images"]),
     ("test_set_missing_dir", _evaluate("--test-set", "gone={dir}/gone"), ["--test-set", "gone"]),
+    ("test_set_without_samples", _evaluate("--test-set", "e={dir}/empty_dir"), ["--test-set e", "empty_dir"]),
+    ("split_seed_negative", _evaluate("--split", "test", "--split-seed", "-1"), ["--split-seed"]),
     ("model_missing_file", _evaluate("--model", "other={dir}/nope.ckpt"), ["--model", "nope.ckpt"]),
     ("model_without_name", _evaluate("--model", "{dir}/tiny.ckpt"), ["--model"]),
     ("random_checkpoint", _evaluate("--model", "r={dir}/random.safetensors", model=False), ["random.safetensors"]),
