@@ -31,6 +31,12 @@ def _validate(cfg: dict[str, Any]) -> None:
     from datagen.pipeline import _check_existing, shard_root
 
     root = shard_root(cfg)
+    if root.is_dir() and not (root / "dataset.json").is_file():
+        # Not an earlier run of this job (that always has dataset.json): do not mix a dataset into it.
+        foreign = sorted(p.name for p in root.iterdir() if p.name not in ("logs", "shards"))
+        if foreign:
+            raise ConfigError(f"output_dir: {root} already holds {foreign[:3]} but no dataset.json; use a new "
+                              "or empty folder")
     try:  # an output_dir that holds another config's dataset: refused before Hydra writes its logs there
         _check_existing(root, cfg)
     except ConfigError:

@@ -148,7 +148,8 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
         raise ConfigError("dataset_dir: required (the root of a dataset made by `make dataset`)")
     dataset_dir = Path(str(raw_dir))
     if not dataset_dir.is_dir():
-        raise ConfigError(f"dataset_dir: directory does not exist: {dataset_dir}")
+        raise ConfigError(f"dataset_dir: {'not a directory' if dataset_dir.exists() else 'directory does not exist'}: "
+                          f"{dataset_dir}")
     if not (dataset_dir / "meta").is_dir() or not (dataset_dir / "meshes").is_dir():
         raise ConfigError(f"dataset_dir: {dataset_dir} is not a `make dataset` output (needs meta/ and meshes/)")
     out = get_path(cfg, "output_dir")
@@ -157,7 +158,14 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
     from datagen.config import check_output_dir
 
     check_output_dir(str(out))  # a path through a file or a read-only folder: one line, before any work
-    out_abs, src_abs = Path(str(out)).resolve(), dataset_dir.resolve()
+    out_path = Path(str(out))
+    if out_path.is_dir() and not (out_path / DATASET_JSON).is_file():
+        # Not an earlier run (that always has dataset.json): do not mix frames into someone's folder.
+        foreign = sorted(p.name for p in out_path.iterdir())
+        if foreign:
+            raise ConfigError(f"output_dir: {out_path} already holds {foreign[:3]} but no {DATASET_JSON}; use a new "
+                              "or empty folder")
+    out_abs, src_abs = out_path.resolve(), dataset_dir.resolve()
     tactile_abs = src_abs / TACTILE_DIR  # the one folder inside a dataset that its manifest skips
     if (out_abs == src_abs or src_abs in out_abs.parents) and not (
             out_abs == tactile_abs or tactile_abs in out_abs.parents):
@@ -166,6 +174,9 @@ def validate_tactile_config(cfg: Mapping[str, Any]) -> TactileSettings:
     optics = get_path(cfg, "optics")
     if optics not in OPTICS:
         raise ConfigError(f"optics: expected one of {', '.join(OPTICS)}, got {optics!r}")
+    for key in ("sensor.width_px", "sensor.height_px"):  # 4096: far above any GelSight, far below an OOM
+        if isinstance(get_path(cfg, key), int) and get_path(cfg, key) > 4096:
+            raise ConfigError(f"{key}: expected an integer in 16..4096, got {get_path(cfg, key)!r}")
     sensor = SensorSpec(
         width_px=_int(cfg, "sensor.width_px", 16),
         height_px=_int(cfg, "sensor.height_px", 16),

@@ -257,6 +257,12 @@ def _gen_other_config_output(t: Path) -> list[str]:
     return [*_GEN_SAFE, f"output_dir={t / 'out'}"]
 
 
+def _gen_foreign_output(t: Path) -> list[str]:
+    (t / "out").mkdir()
+    (t / "out" / "thesis.tex").write_text("mine")
+    return [*_GEN_SAFE, f"output_dir={t / 'out'}"]
+
+
 _GEN_SAFE = ["num_images=1", "resolution=[64,48]", "render.samples=1",
              f"assets_manifest={REPO / 'assets_manifest.yaml'}"]
 
@@ -278,10 +284,13 @@ def _gen_hydra_dir_under_file(t: Path) -> list[str]:
     return [*_GEN_SAFE, f"output_dir={t / 'out'}", f"hydra.run.dir={t / 'afile' / 'logs'}"]
 
 
-def _tdata(*overrides: str, dataset: bool = True) -> Callable[[Path], list[str]]:
+def _tdata(*overrides: str, dataset: bool = True, foreign: bool = False) -> Callable[[Path], list[str]]:
     def setup(t: Path) -> list[str]:
         if dataset:
             _dataset(t / "ds", (0,))
+        if foreign:
+            (t / "ds" / "tactile").mkdir()
+            (t / "ds" / "tactile" / "notes.txt").write_text("not frames")
         return [f"dataset_dir={t / 'ds'}", "limit_fragments=1", "max_frames_per_fragment=1", "progress=false",
                 *(o.replace("{t}", str(t)) for o in overrides)]
 
@@ -372,6 +381,10 @@ CASES = [
     Case("cli-no-command", "cli", _cli_usage(), "datagen"),
     Case("cli-merge-without-out", "cli", _cli_usage("merge"), "out"),
     Case("cli-preview-max-images-not-int", "cli", _cli_usage("preview", "ds", "--max-images", "many"), "many"),
+    Case("gen-output-holds-foreign-files", "gen", _gen_foreign_output, "thesis.tex"),
+    Case("tdata-output-holds-foreign-files", "tdata", _tdata(foreign=True), "notes.txt"),
+    Case("tdata-huge-sensor", "tdata", _tdata("sensor.width_px=100000"), "sensor.width_px"),
+    Case("tdata-dataset-dir-is-file", "tdata", _tdata("dataset_dir={t}/ds/dataset.json"), "not a directory"),
     Case("tdata-missing-dataset-dir", "tdata", _tdata(dataset=False), "dataset_dir"),
     Case("tdata-unknown-key", "tdata", _tdata("sensorr.width_px=3"), "sensorr"),
     Case("tdata-output-inside-dataset", "tdata", _tdata("output_dir={t}/ds/images"), "output_dir"),
