@@ -13,9 +13,8 @@ only three kinds of change, all appended or filled in, never edited:
   ``TRANSFRAG_BENCH_RESULTS``), so the test never writes into the checkout's data/, outputs/ or
   benchmarks/results/.
 
-``make test`` and ``make test-fast`` run with ``PYTEST_ARGS="--collect-only -q"``: the target,
-its marker expression and the collection of the whole suite are checked without the suite
-running itself recursively. A README command whose target has no entry in ``PLANS`` fails: add
+``make test`` and ``make test-fast`` run with ``PYTEST_ARGS="--collect-only -q <this file>"``:
+the target and its marker expression are checked without the suite running itself recursively. A README command whose target has no entry in ``PLANS`` fails: add
 its size overrides here when you document a new one.
 """
 from __future__ import annotations
@@ -77,7 +76,8 @@ def readme_commands(text: str | None = None) -> list[str]:
 # --------------------------------------------------------------------------- how each target runs tiny
 
 TINY_RENDER = "resolution=[96,72] render.samples=1 render.denoiser=NONE render.adaptive_threshold=0"
-COLLECT_ONLY = {"PYTEST_ARGS": "--collect-only -q"}
+# the target and its marker expression, collecting this file (CI's own `make test` collects the rest)
+COLLECT_ONLY = {"PYTEST_ARGS": "--collect-only -q tests/test_readme_commands.py"}
 
 
 @dataclass(frozen=True)
