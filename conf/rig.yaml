@@ -31,7 +31,8 @@ safety:                           # hardware/safety.py: every command is checked
   max_linear_accel: 0.5
   max_joint_speed: 1.0
   max_joint_accel: 1.4
-  max_tool_tilt_deg: 30.0         # the tool points down (within this) everywhere
+  max_tool_tilt_deg: 30.0         # the tool points down (within this) at every target and along every line
+  max_path_tilt_deg: 40.0         # ... and within this along a joint move (joint space bends the tilt a little)
   max_gripper_force: 30.0         # fragile-glass cap (AG-95: 20 % ~ 45 N, 100 % ~ 160 N)
   min_gripper_force: 20.0
 

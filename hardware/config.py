@@ -244,7 +244,8 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
     sf = top.sub("safety")
     _no_unknown(sf, SafetyLimits.__dataclass_fields__)
     spec = {k: float for k in ("max_linear_speed", "max_linear_accel", "max_joint_speed", "max_joint_accel",
-                               "max_tool_tilt_deg", "max_gripper_force", "min_gripper_force", "path_tolerance")}
+                               "max_tool_tilt_deg", "max_path_tilt_deg", "max_gripper_force", "min_gripper_force",
+                               "path_tolerance")}
     sd = SafetyLimits()
     try:  # SafetyLimits checks every limit is finite and in its sane range (hardware/safety.py)
         safety = SafetyLimits(**{k: sf.vec(k, n, getattr(sd, k)) for k, n in (

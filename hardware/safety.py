@@ -37,6 +37,7 @@ _RANGES: dict[str, tuple[float, float, bool, str]] = {
     "max_joint_speed": (0.0, 3.15, False, "rad/s"),  # UR5 joints: 180 deg/s
     "max_joint_accel": (0.0, 15.0, False, "rad/s^2"),
     "max_tool_tilt_deg": (0.0, 180.0, True, "deg"),
+    "max_path_tilt_deg": (0.0, 180.0, True, "deg"),
     "max_gripper_force": (0.0, 100.0, False, "%"),
     "min_gripper_force": (0.0, 100.0, False, "%"),
     "path_tolerance": (1e-4, 0.01, True, "m"),
@@ -65,6 +66,7 @@ class SafetyLimits:
     max_joint_speed: float = 1.0
     max_joint_accel: float = 1.4
     max_tool_tilt_deg: float = 180.0  # angle between the tool z axis and straight down
+    max_path_tilt_deg: float = 180.0  # the same along a joint move (>= max_tool_tilt_deg)
     max_gripper_force: float = 30.0  # percent; AG-95 20 % is about 45 N
     min_gripper_force: float = 20.0
     path_tolerance: float = 0.001
@@ -90,6 +92,9 @@ class SafetyLimits:
             if not (finite and (lo_ <= v if lo_ok else lo_ < v) and v <= hi_):
                 rng = f"{lo_} <= v <= {hi_}" if lo_ok else f"{lo_} < v <= {hi_}"
                 raise ValueError(f"safety.{name}: must be finite with {rng} {unit}, got {v}")
+        if self.max_path_tilt_deg < self.max_tool_tilt_deg:
+            raise ValueError(f"safety.max_path_tilt_deg: {self.max_path_tilt_deg} below "
+                             f"safety.max_tool_tilt_deg {self.max_tool_tilt_deg}")
         if self.min_gripper_force > self.max_gripper_force:
             raise ValueError(f"safety.max_gripper_force: {self.max_gripper_force} below "
                              f"safety.min_gripper_force {self.min_gripper_force}")
@@ -206,7 +211,10 @@ class SafeArm:
         lim, R = self.limits, self.chain.reach()
         P0, R0 = self.chain.points(W[:1])
         allowed = self._excess(P0)[0][0] + 1e-9
-        tilt_allowed = max(lim.max_tool_tilt_deg, float(_tilt_deg(R0)[0])) + 1e-6
+        # A linear move keeps the tool within max_tool_tilt_deg (its knots lie on the slerped line;
+        # 0.05 deg for the chords between them); a joint move within max_path_tilt_deg.
+        limit, slack = (lim.max_tool_tilt_deg, 0.05) if cmd == "move_l" else (lim.max_path_tilt_deg, 1e-6)
+        tilt_allowed = max(limit, float(_tilt_deg(R0)[0])) + slack
         seg_len = [float((np.abs(b - a) @ R).max()) for a, b in zip(W[:-1], W[1:], strict=True)]
         seg_rot = [float(np.abs(b - a).sum()) for a, b in zip(W[:-1], W[1:], strict=True)]
         total = sum(seg_len) or 1.0
@@ -226,7 +234,7 @@ class SafeArm:
                 if bad_tilt.size and (j is None or bad_tilt[0] < j):
                     frac = (done + t[bad_tilt[0]] * L) / total
                     raise SafetyViolation(f"arm: refused {cmd}: the tool tilts {tilt[bad_tilt[0]]:.1f} deg > "
-                                          f"{lim.max_tool_tilt_deg} at {100 * frac:.0f}% of the path")
+                                          f"{limit} at {100 * frac:.0f}% of the path")
                 if j is not None:
                     k = int(bad[bad[:, 0] == j, 1][np.argmax(ex[j, bad[bad[:, 0] == j, 1]])])
                     axis = int(np.argmax(over[j, k]))
@@ -262,18 +270,49 @@ class SafeArm:
                                   f"[{lo[i]:.4f}, {hi[i]:.4f}]) at {100 * k / (len(knots) - 1):.0f}% of the path")
         return knots
 
+    def plan_line(self, q0: np.ndarray, target: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        """(wrist-unwind joints or None, checked joint knots) for a linear move from ``q0``.
+
+        Turning the tool about its axis on successive placements winds the wrist towards its
+        +-360 deg limit, and a line that would take it past is refused by the controller.  When
+        that is the only problem, the move is planned through one safe waypoint: first a joint
+        move that turns that wrist joint a full turn back (the same pose; the path checked like any
+        move_j), then the line.  Anything else that is wrong with the line is refused."""
+        try:
+            knots = self.track_line(q0, target)
+            self.check_joint_path(knots, "move_l")
+            return None, knots
+        except SafetyViolation as e:
+            if "leaves its limits" not in str(e):
+                raise
+            first = e
+        lo, hi = np.asarray(self.limits.joint_min), np.asarray(self.limits.joint_max)
+        for i in (5, 4, 3):  # the wrists: a full turn leaves the TCP where it is (or close by)
+            for shift in (-2 * np.pi, 2 * np.pi):
+                qs = np.asarray(q0, dtype=np.float64).copy()
+                qs[i] += shift
+                if not lo[i] <= qs[i] <= hi[i]:
+                    continue
+                try:
+                    self.check_joint_path(np.stack([q0, qs]), "move_j (wrist unwind)")
+                    knots = self.track_line(qs, target)
+                    self.check_joint_path(knots, "move_l")
+                except SafetyViolation:
+                    continue
+                return qs, knots
+        raise first
+
     # --- Arm interface ---------------------------------------------------------------------------
     def move_l(self, pose: np.ndarray, speed: float, accel: float) -> None:
         entry = {"cmd": "move_l", "pose": np.asarray(pose).tolist(), "speed": speed, "accel": accel}
-        end_q = None
+        end_q = unwind = None
         try:
             self._check_motion(speed, accel, self.limits.max_linear_speed, self.limits.max_linear_accel, "linear")
             self.check_pose(pose)
             # The box is convex, so the straight TCP segment to an in-box target never goes further
             # out than its start; the tilt and the rest of the arm are checked along the line.
             if self.chain is not None:
-                knots = self.track_line(self._start_joints("move_l"), pose)
-                self.check_joint_path(knots, "move_l")
+                unwind, knots = self.plan_line(self._start_joints("move_l"), pose)
                 end_q = knots[-1]
             if self.ik is not None:
                 q = self.ik(np.asarray(pose, dtype=np.float64), self.joints())
@@ -283,6 +322,13 @@ class SafeArm:
         except SafetyViolation as e:
             self.log.add(status="refused", reason=str(e), **entry)
             raise
+        if unwind is not None:  # the planned waypoint, at half the joint limits: a slow turn on the spot
+            js, ja = self.limits.max_joint_speed / 2, self.limits.max_joint_accel / 2
+            log.info("move_l: wrist unwind first (%s)", np.round(unwind, 4).tolist())
+            self._send({"cmd": "move_j", "joints": unwind.tolist(), "speed": js, "accel": ja,
+                        "planned": "wrist unwind before move_l"}, lambda: self._arm.move_j(unwind, js, ja))
+            if self.dry_run:
+                self._virtual_joints = unwind.copy()
         self._send(entry, lambda: self._arm.move_l(pose, speed, accel))
         if self.dry_run:
             self._virtual_pose = np.asarray(pose, dtype=np.float64).copy()

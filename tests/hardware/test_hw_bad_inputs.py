@@ -78,6 +78,8 @@ CASES = [
     ("tilt_nan", lambda c, f: _run(c, f, _seg(f), "safety.max_tool_tilt_deg=nan"), "safety.max_tool_tilt_deg:"),
     ("joint_speed_absurd", lambda c, f: _run(c, f, _seg(f), "safety.max_joint_speed=100"), "safety.max_joint_speed:"),
     ("joint_accel_negative", lambda c, f: _run(c, f, _seg(f), "safety.max_joint_accel=-1"), "safety.max_joint_accel:"),
+    ("path_tilt_below_tool_tilt", lambda c, f: _run(c, f, _seg(f), "safety.max_path_tilt_deg=10"),
+     "safety.max_path_tilt_deg: 10.0 below safety.max_tool_tilt_deg"),
     ("path_tolerance_zero", lambda c, f: _run(c, f, _seg(f), "safety.path_tolerance=0"), "safety.path_tolerance:"),
     ("workspace_inf", lambda c, f: _run(c, f, _seg(f), "safety.workspace_max=[0.45,-0.15,inf]"),
      "safety.workspace_max:"),

@@ -242,7 +242,7 @@ def test_random_joint_moves_between_in_box_poses_never_leave_the_box():
         n_checker = int(np.ceil((np.abs(qb - qa) @ R).max() / (2 * lim.path_tolerance)))
         excess, tilt = _fine_excess(qa, qb, lim, max(8 * n_checker, 200))
         assert excess.max() <= lim.path_tolerance, dict(zip(ARM_POINTS, excess.round(4), strict=True))
-        assert tilt <= lim.max_tool_tilt_deg + 0.25
+        assert tilt <= lim.max_path_tilt_deg + 0.25
     assert accepted >= 40 and refused >= 40, (accepted, refused)  # both kinds really exercised
 
 
@@ -324,4 +324,28 @@ def test_move_l_tilt_is_checked_along_the_line():
     arm.check_pose(b)  # the target alone is fine
     with pytest.raises(SafetyViolation, match=r"move_l: the tool tilts \d+\.\d deg > 30\.0 at \d+% of the path"):
         arm.move_l(b, 0.1, 0.1)
+    assert drv.calls == []
+
+
+def test_move_l_past_the_wrist_limit_is_planned_through_an_unwind():
+    """Successive placements turn the tool and wind wrist 3 towards -360 deg: a line that would
+    pass the limit goes through one planned waypoint (wrist 3 a full turn back, same pose)."""
+    lim = RIG_LIMITS
+    q0 = next(q for q in _solutions(_tool_down(0.0, -0.45, 0.1), lim) if CHAIN.points(q)[0][0, 0, 2] > 0.3).copy()
+    q0[5] = -2 * np.pi + 0.1
+    target = CHAIN.fk(q0) @ vector_to_pose([0, 0, 0, 0, 0, -0.5])  # turn the tool 0.5 rad about its axis
+    drv = JointArm(q0)
+    arm = SafeArm(drv, lim, chain=CHAIN)
+    knots = arm.chain.track_line(q0, target)[0]
+    assert knots[-1, 5] < lim.joint_min[5]  # straight from here the wrist would pass its limit
+    arm.move_l(target, 0.1, 0.1)
+    assert [c[0] for c in drv.calls] == ["move_j", "move_l"]
+    np.testing.assert_allclose(drv.calls[0][1], q0 + [0, 0, 0, 0, 0, 2 * np.pi])
+    assert arm.log.entries[0]["planned"] == "wrist unwind before move_l"
+    # with wrist limits too tight for a full turn back the line is refused, nothing is sent
+    tight = SafetyLimits(**{**vars(lim), "joint_min": (*lim.joint_min[:5], -6.25),
+                            "joint_max": (*lim.joint_max[:5], -0.5)})
+    drv = JointArm(q0)
+    with pytest.raises(SafetyViolation, match="joint q5 leaves its limits"):
+        SafeArm(drv, tight, chain=CHAIN).move_l(target, 0.1, 0.1)
     assert drv.calls == []
