@@ -69,12 +69,8 @@ def _content_hash(shard: Path) -> str | None:
 
 
 def _plan(shards: list[Path]) -> list[_Item]:
+    # Shards passed verify_dataset, so every sample is complete (no incomplete ones to skip).
     per_shard = [list_complete_stems(s) for s in shards]
-    for shard, stems in zip(shards, per_shard, strict=True):
-        metas = list((shard / META_DIR).glob("*.json")) if (shard / META_DIR).is_dir() else []
-        skipped = len(metas) - len(stems)
-        if skipped:
-            warnings.warn(f"merge_shards: {shard}: skipping {skipped} incomplete samples", stacklevel=4)
     hashes = [_content_hash(s) for s in shards]
     taken: dict[int, int] = {}  # image index -> shard that holds it
     items: list[_Item] = []
