@@ -108,8 +108,8 @@ def ik_all(target: np.ndarray, dh: DH = UR5_DH, tol: float = 1e-7) -> list[np.nd
 
 def ik(target: np.ndarray, seed: np.ndarray | None = None, dh: DH = UR5_DH,
        joint_min: np.ndarray | None = None, joint_max: np.ndarray | None = None) -> np.ndarray | None:
-    """The IK solution nearest ``seed`` (each joint shifted by 2 pi towards the seed where that
-    stays inside the limits), or None when the pose is unreachable."""
+    """The IK solution nearest ``seed`` in joint space (each joint shifted by 2 pi towards the seed
+    where that stays inside the limits), or None when the pose is unreachable."""
     seed = np.zeros(6) if seed is None else np.asarray(seed, dtype=np.float64).reshape(6)
     lo = np.full(6, -2 * np.pi) if joint_min is None else np.asarray(joint_min, dtype=np.float64)
     hi = np.full(6, 2 * np.pi) if joint_max is None else np.asarray(joint_max, dtype=np.float64)
@@ -119,7 +119,9 @@ def ik(target: np.ndarray, seed: np.ndarray | None = None, dh: DH = UR5_DH,
         q = np.where(q > hi, q - 2 * np.pi, np.where(q < lo, q + 2 * np.pi, q))
         if np.any(q < lo) or np.any(q > hi):
             continue
-        cost = float(np.abs(q - seed).max())
+        # Euclidean, not the largest joint change: a tool turned by nearly pi about its axis
+        # (wrist 3 alone) must not lose to the flipped wrist (q4, q5, q6 each changed by ~pi).
+        cost = float(np.linalg.norm(q - seed))
         if cost < best_cost:
             best, best_cost = q, cost
     return best

@@ -349,3 +349,13 @@ def test_move_l_past_the_wrist_limit_is_planned_through_an_unwind():
     with pytest.raises(SafetyViolation, match="joint q5 leaves its limits"):
         SafeArm(drv, tight, chain=CHAIN).move_l(target, 0.1, 0.1)
     assert drv.calls == []
+
+
+def test_ik_keeps_the_wrist_branch_for_a_half_turn_of_the_tool():
+    """The sim arm's move_l jumps to kin.ik's nearest solution: for a tool turned 179 deg about its
+    axis that must be wrist 3 turning, not the flipped wrist (demo seed 0 flipped, and the joint
+    move back to the viewing pose then tilted the tool 90 deg)."""
+    q = np.array([1.25, -1.4, 1.8, -1.98, -1.52, 0.3])
+    target = kin.fk(q) @ vector_to_pose([0, 0, 0, 0, 0, np.radians(179.0)])
+    best = kin.ik(target, q)
+    assert best[4] == pytest.approx(q[4], abs=1e-6) and best[5] == pytest.approx(q[5] + np.radians(179.0), abs=1e-6)
