@@ -47,6 +47,11 @@ class FaceConfig:
     min_overlap_mm2: float = 15.0
     max_axis_deg: float = 25.0
     max_gap_mm: float = 3.0
+    # Subtract a fit in (1, z, z^2, s, s z) before the high-pass: removes the slant and the gel's wrap
+    # across the thickness, which the normalised blur leaves at the band's edges and which is the same
+    # (complementary) for any two faces of opposite slant. Off by default: the session-4 benchmarks ran
+    # without it (docs/reassembly.md, "Touch on the fracture face").
+    detrend: bool = False
 
     def __post_init__(self) -> None:
         v.positive(self, "step_mm", "highpass_mm", "min_overlap_mm2", "max_gap_mm")
@@ -122,6 +127,14 @@ def face_patch(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float
     er = int(round(cfg.erode_mm / cfg.step_mm))
     if er > 0:
         inside = cv2.erode(inside.astype(np.uint8), np.ones((2 * er + 1,) * 2, np.uint8)).astype(bool)
+    if cfg.detrend and inside.sum() >= 10:
+        rr, cc = np.nonzero(inside)
+        z, s_ = rr.astype(float), cc.astype(float)
+        z, s_ = (z - z.mean()) / max(z.std(), 1.0), (s_ - s_.mean()) / max(s_.std(), 1.0)
+        basis = np.column_stack([np.ones_like(z), z, z * z, s_, s_ * z])
+        coef, *_ = np.linalg.lstsq(basis, hs[rr, cc], rcond=None)
+        hs = hs.copy()
+        hs[rr, cc] -= basis @ coef
     low = _normalised_blur(hs, inside, cfg.highpass_mm / cfg.step_mm)
     relief = np.where(inside, hs - low, np.nan)
     rows, cols = relief.shape

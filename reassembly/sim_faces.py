@@ -12,7 +12,7 @@ the press pose carries its pose error (0.3 mm / 1 deg by default).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,6 +32,10 @@ class FacePressConfig:
     standoff_mm: float = 4.0  # the sensor starts this far outside the outline and advances to touch
     # press depth past first touch (the AG-95's gel squeeze, hardware/sim/world.py)
     depth_mm: tuple[float, float] = (0.6, 1.1)
+    # Arcs no frame touched (a recess of the undulating face behind the pad's first contact) are pressed
+    # again this many times, harder (the AG-95 at full force squeezes the gel by up to ~1.2-1.4 mm).
+    retouch_passes: int = 1
+    retouch_depth_mm: tuple[float, float] = (1.1, 1.4)
     pose_noise_mm: float = 0.3
     pose_noise_deg: float = 1.0
     min_contact_px: int = 400
@@ -43,6 +47,8 @@ class FacePressConfig:
 
     def __post_init__(self) -> None:
         v.positive(self, "standoff_mm")
+        if not (isinstance(self.retouch_passes, int) and self.retouch_passes >= 0):
+            v.fail(self, "retouch_passes", "must be an integer >= 0", self.retouch_passes)
         v.non_negative(self, "pose_noise_mm", "pose_noise_deg")
 
 
@@ -133,32 +139,54 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
 
     ``report`` (a dict) receives the plan (presses, grasps, planned coverage, rig seconds) and the
     coverage measured from the presses' actual contact: broken-outline points within 0.5 mm of a touched
-    column of some patch, as a share of the broken length.
+    column of some patch, as a share of the broken length, after the first pass and after the retouches.
     """
     cfg = cfg or FacePressConfig()
     contour = frag.contour_mm(0.5) if contour_mm is None else np.asarray(contour_mm)
     flags = frag.fracture_flags(contour) if broken is None else np.asarray(broken, dtype=bool)
+    seg = np.linalg.norm(np.roll(contour, -1, axis=0) - contour, axis=1)
+    length = 0.5 * (seg + np.roll(seg, 1))
+    total = float(length[flags].sum())
     plan = plan_edge_sampling(contour, flags, cfg.plan)
     cal = default_calibration() if cfg.reconstruct else None
     out: list[FacePatch] = []
-    for i, n in zip(plan.indices, plan.normals, strict=True):
-        patch = press_face(frag, contour[i], n, rng, cfg, cal)
-        if patch is not None:
-            patch.meta["contour_index"] = int(i)
-            out.append(patch)
-    if report is not None:
-        seg = np.linalg.norm(np.roll(contour, -1, axis=0) - contour, axis=1)
-        length = 0.5 * (seg + np.roll(seg, 1))
-        touched = np.zeros(len(contour), dtype=bool)
-        if out:
-            from scipy.spatial import cKDTree
 
-            pts = np.vstack([p.touched_points_mm() for p in out])
-            if len(pts):
-                d, _ = cKDTree(pts).query(contour, k=1)
-                touched = d < 0.5
-        total = float(length[flags].sum())
+    def press_plan(p, c: FacePressConfig) -> None:
+        for i, n in zip(p.indices, p.normals, strict=True):
+            patch = press_face(frag, contour[i], n, rng, c, cal)
+            if patch is not None:
+                patch.meta["contour_index"] = int(i)
+                out.append(patch)
+
+    press_plan(plan, cfg)
+    first = _touched(contour, out)
+    touched, n_retouch = first, 0
+    for _ in range(cfg.retouch_passes):
+        gaps = flags & ~touched
+        if length[gaps].sum() < cfg.plan.min_gain_mm:
+            break
+        again = plan_edge_sampling(contour, gaps, cfg.plan)
+        n_retouch += len(again.indices)
+        press_plan(again, replace(cfg, depth_mm=cfg.retouch_depth_mm))
+        touched = _touched(contour, out)
+    if report is not None:
         report.update(plan.to_json())
-        report.update(planned_coverage=plan.coverage, measured_coverage=float(length[flags & touched].sum() / total)
-                      if total > 0 else 1.0, frames=len(out))
+        def share(m: np.ndarray) -> float:
+            return float(length[flags & m].sum() / total) if total > 0 else 1.0
+
+        report.update(planned_coverage=plan.coverage, measured_coverage_first_pass=share(first),
+                      measured_coverage=share(touched), retouch_presses=n_retouch, frames=len(out),
+                      rig_seconds=plan.rig_seconds + n_retouch * cfg.plan.seconds_per_grasp)
     return out
+
+
+def _touched(contour: np.ndarray, patches: list[FacePatch], tol_mm: float = 0.5) -> np.ndarray:
+    """Contour points within ``tol_mm`` of a touched column of some patch."""
+    from scipy.spatial import cKDTree
+
+    pts = [p.touched_points_mm() for p in patches]
+    pts = [p for p in pts if len(p)]
+    if not pts:
+        return np.zeros(len(contour), dtype=bool)
+    d, _ = cKDTree(np.vstack(pts)).query(contour, k=1)
+    return d < tol_mm

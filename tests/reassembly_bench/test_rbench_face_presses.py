@@ -1,0 +1,42 @@
+"""Simulated side presses on a broken pane: mates' faces interlock at the true transform, not slid or smoothed."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from reassembly.face_match import face_score
+from reassembly.geometry import make_transform
+from reassembly.sim_faces import FacePressConfig, sample_face_presses
+from reassembly.sim_scenes import break_object, gt_pair_transform, true_neighbours
+
+
+@pytest.fixture(scope="module")
+def pane():
+    obj = break_object("pane_t", "pane", "glass", np.random.default_rng(11), "complete", 0.25, (2, 2),
+                       ranges={"pane": {"width": (0.05, 0.05), "depth": (0.04, 0.04)}})
+    a, b = true_neighbours(obj.fragments)[0]
+    frags = {f.id: f for f in obj.fragments}
+    return frags[a], frags[b]
+
+
+@pytest.mark.slow
+def test_mates_interlock_at_truth_and_not_slid_or_without_relief(pane) -> None:
+    a, b = pane
+    cfg = FacePressConfig()
+    rep: dict = {}
+    pa = sample_face_presses(a, np.random.default_rng(0), cfg, report=rep)
+    pb = sample_face_presses(b, np.random.default_rng(1), cfg)
+    assert rep["measured_coverage"] >= 0.8 and rep["planned_coverage"] >= 0.9
+    T = gt_pair_transform(a, b)
+    right = face_score(pa, pb, T)
+    assert right.n_pairs >= 1 and right.score > 0.35
+    # Slid 6 mm along the break (far beyond the pose-error search): the reliefs no longer meet.
+    slid = make_transform(0.0, *(6.0 * pa[0].axis)) @ T
+    assert face_score(pa, pb, slid).score < right.score - 0.15
+    # Control: the generator's faces without the fine relief carry no interlock signal.
+    smooth = replace(cfg, relief=False)
+    qa = sample_face_presses(a, np.random.default_rng(0), smooth)
+    qb = sample_face_presses(b, np.random.default_rng(1), smooth)
+    assert face_score(qa, qb, T).score < right.score - 0.2
