@@ -14,8 +14,9 @@ only three kinds of change, all appended or filled in, never edited:
   benchmarks/results/.
 
 ``make test`` and ``make test-fast`` run with ``PYTEST_ARGS="--collect-only -q <this file>"``:
-the target and its marker expression are checked without the suite running itself recursively. A README command whose target has no entry in ``PLANS`` fails: add
-its size overrides here when you document a new one.
+the target and its marker expression are checked without the suite running itself recursively.
+A README command whose target has no entry in ``PLANS`` fails: add its size overrides here when
+you document a new one.
 """
 from __future__ import annotations
 
@@ -108,6 +109,8 @@ PLANS: dict[str, Plan] = {
     "train-material": Plan("experiment=material_smoke visual_size=32 tactile_size=32 trainer.max_epochs=1 "
                            "logger=csv hydra.run.dir={out}/run", marks=("slow", "train")),
     "demo": Plan("--out {out}/demo --resolution 96 72 --samples 1 --fragments 2 3 -q", marks=("slow", "blender")),
+    "rig-sim": Plan("run.out_dir={out}/rig", marks=("slow", "train")),
+    "rig-selftest": Plan(marks=()),
     "bench": Plan("--default-images 0 --fast-images 1 --rss-frames 0 --fracture-repeats 1",
                   marks=("slow", "blender")),
     "bench-seg": Plan("--size 32 --batch 2 --steps 1 --reps 1 --out {out}/segmentation.json", marks=("slow", "train")),
@@ -115,7 +118,7 @@ PLANS: dict[str, Plan] = {
     "bench-retrieval": Plan("--queries 1 --out {out}/retrieval_scaling.json"),
 }
 # The README's placeholder words (filled with what an earlier README command made).
-PLACEHOLDERS = ("DIR", "CKPT", "REPORT_DIR")
+PLACEHOLDERS = ("DIR", "CKPT", "MODEL", "REPORT_DIR")
 # Targets that read the tactile frames of DIR as well as DIR.
 NEEDS_TACTILE = {"train-tactile", "train-material", "bench-material"}
 # The dataset every DIR stands for: enough fragments for every split of the trainings.
@@ -179,7 +182,7 @@ def first_command(target: str) -> str:
 
 
 def out_dir(workdir: Path, command: str) -> Path:
-    return workdir / re.sub(r"[^A-Za-z0-9_.-]+", "_", command)[:80]
+    return workdir / re.sub(r"[^A-Za-z0-9_-]+", "_", command)[:80]
 
 
 # --------------------------------------------------------------------------- shared artefacts
@@ -224,8 +227,16 @@ def checkpoint(dataset: Path, workdir: Path, source_runs: dict) -> Path:
     return best[-1]
 
 
+@pytest.fixture(scope="module")
+def model(checkpoint: Path, workdir: Path, source_runs: dict) -> Path:
+    command = first_command("export")
+    out = out_dir(workdir, command)
+    source_runs[command] = run_readme_command(command, out, {"CKPT": str(checkpoint)})
+    return out / "export" / "model.onnx"
+
+
 # fixture that runs each command whose output later commands use
-SOURCE_FIXTURES = {"dataset": "dataset", "tactile-dataset": "tactile", "train": "checkpoint"}
+SOURCE_FIXTURES = {"dataset": "dataset", "tactile-dataset": "tactile", "train": "checkpoint", "export": "model"}
 
 
 # --------------------------------------------------------------------------- the tests
@@ -272,6 +283,8 @@ def test_readme_command_runs_as_written(command: str, request: pytest.FixtureReq
         fills["DIR"] = str(request.getfixturevalue("dataset"))
     if "CKPT" in used:
         fills["CKPT"] = str(request.getfixturevalue("checkpoint"))
+    if "MODEL" in used:
+        fills["MODEL"] = str(request.getfixturevalue("model"))
     if target in NEEDS_TACTILE:
         request.getfixturevalue("tactile")
 
@@ -309,5 +322,7 @@ def _check_outputs(target: str, out: Path, fills: dict[str, str]) -> None:
         assert list((out / "bench_results").glob("*.json")), f"{target} wrote no results JSON"
     elif target in ("bench-seg", "bench-retrieval"):
         assert list(out.glob("*.json")), f"{target} wrote no results JSON"
+    elif target == "rig-sim":
+        assert list((out / "rig" / "steps").glob("*.json")), "rig-sim wrote no step log"
     elif target == "demo":
         assert (out / "demo" / "report.json").is_file()
