@@ -32,7 +32,8 @@ class FaceConfig:
 
     ``step_mm``: grid of the patch (the Mini's 0.063 mm/px, halved). ``highpass_mm``: Gaussian scale
     removed from the height (the press's tilt, the outline's bow and the mm-scale sheet are pose, not
-    relief). ``erode_mm``: the contact boundary is dropped (the gel's skirt smears it).
+    relief). ``erode_mm``: the contact boundary is dropped (the gel's skirt and its wrap over the face's
+    edges smear it). Defaults set on the tuning dish (seed 5 of the diagnostic), not on benchmark seeds.
     ``search_s_mm`` / ``search_z_mm``: slide searched along the edge / across the thickness (the
     robot's pose error, 0.3 mm / 1 deg, and the fusion's residual). ``min_overlap_mm2``: a pair of
     patches overlapping less than this is not compared. ``max_axis_deg``: two patches whose edge
@@ -40,8 +41,8 @@ class FaceConfig:
     """
 
     step_mm: float = 0.125
-    highpass_mm: float = 0.8
-    erode_mm: float = 0.25
+    highpass_mm: float = 0.5
+    erode_mm: float = 0.7
     search_s_mm: float = 1.5
     search_z_mm: float = 0.5
     min_overlap_mm2: float = 15.0
@@ -49,9 +50,10 @@ class FaceConfig:
     max_gap_mm: float = 3.0
     # Subtract a fit in (1, z, z^2, s, s z) before the high-pass: removes the slant and the gel's wrap
     # across the thickness, which the normalised blur leaves at the band's edges and which is the same
-    # (complementary) for any two faces of opposite slant. Off by default: the session-4 benchmarks ran
-    # without it (docs/reassembly.md, "Touch on the fracture face").
-    detrend: bool = False
+    # (complementary) for any two faces of opposite slant. With it (and the 0.7 mm erosion that drops the
+    # wrap at the face's top and bottom edges) what is compared is the fine relief; without it, mostly the
+    # face's shape across the thickness (docs/reassembly.md, "Touch on the fracture face").
+    detrend: bool = True
 
     def __post_init__(self) -> None:
         v.positive(self, "step_mm", "highpass_mm", "min_overlap_mm2", "max_gap_mm")
