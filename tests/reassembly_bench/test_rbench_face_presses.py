@@ -1,10 +1,11 @@
 """Simulated side presses on a broken pane: coverage of the plan, and mates' faces interlock at the true transform.
 
-What this does not claim: the separation comes mostly from the face's shape across the thickness (slant
-and waviness of the generator's jagged sheet, complementary on mates); the fine relief of
-``datagen.geometry.relief`` adds little at the simulated sensor noise and pose error (docs/reassembly.md).
+The relief-free control keeps part of the score (0.56 against 0.86 here): the face's shape across the
+thickness is complementary on mates too; the fine relief is what lifts it (docs/reassembly.md).
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,7 +26,7 @@ def pane():
 
 
 @pytest.mark.slow
-def test_mates_interlock_at_truth_and_not_when_slid(pane) -> None:
+def test_mates_interlock_at_truth_not_when_slid_or_without_relief(pane) -> None:
     a, b = pane
     cfg = FacePressConfig()
     rep: dict = {}
@@ -34,7 +35,12 @@ def test_mates_interlock_at_truth_and_not_when_slid(pane) -> None:
     assert rep["measured_coverage"] >= 0.8 and rep["planned_coverage"] >= 0.9
     T = gt_pair_transform(a, b)
     right = face_score(pa, pb, T)
-    assert right.n_pairs >= 1 and right.score > 0.35
+    assert right.n_pairs >= 1 and right.score > 0.7
     # Slid 6 mm along the break (far beyond the pose-error search): the reliefs no longer meet.
     slid = make_transform(0.0, *(6.0 * pa[0].axis)) @ T
-    assert face_score(pa, pb, slid).score < right.score - 0.08
+    assert face_score(pa, pb, slid).score < right.score - 0.3
+    # Control: the generator's faces without the fine relief (same presses, same noise draws).
+    smooth = replace(cfg, relief=False)
+    qa = sample_face_presses(a, np.random.default_rng(0), smooth)
+    qb = sample_face_presses(b, np.random.default_rng(1), smooth)
+    assert face_score(qa, qb, T).score < right.score - 0.2
