@@ -37,29 +37,34 @@ class FaceEvidence:
         return face_score(self.a, self.b, T_ab, self.config)
 
     def refine(self, T_ab: np.ndarray, fs: FaceScore | None = None) -> np.ndarray:
-        """``T_ab`` moved by the least-squares translation that the agreeing patches' slides ask for.
+        """``T_ab`` moved along the shared face by the slide the agreeing patches ask for.
 
-        Each agreement says: B's relief lines up with A's when B moves by -shift along A's edge axis
-        (and the face normal is left to the outline: a slide across the face changes no relief).
+        Each agreement says: B's relief lines up with A's when B moves by -shift along A's edge axis.
+        The move across the face is left to the outline (a slide across the face changes no relief),
+        and the slide is weighted against the outline's own uncertainty and capped at the search range.
         """
         fs = fs if fs is not None else self.score(T_ab)
-        rows, rhs, w = [], [], []
-        for i, _, ag in fs.agreements:
-            if ag.ncc < self.min_ncc:
-                continue
-            rows.append(self.a[i].axis)
-            rhs.append(-ag.shift_s_mm)
-            w.append(ag.ncc * ag.overlap_mm2)
-        if not rows:
+        keep = [(self.a[i].axis, ag) for i, _, ag in fs.agreements if ag.ncc >= self.min_ncc]
+        if not keep:
             return T_ab
-        axes, shifts, w = np.asarray(rows), np.asarray(rhs), np.asarray(w)
-        sw = np.sqrt(w)
-        # Minimum-norm solution: with all faces parallel only the along-face component is fixed.
-        t, *_ = np.linalg.lstsq(axes * sw[:, None], shifts * sw, rcond=1e-3)
-        n = len(shifts)
-        scatter = float((w * (axes @ t - shifts) ** 2).sum() / w.sum()) if n > 1 else 0.0
+        # One slide along the shared face: the agreeing patches' axes, signs aligned to the best one's.
+        # (A 2D least-squares fit over near-parallel axes is ill-conditioned: it turned 1 mm slides into
+        # 2-5 mm moves across the face in exp5's quick run.)
+        ref = max(keep, key=lambda k: k[1].ncc * k[1].overlap_mm2)[0]
+        shifts, w = [], []
+        for axis, ag in keep:
+            c = float(axis @ ref)
+            if abs(c) < np.cos(np.radians(self.config.max_axis_deg)):
+                continue  # another face: its slide is not along this one
+            shifts.append(-ag.shift_s_mm * np.sign(c))
+            w.append(ag.ncc * ag.overlap_mm2)
+        shifts_a, w_a = np.asarray(shifts), np.asarray(w)
+        slide = float((w_a * shifts_a).sum() / w_a.sum())
+        n = len(shifts_a)
+        scatter = float((w_a * (shifts_a - slide) ** 2).sum() / w_a.sum()) if n > 1 else 0.0
         var_touch = (scatter + 2.0 * self.press_pose_sigma_mm**2) / n  # two presses' pose errors per agreement
         gain = self.outline_slide_sigma_mm**2 / (self.outline_slide_sigma_mm**2 + var_touch)
+        slide = float(np.clip(gain * slide, -self.config.search_s_mm, self.config.search_s_mm))
         out = np.array(T_ab, dtype=float, copy=True)
-        out[:2, 2] += gain * t
+        out[:2, 2] += slide * ref
         return out

@@ -104,3 +104,22 @@ def test_relief_field_is_complementary_across_a_shared_face() -> None:
 def test_face_config_rejects_bad_values(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=f"FaceConfig.{field}"):
         FaceConfig(**{field: value})
+
+
+def test_refine_slides_along_the_face_only_and_within_the_search() -> None:
+    from reassembly.matching.face import FaceEvidence
+
+    rng = np.random.default_rng(5)
+    T = make_transform(0.4, 3.0, -2.0)
+    pa, pb = _pair(rng, T)
+    ev = FaceEvidence([pa], [pb])
+    for slide in (0.8, -1.2):
+        off = make_transform(0.0, *(slide * pa.axis)) @ T
+        refined = ev.refine(off)
+        move = refined[:2, 2] - off[:2, 2]
+        assert abs(move @ pa.normal) < 1e-9  # nothing across the face
+        assert np.linalg.norm(move) <= ev.config.search_s_mm + 1e-9
+        # It moves back towards the truth (by the gain of the touch slide against the outline's).
+        err_before = abs((off[:2, 2] - T[:2, 2]) @ pa.axis)
+        err_after = abs((refined[:2, 2] - T[:2, 2]) @ pa.axis)
+        assert err_after < 0.6 * err_before
