@@ -76,6 +76,7 @@ def test_low_bounce_limits_would_render_glass_black(rng):
 
 def test_gpu_request_without_gpu_is_a_clear_error():
     from datagen.blender import render as blender_render
+    from datagen.ranges import ConfigError
 
     blender_render.reset_blender()
     cfg = {"device": "GPU", "samples": 1, "adaptive_threshold": 0.0, "denoiser": "NONE", "threads": 0,
@@ -83,7 +84,7 @@ def test_gpu_request_without_gpu_is_a_clear_error():
            "transparent_max_bounces": 8, "caustics": False}
     try:
         info = blender_render.configure(cfg, 16, 16)
-    except RuntimeError as exc:  # the usual case here: no GPU
+    except ConfigError as exc:  # the usual case here: no GPU (a config error since 28aeeb8: exit 2, one line)
         assert "render.device: GPU was asked for but Cycles found no GPU" in str(exc)
     else:
         assert info["device"] in blender_render.GPU_BACKENDS
