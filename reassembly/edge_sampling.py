@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reassembly import _validate as v
+from reassembly.geometry import tangents_and_inward_normals, vertex_lengths
 
 
 @dataclass(frozen=True)
@@ -66,12 +67,6 @@ class SidePressPlan:
                 "rig_seconds": self.rig_seconds}
 
 
-def _normals(contour: np.ndarray, window: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    tangent = np.roll(contour, -window, axis=0) - np.roll(contour, window, axis=0)
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
-    return tangent, np.column_stack([-tangent[:, 1], tangent[:, 0]])  # CCW: interior on the left
-
-
 def press_footprint(contour: np.ndarray, i: int, inward: np.ndarray, cfg: EdgeSamplingConfig) -> np.ndarray:
     """Contour points a press at point ``i`` along ``inward`` touches (bool mask).
 
@@ -107,13 +102,12 @@ def plan_edge_sampling(contour_mm: np.ndarray, broken: np.ndarray, config: EdgeS
         raise ValueError(f"plan_edge_sampling.contour_mm: expected (N >= 3, 2), got {pts.shape}")
     if flags.shape != (len(pts),):
         raise ValueError(f"plan_edge_sampling.broken: shape {flags.shape} != ({len(pts)},)")
-    seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
-    length = 0.5 * (seg + np.roll(seg, 1))  # arc length each point stands for
+    length = vertex_lengths(pts)
     total = float(length[flags].sum())
-    _, inward = _normals(pts)
+    _, inward = tangents_and_inward_normals(pts)
     touched = np.zeros(len(pts), dtype=bool)
     chosen: list[int] = []
-    spacing = float(np.median(seg)) if len(seg) else 1.0
+    spacing = float(np.median(np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)))  # typical vertex spacing
     stride = max(int(round(cfg.candidate_step_mm / max(spacing, 1e-9))), 1)
     cands = np.flatnonzero(flags)[::stride]
     foot = {int(i): press_footprint(pts, int(i), inward[i], cfg) for i in cands}

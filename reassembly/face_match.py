@@ -160,18 +160,6 @@ class PatchAgreement:
     shift_z_mm: float
 
 
-def _ncc(a: np.ndarray, b: np.ndarray, min_n: int) -> tuple[float, int]:
-    ok = np.isfinite(a) & np.isfinite(b)
-    n = int(ok.sum())
-    if n < min_n:
-        return -np.inf, n
-    x, y = a[ok], b[ok]
-    x = x - x.mean()
-    y = y - y.mean()
-    den = float(np.sqrt((x * x).sum() * (y * y).sum()))
-    return (float((x * y).sum() / den) if den > 0 else 0.0), n
-
-
 def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: FaceConfig | None = None,
                     search_s_mm: float | None = None) -> PatchAgreement | None:
     """How well B's face (carried into A's frame by ``T_ab``) complements A's; None if they do not face."""
@@ -202,7 +190,7 @@ def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: Face
     z_a = pa.z0_mm + np.arange(rows) * pa.step_mm
     min_n = int(cfg.min_overlap_mm2 / pa.step_mm**2)
     rng_s = cfg.search_s_mm if search_s_mm is None else search_s_mm
-    neg_b = np.where(pb.valid, -pb.relief, np.nan).astype(np.float32)
+    neg_b = (-pb.relief).astype(np.float32)  # NaN stays NaN off the contact
     # Only A's touched rows and columns matter: crop to them.
     ra, ca = np.nonzero(pa.valid)
     if len(ra) < min_n:

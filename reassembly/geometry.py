@@ -103,6 +103,20 @@ def arc_lengths(points: np.ndarray, closed: bool = True) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
 
 
+def vertex_lengths(points: np.ndarray) -> np.ndarray:
+    """Arc length each vertex of a closed curve stands for: half of each adjacent segment."""
+    seg = np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)
+    return 0.5 * (seg + np.roll(seg, 1))
+
+
+def tangents_and_inward_normals(contour: np.ndarray, window: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents (central difference over +/- ``window`` vertices) and inward normals of a closed
+    CCW contour (the interior lies on the left of the tangent)."""
+    tangent = np.roll(contour, -window, axis=0) - np.roll(contour, window, axis=0)
+    tangent = tangent / np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+    return tangent, np.column_stack([-tangent[:, 1], tangent[:, 0]])
+
+
 def resample_polyline(points: np.ndarray, spacing: float | None = None, n: int | None = None,
                       closed: bool = True) -> np.ndarray:
     """Uniform resampling by arc length, either at ``spacing`` or to ``n`` points."""

@@ -21,6 +21,7 @@ from datagen.tactile_sim.depth import mesh_to_sensor_mm, rasterize_depth
 from reassembly import _validate as v
 from reassembly.edge_sampling import EdgeSamplingConfig, plan_edge_sampling
 from reassembly.face_match import FaceConfig, FacePatch, face_patch
+from reassembly.geometry import vertex_lengths
 from reassembly.sim_scenes import SimFragment
 from reassembly.tactile import default_calibration, reconstruct
 
@@ -144,8 +145,7 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
     cfg = cfg or FacePressConfig()
     contour = frag.contour_mm(0.5) if contour_mm is None else np.asarray(contour_mm)
     flags = frag.fracture_flags(contour) if broken is None else np.asarray(broken, dtype=bool)
-    seg = np.linalg.norm(np.roll(contour, -1, axis=0) - contour, axis=1)
-    length = 0.5 * (seg + np.roll(seg, 1))
+    length = vertex_lengths(contour)
     total = float(length[flags].sum())
     plan = plan_edge_sampling(contour, flags, cfg.plan)
     cal = default_calibration() if cfg.reconstruct else None

@@ -34,7 +34,7 @@ from datagen.geometry.relief import RELIEF_AMPLITUDE_MM, FaceRelief
 from datagen.placement import resting_poses
 from datagen.tactile_sim import Contact, SimConfig, simulate_press
 from reassembly.contour import FusedContour, FusionConfig, fuse_contour, visual_contour_mm
-from reassembly.geometry import apply_transform, make_transform
+from reassembly.geometry import apply_transform, make_transform, tangents_and_inward_normals
 from reassembly.tactile import default_calibration, reconstruct
 from reassembly.types import MATERIALS, TactileProfile
 
@@ -385,9 +385,7 @@ def sample_edge_profiles(frag: SimFragment, rng: np.random.Generator,
     cfg = cfg or TactileSampling()
     contour = frag.contour_mm(0.5)
     broken = frag.fracture_flags(contour)
-    tangent = np.roll(contour, -4, axis=0) - np.roll(contour, 4, axis=0)
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
-    inward = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # CCW contour: interior on the left
+    tangent, inward = tangents_and_inward_normals(contour)
     from reassembly.matching.edgeset import _circular_runs
 
     cal = default_calibration() if cfg.reconstruct else None

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from reassembly.edge_sampling import EdgeSamplingConfig, plan_edge_sampling, press_footprint
-from reassembly.geometry import ensure_ccw
+from reassembly.geometry import ensure_ccw, tangents_and_inward_normals
 
 
 def _square(side: float = 40.0, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
@@ -35,10 +35,7 @@ def test_evenly_spaced_presses_of_the_old_sampling_leave_gaps_the_plan_closes() 
     pts, broken = _square()
     cfg = EdgeSamplingConfig()
     idx = np.flatnonzero(broken)[::48]
-    _, inward = np.zeros(2), None
-    from reassembly.edge_sampling import _normals
-
-    _, inward = _normals(pts)
+    _, inward = tangents_and_inward_normals(pts)
     touched = np.zeros(len(pts), dtype=bool)
     for i in idx:
         touched |= press_footprint(pts, int(i), inward[i], cfg)
