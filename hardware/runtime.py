@@ -265,9 +265,10 @@ def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog, contact
 def classify(classifier: Any, rgb: np.ndarray, det: Detection, tactile: np.ndarray | None) -> str | None:
     if classifier is None:
         return None
-    ys, xs = np.nonzero(det.mask)
-    crop = rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
-    label, _ = classifier(crop, tactile)
+    # The full frame and the mask go to the classifier: its I/O contract (core.contracts.material, with
+    # the margin read from the export's metadata) makes the crop, the same one training made.  A crop cut
+    # here drifted from training's (tight box vs 0.1 margin, issue 14).
+    label, _ = classifier(rgb, det.mask, tactile)
     return label
 
 

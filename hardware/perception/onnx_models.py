@@ -161,7 +161,12 @@ class OnnxClassifier:
         if not self.classes:
             raise ModelFileError(f"{key}: {path}: metadata names no classes")
 
-    def __call__(self, crop_rgb: np.ndarray, tactile_rgb: np.ndarray | None = None) -> tuple[str, np.ndarray]:
+    def __call__(self, frame_rgb: np.ndarray, mask: np.ndarray | None = None,
+                 tactile_rgb: np.ndarray | None = None) -> tuple[str, np.ndarray]:
+        if mask is not None:
+            ys, xs = np.nonzero(mask)
+            frame_rgb = frame_rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
+        crop_rgb = frame_rgb
         feed: dict[str, np.ndarray] = {}
         for name in self.inputs:
             if name == "has_tactile":
