@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from scipy import fft as sfft
 
 from reassembly import _validate as v
 
@@ -79,6 +80,9 @@ class FacePatch:
     axis: np.ndarray
     normal: np.ndarray
     meta: dict = field(default_factory=dict)
+    # FFTs of this patch as the "A" side of ``patch_agreement``, per search shape: a patch is compared
+    # under hundreds of candidate transforms, and its own transforms never change.
+    _fft_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def valid(self) -> np.ndarray:
@@ -185,60 +189,85 @@ def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: Face
     if abs(b) > 0.5 * (width_a + width_b) - 1.0:  # no overlap along the edge even after the search
         return None
     zsign = -1.0 if flip else 1.0
-    rows, cols = pa.relief.shape
-    s_a = pa.s0_mm + np.arange(cols) * pa.step_mm
-    z_a = pa.z0_mm + np.arange(rows) * pa.step_mm
     min_n = int(cfg.min_overlap_mm2 / pa.step_mm**2)
     rng_s = cfg.search_s_mm if search_s_mm is None else search_s_mm
-    neg_b = (-pb.relief).astype(np.float32)  # NaN stays NaN off the contact
-    # Only A's touched rows and columns matter: crop to them.
-    ra, ca = np.nonzero(pa.valid)
-    if len(ra) < min_n:
-        return None
-    r0, r1, c0, c1 = ra.min(), ra.max() + 1, ca.min(), ca.max() + 1
-    rel_a = pa.relief[r0:r1, c0:c1]
-    s_a, z_a = s_a[c0:c1], z_a[r0:r1]
-    m_a = np.isfinite(rel_a)
-    x_a = np.where(m_a, rel_a, 0.0)
-    n_rows, n_cols = rel_a.shape
     k_max = int(np.ceil(rng_s / pa.step_mm))
-    # B resampled once per z slide on A's grid widened by the s search; the s slides are then one
+    k_z = int(np.floor(cfg.search_z_mm / pa.step_mm + 1e-9))
+    spec = _a_side(pa, flip, k_max, k_z)
+    if spec is None or spec.n_valid < min_n:
+        return None
+    # B resampled once on A's grid widened by the s and z searches; every (z, s) slide is then one 2D
     # FFT correlation of the running sums (masked NCC at every integer slide at once).
-    s_ext = s_a[0] + (np.arange(n_cols + 2 * k_max) - k_max) * pa.step_mm
-    col_b = ((a * s_ext + b) - pb.s0_mm) / pb.step_mm
+    col_b = ((a * spec.s_ext + b) - pb.s0_mm) / pb.step_mm
     if col_b.max() < 0 or col_b.min() > pb.relief.shape[1] - 1:
         return None
-    nfft = int(2 ** np.ceil(np.log2(len(s_ext) + n_cols)))
-    fa = [np.conj(np.fft.rfft(u, nfft, axis=1)) for u in (m_a.astype(float), x_a, x_a * x_a)]
-    n_slides = 2 * k_max + 1
-    best = PatchAgreement(-np.inf, 0.0, 0.0, 0.0)
-    for sh_z in np.arange(-cfg.search_z_mm, cfg.search_z_mm + 1e-9, pa.step_mm):
-        row_b = ((zsign * z_a + sh_z) - pb.z0_mm) / pb.step_mm
-        if row_b.max() < 0 or row_b.min() > pb.relief.shape[0] - 1:
-            continue
-        map_x = np.broadcast_to(col_b[None, :], (n_rows, len(s_ext))).astype(np.float32)
-        map_y = np.broadcast_to(row_b[:, None], (n_rows, len(s_ext))).astype(np.float32)
-        rb = cv2.remap(neg_b, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                       borderValue=float("nan"))
-        m_b = np.isfinite(rb)
-        y_b = np.where(m_b, rb, 0.0)
-        fb = [np.fft.rfft(u, nfft, axis=1) for u in (m_b.astype(float), y_b, y_b * y_b)]
+    row_b = ((zsign * spec.z_ext) - pb.z0_mm) / pb.step_mm
+    if row_b.max() < 0 or row_b.min() > pb.relief.shape[0] - 1:
+        return None
+    neg_b = (-pb.relief).astype(np.float32)  # NaN stays NaN off the contact
+    map_x = np.broadcast_to(col_b[None, :].astype(np.float32), (len(row_b), len(col_b)))
+    map_y = np.broadcast_to(row_b[:, None].astype(np.float32), (len(row_b), len(col_b)))
+    rb = cv2.remap(neg_b, np.ascontiguousarray(map_x), np.ascontiguousarray(map_y), cv2.INTER_LINEAR,
+                   borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+    m_b = np.isfinite(rb)
+    y_b = np.where(m_b, rb, 0.0).astype(np.float64)
+    fb = sfft.rfft2(np.stack([m_b.astype(np.float64), y_b, y_b * y_b]), spec.shape)
+    nz, ns = 2 * k_z + 1, 2 * k_max + 1
+    # The six running sums of the masked NCC in one inverse transform: n, sum x, sum y, sum xx, sum yy, sum xy.
+    prods = np.stack([spec.fa[0] * fb[0], spec.fa[1] * fb[0], spec.fa[0] * fb[1], spec.fa[2] * fb[0],
+                      spec.fa[0] * fb[2], spec.fa[1] * fb[1]])
+    n, sx, sy, sxx, syy, sxy = sfft.irfft2(prods, spec.shape)[:, :nz, :ns]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cov = sxy - sx * sy / n
+        var = (sxx - sx * sx / n) * (syy - sy * sy / n)
+        ncc = np.where((n >= min_n - 0.5) & (var > 0), cov / np.sqrt(np.maximum(var, 1e-30)), -np.inf)
+    kz, ks = np.unravel_index(int(np.argmax(ncc)), ncc.shape)
+    if not np.isfinite(ncc[kz, ks]):
+        return None
+    return PatchAgreement(float(ncc[kz, ks]), float(round(n[kz, ks])) * pa.step_mm**2,
+                          float((ks - k_max) * pa.step_mm), float((kz - k_z) * pa.step_mm))
 
-        def corr(i: int, j: int, fb: list = fb) -> np.ndarray:
-            return np.fft.irfft((fa[i] * fb[j]).sum(axis=0), nfft)[:n_slides]
 
-        n = corr(0, 0)
-        sx, sy = corr(1, 0), corr(0, 1)
-        sxx, syy, sxy = corr(2, 0), corr(0, 2), corr(1, 1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cov = sxy - sx * sy / n
-            var = (sxx - sx * sx / n) * (syy - sy * sy / n)
-            ncc = np.where((n >= min_n - 0.5) & (var > 0), cov / np.sqrt(np.maximum(var, 1e-30)), -np.inf)
-        k = int(np.argmax(ncc))
-        if ncc[k] > best.ncc:
-            best = PatchAgreement(float(ncc[k]), float(round(n[k])) * pa.step_mm**2, float((k - k_max) * pa.step_mm),
-                                  float(sh_z))
-    return best if np.isfinite(best.ncc) else None
+@dataclass
+class _ASide:
+    """A's touched crop, its slide grids and its FFTs, for one search shape (see ``patch_agreement``)."""
+
+    s_ext: np.ndarray  # A's s samples widened by the s search
+    z_ext: np.ndarray  # A-frame z of the rows widened by the z search; +/- z_ext (B's z) rises a step a row
+    shape: tuple[int, int]
+    fa: np.ndarray  # conj FFTs of A's mask, relief and relief squared
+    n_valid: int
+
+
+def _a_side(pa: FacePatch, flip: bool, k_max: int, k_z: int) -> _ASide | None:
+    key = (bool(flip), k_max, k_z)
+    if key in pa._fft_cache:
+        return pa._fft_cache[key]
+    valid = pa.valid
+    ra, ca = np.nonzero(valid)
+    out = None
+    if len(ra):
+        # Only A's touched rows and columns matter: crop to them.
+        r0, r1, c0, c1 = ra.min(), ra.max() + 1, ca.min(), ca.max() + 1
+        rel_a = pa.relief[r0:r1, c0:c1]
+        s_a = pa.s0_mm + np.arange(c0, c1) * pa.step_mm
+        z_a = pa.z0_mm + np.arange(r0, r1) * pa.step_mm
+        if flip:  # B's z runs against A's: reverse A's rows so that one z slide is one row shift of B
+            rel_a, z_a = rel_a[::-1], z_a[::-1]
+        m_a = np.isfinite(rel_a)
+        x_a = np.where(m_a, rel_a, 0.0)
+        n_rows, n_cols = rel_a.shape
+        zs = -1.0 if flip else 1.0
+        s_ext = s_a[0] + (np.arange(n_cols + 2 * k_max) - k_max) * pa.step_mm
+        # Row q of the widened grid: the z whose image in B (zs * z) is one step above row q - 1's, so a
+        # z slide of k steps is a shift by k rows.
+        z_ext = zs * (zs * z_a[0] + (np.arange(n_rows + 2 * k_z) - k_z) * pa.step_mm)
+        # Any size at least the widened grid's avoids wrap-around; fast sizes keep the FFTs cheap.
+        shape = (sfft.next_fast_len(n_rows + 2 * k_z, real=True), sfft.next_fast_len(n_cols + 2 * k_max, real=True))
+        fa = np.conj(sfft.rfft2(np.stack([m_a.astype(np.float64), x_a, x_a * x_a]), shape))
+        out = _ASide(s_ext, z_ext, shape, fa, int(m_a.sum()))
+    pa._fft_cache[key] = out
+    return out
 
 
 @dataclass

@@ -48,23 +48,52 @@ def local_gradient_score(h1: np.ndarray, phi1: float, h2: np.ndarray, phi2: floa
     return float(np.exp(-angle_difference(phi1, phi2) / sigma_phi - np.linalg.norm(h1 - h2) / sigma_h))
 
 
+def _peak_angles(h: np.ndarray, n_bins: int) -> np.ndarray:
+    """Dominant angle of each (normalised) histogram row: the parabolic peak of its fullest bin."""
+    width = 2 * np.pi / n_bins
+    k = np.argmax(h, axis=1)
+    rows = np.arange(len(h))
+    left, mid, right = h[rows, (k - 1) % n_bins], h[rows, k], h[rows, (k + 1) % n_bins]
+    denom = left - 2 * mid + right
+    with np.errstate(invalid="ignore", divide="ignore"):
+        offset = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, 1.0), 0.0)
+    return wrap_angle(-np.pi + (k + 0.5 + offset) * width)
+
+
 def window_histograms(points: np.ndarray, gradients: np.ndarray, centres: np.ndarray, radius: float,
                       n_bins: int = 16, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Histograms and dominant angles of the gradients of ``points`` within ``radius`` of each centre.
 
     Returns (hists (m, n_bins), dominant angles (m,), valid (m,)); a window is valid when it holds
-    at least one finite, non-zero gradient.
+    at least one finite, non-zero gradient. The same numbers as ``orientation_histogram`` per window,
+    computed for all windows at once (each point's two bin votes once, summed per window by one
+    bincount): the per-window loop was half of the matcher's time.
     """
     tree = tree or cKDTree(points)
-    hists = np.zeros((len(centres), n_bins))
-    phis = np.zeros(len(centres))
-    valid = np.zeros(len(centres), dtype=bool)
-    for i, nb in enumerate(tree.query_ball_point(centres, r=radius)):
-        if not nb:
-            continue
-        h, phi = orientation_histogram(gradients[nb], n_bins)
-        if h.sum() > 0:
-            hists[i], phis[i], valid[i] = h, phi, True
+    m = len(centres)
+    g = np.asarray(gradients, dtype=float).reshape(-1, 2)
+    finite = np.all(np.isfinite(g), axis=1)
+    g = np.where(finite[:, None], g, 0.0)
+    ang = np.arctan2(g[:, 1], g[:, 0])
+    mag = np.hypot(g[:, 0], g[:, 1])
+    width = 2 * np.pi / n_bins
+    pos = (ang + np.pi) / width - 0.5
+    lo = np.floor(pos).astype(int)
+    frac = pos - lo
+    nbs = tree.query_ball_point(centres, r=radius) if m else []
+    counts = np.fromiter((len(nb) for nb in nbs), dtype=int, count=m)
+    hists = np.zeros((m, n_bins))
+    if counts.sum() > 0:
+        pts = np.concatenate([np.asarray(nb, dtype=int) for nb in nbs if nb])
+        win = np.repeat(np.arange(m), counts)
+        size = m * n_bins
+        hists = (np.bincount(win * n_bins + lo[pts] % n_bins, weights=mag[pts] * (1 - frac[pts]), minlength=size)
+                 + np.bincount(win * n_bins + (lo[pts] + 1) % n_bins, weights=mag[pts] * frac[pts],
+                               minlength=size)).reshape(m, n_bins)
+    total = hists.sum(axis=1)
+    valid = total > 0
+    hists = np.where(valid[:, None], hists / np.where(valid, total, 1.0)[:, None], 0.0)
+    phis = np.where(valid, _peak_angles(hists, n_bins), 0.0) if m else np.zeros(0)
     return hists, phis, valid
 
 
