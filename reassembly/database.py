@@ -11,7 +11,12 @@ Design choices, and why:
 * every insert is one explicit transaction (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on any error);
   the fragment row records how many array rows and profile rows belong to it, so ``verify`` can
   prove that no half-written fragment survived a crash;
-* the retrieval prefilter descriptors (area, perimeter, Hu moments) live in indexed REAL columns.
+* the retrieval prefilter descriptors (area, perimeter, Hu moments) live in indexed REAL columns;
+* schema v2 adds ``retrieval_templates``: the contour as retrieval uses it (centred, resampled to
+  ``TEMPLATE_POINTS``, raw little-endian float64), written with the fragment, so a query loads 300
+  candidates in one indexed SELECT instead of decoding and resampling 300 npz contours. Fragments
+  written by v1 have no row there; readers fall back to the contour;
+* tables this module does not know (e.g. ``reassembly.face_store``'s) are left alone.
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ from reassembly import _validate as v
 from reassembly.contour import FusedContour
 from reassembly.descriptors import ShapeDescriptor, contour_descriptor
 from reassembly.geometry import mask_to_contour
+from reassembly.shape_align import AlignConfig, ShapeTemplate
 from reassembly.types import MATERIALS, TactileProfile
 
 SOURCES: tuple[str, ...] = ("sim", "real")
@@ -78,8 +84,23 @@ MIGRATIONS: list[list[str]] = [
             PRIMARY KEY (fragment_id, idx)
         )""",
     ],
+    [
+        # One row per fragment (v1 fragments have none). points: raw '<f8', shape (n_points, 2).
+        """CREATE TABLE retrieval_templates (
+            fragment_id TEXT PRIMARY KEY REFERENCES fragments (id) ON DELETE CASCADE,
+            n_points INTEGER NOT NULL,
+            centroid_x REAL NOT NULL,
+            centroid_y REAL NOT NULL,
+            area REAL NOT NULL,
+            radius REAL NOT NULL,
+            points BLOB NOT NULL
+        )""",
+    ],
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
+# Contour resampling of the stored retrieval templates: the retrieval default. A Retriever with
+# another ``AlignConfig.n_points`` (exp. 6 uses 480) builds its templates from the contours instead.
+TEMPLATE_POINTS = AlignConfig().n_points
 
 
 @dataclass
@@ -205,12 +226,29 @@ def _n_arrays(rec: FragmentRecord) -> int:
     return 2 + (rec.rgb is not None) + (rec.fused is not None)
 
 
+def _template_row(t: ShapeTemplate) -> tuple[int, float, float, float, float, bytes]:
+    pts = np.ascontiguousarray(t.points, dtype="<f8")
+    return len(pts), float(t.centroid[0]), float(t.centroid[1]), float(t.area), float(t.radius), pts.tobytes()
+
+
 @dataclass(frozen=True)
 class CandidateRow:
     id: str
     material: str | None
     parent_object: str | None
     descriptor: ShapeDescriptor
+
+
+@dataclass(frozen=True)
+class DescriptorTable:
+    """Every fragment's prefilter columns as arrays (row i is fragment ``ids[i]``; ids sorted)."""
+
+    ids: list[str]
+    material: np.ndarray  # (n,) object: str or None
+    parent_object: np.ndarray  # (n,) object: str or None
+    area_mm2: np.ndarray  # (n,) float64
+    perimeter_mm: np.ndarray  # (n,) float64
+    hu: np.ndarray  # (n, 7) float64
 
 
 class FragmentDB:
@@ -225,6 +263,7 @@ class FragmentDB:
             if not p.parent.is_dir():
                 raise FragmentDBError(f"FragmentDB {p}: parent folder {p.parent} does not exist")
             self.path = str(p)
+        self._writes = 0  # commits through this connection (PRAGMA data_version only sees other connections')
         # Autocommit mode: transactions are explicit, so a failed insert can never be half-committed
         # by the driver's implicit transaction handling.
         try:
@@ -285,6 +324,7 @@ class FragmentDB:
         """Insert one fragment atomically; raises ValueError if the id exists or a field is invalid."""
         rec.validate()  # a field set after construction (rec.mm_per_px = inf) must not reach the file
         d = contour_descriptor(rec.contour_mm)
+        template = _template_row(ShapeTemplate.from_contour(rec.contour_mm, TEMPLATE_POINTS))
         c = self._conn
         c.execute("BEGIN IMMEDIATE")
         try:
@@ -301,7 +341,9 @@ class FragmentDB:
                 c.execute("INSERT INTO tactile_profiles VALUES (?, ?, ?, ?, ?)",
                           (rec.id, i, float(prof.mm_per_px), _encode_profile(prof),
                            json.dumps(prof.meta, default=str)))
+            c.execute("INSERT INTO retrieval_templates VALUES (?, ?, ?, ?, ?, ?, ?)", (rec.id, *template))
             c.execute("COMMIT")
+            self._writes += 1
         except sqlite3.IntegrityError as exc:
             c.execute("ROLLBACK")
             if rec.id in self:
@@ -317,11 +359,20 @@ class FragmentDB:
         try:
             c.execute("DELETE FROM fragments WHERE id = ?", (fragment_id,))
             c.execute("COMMIT")
+            self._writes += 1
         except BaseException:
             c.execute("ROLLBACK")
             raise
 
     # --- reads ---
+    def change_token(self) -> tuple[int, int]:
+        """Changes whenever a write is committed, through this connection or any other.
+
+        In-memory indexes built from this database (``reassembly.retrieval_index``) compare it per query
+        and rebuild when it moved.
+        """
+        return self._writes, int(self._conn.execute("PRAGMA data_version").fetchone()[0])
+
     def __contains__(self, fragment_id: object) -> bool:
         return self._conn.execute("SELECT 1 FROM fragments WHERE id = ?", (fragment_id,)).fetchone() is not None
 
@@ -393,6 +444,36 @@ class FragmentDB:
         rows.sort(key=lambda r: desc.distance(r.descriptor))
         return rows if limit is None else rows[:limit]
 
+    def descriptor_table(self) -> DescriptorTable:
+        """All fragments' prefilter descriptors in one scan (what an in-memory retrieval index is built from)."""
+        rows = self._conn.execute("SELECT id, material, parent_object, area_mm2, perimeter_mm, hu1, hu2, hu3, hu4,"
+                                  " hu5, hu6, hu7 FROM fragments ORDER BY id").fetchall()
+        num = np.array([r[3:] for r in rows], dtype=np.float64).reshape(len(rows), 9)
+        return DescriptorTable(ids=[r[0] for r in rows], material=np.array([r[1] for r in rows], dtype=object),
+                               parent_object=np.array([r[2] for r in rows], dtype=object),
+                               area_mm2=num[:, 0].copy(), perimeter_mm=num[:, 1].copy(),
+                               hu=np.ascontiguousarray(num[:, 2:]))
+
+    def stored_templates(self, fragment_ids: list[str], n_points: int = TEMPLATE_POINTS) -> dict[str, ShapeTemplate]:
+        """Retrieval templates of these fragments stored at ``n_points`` (those without one are absent).
+
+        Bit-identical to ``ShapeTemplate.from_contour(self.contour(id), n_points)``; one indexed SELECT
+        per 500 ids instead of an npz decode and a resampling per fragment.
+        """
+        out: dict[str, ShapeTemplate] = {}
+        ids = list(fragment_ids)
+        for i in range(0, len(ids), 500):  # below SQLite's bound-parameter limit on every build
+            chunk = ids[i:i + 500]
+            sql = ("SELECT fragment_id, n_points, centroid_x, centroid_y, area, radius, points"
+                   f" FROM retrieval_templates WHERE n_points = ? AND fragment_id IN ({','.join('?' * len(chunk))})")
+            for fid, n, cx, cy, area, radius, blob in self._conn.execute(sql, [n_points, *chunk]):
+                if len(blob) != 16 * n:
+                    raise FragmentDBError(f"FragmentDB {self.path}: fragment {fid!r} retrieval template holds "
+                                          f"{len(blob)} bytes, expected {16 * n} for {n} points")
+                pts = np.frombuffer(blob, dtype="<f8").reshape(n, 2).astype(np.float64)  # owned, writable copy
+                out[fid] = ShapeTemplate(points=pts, centroid=np.array([cx, cy]), area=area, radius=radius)
+        return out
+
     def verify(self) -> list[str]:
         """Consistency problems (empty list when the database is sound).
 
@@ -412,4 +493,7 @@ class FragmentDB:
                 " (SELECT COUNT(*) FROM tactile_profiles t WHERE t.fragment_id = f.id) FROM fragments f"):
             if n_arr != got_arr or n_prof != got_prof:
                 problems.append(f"fragment {fid!r}: {got_arr}/{n_arr} arrays, {got_prof}/{n_prof} profiles")
+        problems += [f"fragment {fid!r}: retrieval template of {n} points holds {size} bytes" for fid, n, size in
+                     self._conn.execute("SELECT fragment_id, n_points, LENGTH(points) FROM retrieval_templates"
+                                        " WHERE LENGTH(points) != 16 * n_points")]
         return problems

@@ -1,8 +1,8 @@
 """Database retrieval by visual mask (paper section IV.E) with the paper's fallback rule.
 
-Pipeline per query: descriptor prefilter in SQL (area, Hu moments; indexed) -> one batched coarse
-IoU sweep over the survivors -> full alignment (fine angles, Chamfer, ICP polish) of the best few
--> ranked Top-k by the combined IoU/Chamfer score -> decision:
+Pipeline per query: descriptor prefilter (area, Hu moments; an in-memory index, or SQL with
+``use_index=False``) -> one batched coarse IoU sweep over the survivors -> full alignment (fine
+angles, Chamfer, ICP polish) of the best few -> ranked Top-k by the combined IoU/Chamfer score -> decision:
 
 * ``unknown``: the best score or IoU is below the rejection thresholds (fragment not in the DB);
 * ``ambiguous``: Top-1 is within ``ambiguity_margin`` (relative) of Top-2 or Top-3, or the best
@@ -21,6 +21,7 @@ from reassembly import _validate as v
 from reassembly.database import FragmentDB
 from reassembly.descriptors import contour_descriptor
 from reassembly.geometry import mask_to_contour
+from reassembly.retrieval_index import IndexedSweep, index_for
 from reassembly.shape_align import AlignConfig, RotationSweep, ShapeTemplate
 from reassembly.types import MATERIALS
 
@@ -78,11 +79,17 @@ class RetrievalResult:
 
 
 class Retriever:
-    """Retrieval against a FragmentDB; stored contours are cached as templates after first use."""
+    """Retrieval against a FragmentDB.
 
-    def __init__(self, db: FragmentDB, config: RetrievalConfig | None = None) -> None:
+    ``use_index=True`` (default): the process-wide in-memory index of ``reassembly.retrieval_index``
+    (built on first use, rebuilt after writes); the same answers as ``use_index=False``, the original
+    SQL path kept for comparison, which caches stored contours as templates after first use.
+    """
+
+    def __init__(self, db: FragmentDB, config: RetrievalConfig | None = None, use_index: bool = True) -> None:
         self.db = db
         self.cfg = config or RetrievalConfig()
+        self.use_index = bool(use_index)
         self._templates: dict[str, ShapeTemplate] = {}
 
     def _template(self, fragment_id: str) -> ShapeTemplate:
@@ -108,13 +115,21 @@ class Retriever:
         if material is not None and material not in MATERIALS:
             raise ValueError(f"Retriever.query: material must be one of {MATERIALS}, got {material!r}")
         contour_mm = v.points_2d("Retriever.query contour_mm", contour_mm)
-        rows = self.db.prefilter(contour_descriptor(contour_mm), cfg.area_tol, cfg.hu1_tol, material,
-                                 cfg.max_candidates)
+        desc = contour_descriptor(contour_mm)
+        index = index_for(self.db) if self.use_index else None
+        if index is not None:
+            rows = index.prefilter(desc, cfg.area_tol, cfg.hu1_tol, material, cfg.max_candidates)
+        else:
+            rows = self.db.prefilter(desc, cfg.area_tol, cfg.hu1_tol, material, cfg.max_candidates)
         if not rows:
             return RetrievalResult("unknown", [], "no database fragment passes the prefilter", material=material)
         query = ShapeTemplate.from_contour(contour_mm, cfg.align.n_points)
-        sweep = RotationSweep(query, cfg.align)
-        templates = [self._template(r.id) for r in rows]
+        if index is not None:
+            sweep: RotationSweep = IndexedSweep(query, cfg.align)
+            templates = index.templates([r.id for r in rows], cfg.align.n_points)
+        else:
+            sweep = RotationSweep(query, cfg.align)
+            templates = [self._template(r.id) for r in rows]
         coarse = sweep.coarse_iou(templates)
         order = np.argsort(-coarse)[: cfg.refine_candidates]
         cands = []

@@ -1,0 +1,180 @@
+"""In-memory retrieval index: the same answers as the SQL path, computed with array operations.
+
+``Retriever`` (``use_index=True``, the default) goes through this module; ``use_index=False`` keeps
+the original path (SQL prefilter, one npz decode + resampling per candidate, one raster per target)
+for comparison. Every step here returns bit-identical values to the step it replaces, so the Top-k,
+the scores and the fallback decision do not change:
+
+* ``RetrievalIndex.prefilter``: the descriptor columns of every fragment held as numpy arrays (one
+  scan, built once per process per database and rebuilt when ``FragmentDB.change_token`` moves); the
+  area / Hu1 windows, the descriptor distance and the closest-``limit`` cut are vectorised with the
+  same floating-point operations as ``FragmentDB.prefilter`` + ``ShapeDescriptor.distance``;
+* ``RetrievalIndex.templates``: stored templates (``retrieval_templates``, one SELECT per 500 ids),
+  else built from the contour as before, held in a bounded LRU cache;
+* ``IndexedSweep``: a ``RotationSweep`` whose query rasters and coarse target rasters are filled
+  in one ``cv2.fillPoly`` call (``batch_rasterize``), and whose coarse IoU multiplies only the grid
+  cells some query raster covers (the others add exact zeros to every intersection count).
+
+Exact ties in descriptor distance (two fragments with identical descriptors) are ordered by id here
+and by SQLite's scan order there; nothing else may differ, and the tests check that nothing does.
+"""
+from __future__ import annotations
+
+import weakref
+from collections import OrderedDict
+
+import cv2
+import numpy as np
+
+from reassembly.database import CandidateRow, FragmentDB
+from reassembly.descriptors import ShapeDescriptor
+from reassembly.geometry import apply_transform, make_transform
+from reassembly.shape_align import AlignConfig, RotationSweep, ShapeTemplate
+
+_SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
+
+
+def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, px: float) -> np.ndarray:
+    """``geometry.rasterize(p, (size, size), origin, px)`` for every polygon, as a (k, size, size) bool stack.
+
+    The polygons are stacked vertically on one canvas (``size + 2`` rows apart) and filled by a
+    single ``cv2.fillPoly``: Python overhead once instead of per polygon. A polygon whose rows leave
+    its tile is filled on its own tile instead, since it would spill into its neighbour where the
+    per-polygon call clips it.
+    """
+    k = len(polygons)
+    stride = size + 2
+    canvas = np.zeros((k * stride, size), np.uint8)
+    batch, alone = [], []
+    origin = np.asarray(origin, dtype=float)
+    for i, p in enumerate(polygons):
+        pix = np.round((np.asarray(p, dtype=float) - origin) / px * (1 << _SHIFT)).astype(np.int32)
+        y = pix[:, 1]
+        if y.min() < 0 or y.max() > (size - 1) << _SHIFT:
+            alone.append((i, pix))
+            continue
+        pix[:, 1] += (i * stride) << _SHIFT  # whole pixels in fixed point: the fill is unchanged
+        batch.append(pix.reshape(-1, 1, 2))
+    if batch:
+        cv2.fillPoly(canvas, batch, 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    out = canvas.reshape(k, stride, size)[:, :size]
+    for i, pix in alone:
+        tile = np.zeros((size, size), np.uint8)
+        cv2.fillPoly(tile, [pix.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+        out[i] = tile
+    return out.astype(bool)
+
+
+class IndexedSweep(RotationSweep):
+    """``RotationSweep`` with batched rasterisation and a coarse IoU restricted to the query's support.
+
+    ``align`` is the parent's. The attributes set here are the parent's, with identical values
+    (``tests/reassembly/test_reasm_retrieval_index.py`` compares them).
+    """
+
+    def __init__(self, query: ShapeTemplate, cfg: AlignConfig) -> None:
+        self.query = query
+        self.cfg = cfg
+        g = cfg.grid_size
+        self.px = 2.0 * cfg.grid_margin * query.radius / g
+        self.origin = np.full(2, -(g - 1) / 2.0 * self.px)
+        self.angles = np.radians(np.arange(0.0, 360.0, cfg.angle_step_deg))
+        self.mirrors = (False, True) if cfg.allow_mirror else (False,)
+        posed = [apply_transform(make_transform(a, mirror=m), query.points) for m in self.mirrors for a in self.angles]
+        self.Q = batch_rasterize(posed, g, self.origin, self.px).reshape(len(posed), -1).astype(np.float32)
+        self.q_area = self.Q.sum(axis=1)
+        # Cells no query raster covers contribute exact zeros to every intersection: skip them.
+        self._support = np.flatnonzero(self.Q.any(axis=0))
+        self._Q_support = np.ascontiguousarray(self.Q[:, self._support])
+
+    def coarse_iou(self, targets: list[ShapeTemplate]) -> np.ndarray:
+        """Best coarse-sweep IoU per target; the same values as ``RotationSweep.coarse_iou``."""
+        if not targets:
+            return np.zeros(0)
+        g = self.cfg.grid_size
+        R = batch_rasterize([t.points for t in targets], g, self.origin, self.px).reshape(len(targets), -1)
+        # Intersections are integer counts below 2**24: exact in float32 whatever the summation order.
+        inter = self._Q_support @ R[:, self._support].T.astype(np.float32)
+        counts = R.sum(axis=1).astype(np.float32)
+        areas = np.maximum(np.array([t.area for t in targets]) / self.px**2, counts)
+        ious = inter / np.maximum(self.q_area[:, None] + areas[None, :] - inter, 1e-9)
+        return ious.max(axis=0)
+
+
+class RetrievalIndex:
+    """The prefilter columns of one database as arrays, plus a template cache (see the module doc)."""
+
+    def __init__(self, db: FragmentDB, cache_size: int = 20000) -> None:
+        self.db = db
+        self.cache_size = cache_size
+        self.token = db.change_token()
+        t = db.descriptor_table()
+        self.ids = t.ids
+        self._ids = np.array(t.ids, dtype=object)
+        self.material = t.material
+        self.parent_object = t.parent_object
+        self.area = t.area_mm2
+        self.perimeter = t.perimeter_mm
+        self.hu = t.hu
+        self._templates: OrderedDict[tuple[str, int], ShapeTemplate] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def clear_cache(self) -> None:
+        """Forget the cached templates (the descriptor arrays stay)."""
+        self._templates.clear()
+
+    def prefilter(self, desc: ShapeDescriptor, area_tol: float, hu1_tol: float, material: str | None = None,
+                  limit: int | None = None) -> list[CandidateRow]:
+        """``FragmentDB.prefilter`` on the arrays: the same rows, in the same order (ties aside)."""
+        # The bounds as the SQL path computes them (Python floats), compared inclusively like BETWEEN.
+        a_lo, a_hi = desc.area_mm2 / (1 + area_tol), desc.area_mm2 * (1 + area_tol)
+        h_lo, h_hi = desc.hu[0] - hu1_tol, desc.hu[0] + hu1_tol
+        hu1 = self.hu[:, 0]
+        keep = (self.area >= a_lo) & (self.area <= a_hi) & (hu1 >= h_lo) & (hu1 <= h_hi)
+        if material is not None:
+            keep &= self.material == material
+        idx = np.flatnonzero(keep)
+        # ShapeDescriptor.distance, operation for operation: |log(a_q / a)| + ((|dh1| + |dh2|) + |dh3|).
+        d_hu = np.abs(np.asarray(desc.hu[:3]) - self.hu[idx, :3])
+        dist = np.abs(np.log(desc.area_mm2 / self.area[idx])) + ((d_hu[:, 0] + d_hu[:, 1]) + d_hu[:, 2])
+        order = idx[np.argsort(dist, kind="stable")]
+        if limit is not None:
+            order = order[:limit]
+        return [CandidateRow(self.ids[i], self.material[i], self.parent_object[i],
+                             ShapeDescriptor(float(self.area[i]), float(self.perimeter[i]),
+                                             tuple(float(h) for h in self.hu[i])))
+                for i in order]
+
+    def templates(self, fragment_ids: list[str], n_points: int) -> list[ShapeTemplate]:
+        """Templates in the order asked: cached, else stored, else built from the stored contour."""
+        cache = self._templates
+        missing = [f for f in fragment_ids if (f, n_points) not in cache]
+        if missing:
+            stored = self.db.stored_templates(missing, n_points)
+            for f in missing:
+                t = stored.get(f)
+                if t is None:  # a v1 fragment, or n_points other than the stored resampling
+                    t = ShapeTemplate.from_contour(self.db.contour(f), n_points)
+                cache[(f, n_points)] = t
+        out = []
+        for f in fragment_ids:
+            cache.move_to_end((f, n_points))
+            out.append(cache[(f, n_points)])
+        while len(cache) > self.cache_size:
+            cache.popitem(last=False)
+        return out
+
+
+_INDEXES: weakref.WeakKeyDictionary[FragmentDB, RetrievalIndex] = weakref.WeakKeyDictionary()
+
+
+def index_for(db: FragmentDB) -> RetrievalIndex:
+    """The process's index of ``db``: built on first use, rebuilt after any committed write."""
+    index = _INDEXES.get(db)
+    if index is None or index.token != db.change_token():
+        # A write may have replaced a fragment under the same id: nothing of the old index is kept.
+        index = RetrievalIndex(db)
+        _INDEXES[db] = index
+    return index
