@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -123,3 +124,34 @@ def test_killed_writer_leaves_consistent_db(tmp_path: Path) -> None:
         assert db.verify() == []
         for fid in db.ids():
             assert len(db.get(fid).tactile) == 4
+
+
+def test_v1_file_migrates_to_v2_keeping_other_tables(tmp_path: Path, rng: np.random.Generator) -> None:
+    path = tmp_path / "frag.sqlite"
+    with FragmentDB(path) as db:
+        db.insert(_record(rng, "old", n_profiles=0))
+    # Turn it into what schema v1 wrote, plus a table another module owns (e.g. reassembly.face_store).
+    with sqlite3.connect(path) as c:
+        c.execute("DROP TABLE retrieval_templates")
+        c.execute("DELETE FROM schema_version WHERE version > 1")
+        c.execute("CREATE TABLE extra_notes (fragment_id TEXT REFERENCES fragments (id) ON DELETE CASCADE, note TEXT)")
+        c.execute("INSERT INTO extra_notes VALUES ('old', 'kept')")
+    with FragmentDB(path) as db:
+        assert db.schema_version == SCHEMA_VERSION == 2 and db.verify() == []
+        assert db.stored_templates(["old"]) == {}  # v1 fragments have none; retrieval builds them from the contour
+        db.insert(_record(rng, "new", n_profiles=0))
+        assert sorted(db.stored_templates(["old", "new"])) == ["new"]
+        assert db.descriptor_table().ids == ["new", "old"]
+    with sqlite3.connect(path) as c:
+        assert c.execute("SELECT note FROM extra_notes").fetchall() == [("kept",)]
+
+
+def test_delete_takes_the_template_and_moves_the_change_token(tmp_path: Path, rng: np.random.Generator) -> None:
+    with FragmentDB(tmp_path / "frag.sqlite") as db:
+        t0 = db.change_token()
+        db.insert(_record(rng, "a", n_profiles=0))
+        t1 = db.change_token()
+        db.delete("a")
+        assert t0 != t1 != db.change_token()
+        assert db._conn.execute("SELECT COUNT(*) FROM retrieval_templates").fetchone()[0] == 0
+        assert db.descriptor_table().ids == [] and db.descriptor_table().hu.shape == (0, 7)
