@@ -174,35 +174,59 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         from reassembly.tactile.learned_mask import OnnxContactSegmenter
 
         contact = OnnxContactSegmenter(cfg.models.contact_unet)
+    if a.mask_noise_mm < 0 or not np.isfinite(a.mask_noise_mm):
+        raise RigConfigError(f"--mask-noise-mm: must be a finite number >= 0, got {a.mask_noise_mm}")
+    if a.mask_noise_mm > 0 and (not sim or segmenter is not None):
+        raise RigConfigError("--mask-noise-mm: degrades the simulator's oracle masks only (no --model/--smoke, "
+                             "rig=sim)")
     rig = build_rig(cfg)
     if segmenter is None:  # only reachable on the simulated rig
         from hardware.sim.oracle import ORACLE_NOTE, OracleSegmenter
 
         segmenter = OracleSegmenter.from_dataset(dataset, rig.world.scene.stem)
         seg_info["note"] = ORACLE_NOTE
-        log.warning("2/5 models: %s (pass --model SEG.onnx or --smoke for a network)", ORACLE_NOTE)
+        if a.mask_noise_mm > 0:
+            from hardware.sim.noisy_masks import NoisyOracleSegmenter
+
+            scene = rig.world.scene
+            cam_mmpp = float(scene.cam_in_base[2, 3] * 1000.0 / scene.K[0, 0])  # at the table, image centre
+            segmenter = NoisyOracleSegmenter.build(segmenter, a.mask_noise_mm, cam_mmpp,
+                                                   np.random.default_rng([a.seed, 99]))
+            seg_info.update(kind="oracle+noise", note=segmenter.note, mask_noise_mm=a.mask_noise_mm)
+        log.warning("2/5 models: %s (pass --model SEG.onnx or --smoke for a network)", seg_info["note"])
     else:
         log.info("2/5 models: segmenter %s (%s)", cfg.models.segmenter, seg_info.get("note", "exported model"))
 
-    # 3. database: the reference scan on the sim rig; on the real rig the database of earlier runs
-    from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo
+    # 3. stage 1 (index) on the sim rig: image every fragment at the indexing station, plan and press its
+    # fracture edges, store mask + face patches + edge profile; on the real rig the database of earlier runs
+    from reassembly.database import FragmentDB
 
     Path(cfg.database).parent.mkdir(parents=True, exist_ok=True)
-    db = FragmentDB(cfg.database)
-    scan = []
+    index_info: dict[str, Any] | None = None
+    indexed: list[Any] = []
     if sim:
-        from hardware.sim.oracle import reference_scan
+        from hardware.sim.indexing import IndexConfig, index_scene, index_summary
 
+        if Path(cfg.database).exists():
+            raise FileExistsError(f"database: {cfg.database} already exists; the index stage needs a fresh one")
         t = time.perf_counter()
-        scene = rig.world.scene
-        # Scanned at the camera's own resolution on the table, as if the same camera took the first pass.
-        scan_mmpp = float(scene.cam_in_base[2, 3] * 1000.0 / scene.K[0, 0])
-        for r in reference_scan(scene, np.random.default_rng(a.seed + 7), scan_mmpp):
-            db.insert(FragmentRecord(r["id"], r["mask"].astype(np.uint8), r["mm_per_px"], r["material"],
-                                     r["parent_object"], SamplingInfo(source="sim", notes="demo reference scan")))
-            scan.append({k: v for k, v in r.items() if k != "mask"})
-        times["reference_scan"] = time.perf_counter() - t
-        log.info("3/5 database: reference scan of %d fragments -> %s", len(scan), cfg.database)
+        noise = a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm
+        icfg = IndexConfig(mm_per_px=a.index_mm_per_px, mask_noise_mm=noise)
+        log.info("3/5 stage 1 (index): imaging + edge sampling of every fragment (%.2f mm/px, mask noise %g mm)",
+                 icfg.mm_per_px, icfg.mask_noise_mm)
+        indexed = index_scene(rig.world.scene, cfg.database, np.random.default_rng([a.seed, 7]), icfg)
+        times["stage1_index"] = time.perf_counter() - t
+        index_info = {"mm_per_px": icfg.mm_per_px, "mask_noise_mm": icfg.mask_noise_mm, **index_summary(indexed),
+                      "pose": "indexing station: each piece face up as in the intact object, seeded yaw "
+                              f"(seed [{a.seed}, 7]); stage 2's scatter is the rendered scene's layout"}
+        for r in index_info["fragments"]:
+            log.info("  %s: coverage %.2f (planned %.2f), %d grasps + %d retouches, %.0f s rig time",
+                     r["fragment"], r["measured_coverage"], r["planned_coverage"], r["grasps"],
+                     r["retouch_presses"], r["rig_seconds"])
+        log.info("3/5 stage 1: %d fragments, mean coverage %.2f, %d grasps, %.0f s rig time -> %s",
+                 len(indexed), index_info["mean_coverage"], index_info["grasps"], index_info["rig_seconds"],
+                 cfg.database)
+    db = FragmentDB(cfg.database)
 
     # 4. the figure-12 loop
     log.info("4/5 rig (%s): observe, detect, grasp, sample, reconstruct, classify, database, plan, execute", kind)
@@ -219,6 +243,11 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         inst = cv2.imread(str(dataset / "instances" / f"{rig.world.scene.stem}.png"), cv2.IMREAD_UNCHANGED)
         planner = OraclePlanner(rig.world.scene, inst)
         log.warning("4/5 %s", planner.note)
+    elif a.plan == "stored":
+        from hardware.runtime import StoredDataPlanner
+
+        planner = StoredDataPlanner(str(cfg.database), use_faces=not a.no_faces)
+        log.info("4/5 %s", planner.note)
     summary = run(rig, segmenter, classifier, db, contact=contact, planner=planner, use_touch=a.touch != "off",
                   plan_options={"selection": a.match_points, "register": a.touch != "fuse-noreg",
                                 "anchor_vision": a.touch == "fuse-anchor"})
@@ -231,24 +260,67 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         "segmenter": seg_info, "classifier": cfg.models.classifier, "contact_unet": cfg.models.contact_unet,
         "generator": generator_args(dataset, a.seed, tuple(a.resolution), a.samples, tuple(a.fragments), a.kinds)
         if sim and not a.dataset else None,
-        "reference_scan": scan, "loop_summary": summary,
+        "index": index_info, "loop_summary": summary,
         "planner": {"kind": a.plan, "note": "ORACLE plan: ground-truth placements and faces, not the matcher"
-                    if a.plan == "oracle" else f"reassembly matcher (table-mm contours, touch: {a.touch}, "
+                    if a.plan == "oracle" else planner.note if a.plan == "stored" else
+                    f"reassembly matcher (this run's table-mm contours, touch: {a.touch}, "
                     f"matched points: {a.match_points or 'default'})"}}
     from hardware.sim.report import load_steps, step_times
 
     steps = load_steps(out / "rig")
     report["step_times"] = step_times(steps)
     if sim:
-        report.update(_score(out, dataset, rig, steps, seg_info, initial))
+        report.update(_score(out, dataset, rig, steps, seg_info, initial, indexed))
     times["total"] = time.perf_counter() - t0
     report["phase_seconds"] = {k: round(v, 2) for k, v in times.items()}
+    report["stages"] = _stage_times(times, report["step_times"], index_info)
     (out / "report.json").write_text(json.dumps(report, indent=1))
     return report
 
 
+def _stage_times(times: dict[str, float], steps: dict[str, dict[str, float]],
+                 index_info: dict[str, Any] | None) -> dict[str, Any]:
+    """The paper's four stages: compute seconds here, and the rig seconds the index stage would cost."""
+    def total(*keys: str) -> float:
+        return round(sum(steps.get(k, {}).get("total_s", 0.0) for k in keys), 2)
+
+    return {
+        "1_index": {"seconds": round(times.get("stage1_index", 0.0), 2),
+                    "rig_seconds_assumed": index_info["rig_seconds"] if index_info else None,
+                    "grasps": index_info["grasps"] if index_info else None},
+        "2_scatter": {"seconds": round(times.get("generate_scene", 0.0), 2),
+                      "note": "the scattered layout is the generator's render (its seed): a new pose per piece"},
+        "3_find_identify": {"seconds": total("observe", "detect", "grasp", "sample", "reconstruct", "classify",
+                                             "database")},
+        "4_reassemble_place": {"seconds": total("plan", "execute"), "plan_seconds": total("plan")}}
+
+
+def record_frame_errors(plan: dict[str, Any], indexed: list[Any]) -> dict[str, Any]:
+    """The stored-data plan scored where it was made, between the index records (no camera, no rig):
+    each record's placement against the truth relative to the anchor (``gt_pose``: index mm -> object mm).
+    Says whether a miss comes from matching or from what follows it (identification, alignment, execution)."""
+    from reassembly.geometry import transform_error
+
+    rec = plan.get("record_plan") or {}
+    gt = {r.id: (r.frag.gt_pose, r.contour_mm.mean(axis=0)) for r in indexed}
+    rows = []
+    for asm in rec.get("assemblies", []):
+        A = gt.get(asm["anchor"])
+        for p in asm["placements"]:
+            if p["order"] == 0 or A is None or p["id"] not in gt:
+                continue
+            G, at = gt[p["id"]]
+            rot, tr = transform_error(A[0] @ np.asarray(p["transform"]), G, at=at)
+            rows.append({"record": p["id"], "rotation_deg": round(float(rot), 3), "translation_mm": round(float(tr), 3),
+                         "within_tol": bool(tr < 1.0 and rot < 2.0)})
+    n_expected = max(len(indexed) - len({r.frag.parent for r in indexed}), 0)
+    ok = sum(r["within_tol"] for r in rows)
+    return {"placed": len(rows), "expected": n_expected, "within_1mm_2deg": ok,
+            "share_within_1mm_2deg": round(ok / n_expected, 4) if n_expected else None, "per_record": rows}
+
+
 def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: dict[str, Any],
-           initial: dict[str, np.ndarray]) -> dict[str, Any]:
+           initial: dict[str, np.ndarray], indexed: list[Any] | None = None) -> dict[str, Any]:
     import cv2
 
     from hardware.sim import report as rep
@@ -264,16 +336,23 @@ def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: 
            "placement": rep.placement_metrics(steps, det_to_gt, scene),
            "execution": rep.execution_metrics(steps, det_to_gt, scene, initial),
            "contour": rep.contour_metrics(steps, det_to_gt, scene)}
+    plan_res = steps.get("plan", {}).get("result", {})
+    if indexed and plan_res.get("planner") == "stored":
+        res["matching_in_index_frame"] = record_frame_errors(plan_res, indexed)
     rgb = cv2.cvtColor(cv2.imread(str(out / "rig" / "images" / "observe_rgb.png")), cv2.COLOR_BGR2RGB)
     anchors = res["placement"]["anchors"]
     p = res["placement"]
-    plan_kind = "oracle" if steps.get("plan", {}).get("result", {}).get("note") else "matcher"
+    plan_kind = plan_res.get("planner") or ("oracle" if plan_res.get("note") else "matcher")
     title = [f"segmenter: {seg_info['kind']}, plan: {plan_kind}",
              f"placed {p['placed']}/{p['expected_placements']}, within 1 mm & 2 deg: {p['within_1mm_2deg']}",
              f"median error {p['median_translation_mm']} mm / {p['median_rotation_deg']} deg",
              f"turned over: {len(p['turned_over'])}; rig vs own plan {res['execution']['median_rms_mm']} mm RMS"]
     rep.render_report(out / "report.png", rgb, instances, dets, scene, anchors[0] if anchors else None, title,
                       errors=p["per_fragment"])
+    if indexed:
+        from hardware.sim.indexing import render_touched_arcs
+
+        render_touched_arcs(out / "report.png", indexed)
     res["picture"] = str(out / "report.png")
     return res
 
@@ -285,6 +364,15 @@ def format_summary(r: dict[str, Any]) -> str:
              f"segmenter: {seg['kind'].upper()} - " + (seg.get("note") or str(seg.get("path"))),
              f"plan: {r['planner']['kind'].upper()} - {r['planner']['note']}",
              f"classifier: {r['classifier'] or 'none'}   contact U-Net: {r['contact_unet'] or 'none (threshold)'}"]
+    ix = r.get("index")
+    if ix:
+        lines.append(f"stage 1 index: {len(ix['fragments'])} fragments imaged at {ix['mm_per_px']} mm/px (mask noise "
+                     f"{ix['mask_noise_mm']} mm), edge coverage mean {ix['mean_coverage']} min {ix['min_coverage']} "
+                     f"({ix['fragments_at_80pct']} at >= 0.8), {ix['grasps']} grasps + {ix['retouch_presses']} "
+                     f"retouches, {ix['rig_seconds']} s rig time (assumed)")
+    st4 = r.get("stages")
+    if st4:
+        lines.append("stage seconds: " + ", ".join(f"{k} {v['seconds']}" for k, v in st4.items()))
     s = r["loop_summary"]
     lines.append(f"loop: {s['fragments']} fragments, {s['placed']} placed, {len(s['unplaced'])} unplaced by the "
                  f"plan, {len(s.get('not_caught', []))} not caught at pick, {s['refused_commands']} refused commands")
@@ -305,6 +393,11 @@ def format_summary(r: dict[str, Any]) -> str:
                          f"{row['rotation_deg']:.2f} deg{', turned over' if row.get('turn_over') else ''}"
                          f"{', mirrored vs anchor' if row['mirrored_vs_anchor'] else ''}"
                          f" -> {'within' if row['within_tol'] else 'miss'}")
+        mi = r.get("matching_in_index_frame")
+        if mi:
+            lines.append(f"  matching alone (stored records vs truth): {mi['within_1mm_2deg']}/{mi['expected']} within "
+                         f"1 mm & 2 deg, " + ", ".join(f"{x['record'][-3:]} {x['translation_mm']:.2f} mm "
+                                                       f"{x['rotation_deg']:.2f} deg" for x in mi["per_record"]))
         e = r["execution"]
         lines.append(f"execution (rig vs its own plan): median RMS {e['median_rms_mm']} mm over {e['n']} placements")
         c = r.get("contour", {})
@@ -333,9 +426,16 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--material-model", help="exported material classifier .onnx (training/export_material.py)")
     p.add_argument("--contact-model", help="exported tactile contact U-Net .onnx (training/train_tactile.py)")
     p.add_argument("--dataset", help="use this dataset root instead of rendering a scene")
-    p.add_argument("--plan", choices=("match", "oracle"), default="match",
-                   help="oracle: ground-truth plan (sim only) to test frames, turn-over and execution apart "
-                   "from matching")
+    p.add_argument("--plan", choices=("stored", "match", "oracle"), default="stored",
+                   help="stored: match on the index stage's stored outlines and face patches (the paper's "
+                   "protocol); match: on this run's contours and its one grasp's touches; oracle: ground-truth "
+                   "plan (sim only) to test frames, turn-over and execution apart from matching")
+    p.add_argument("--no-faces", action="store_true", help="--plan stored without the face term (a control)")
+    p.add_argument("--mask-noise-mm", type=float, default=0.0,
+                   help="degrade the oracle masks with exp5's smooth boundary noise of this size (mm)")
+    p.add_argument("--index-mask-noise-mm", type=float, default=None,
+                   help="mask noise of the index stage's images (default: --mask-noise-mm)")
+    p.add_argument("--index-mm-per-px", type=float, default=0.25, help="scale of the index stage's images")
     p.add_argument("--touch", choices=("fuse", "fuse-noreg", "fuse-anchor", "off"), default="fuse",
                    help="side-press touch points in the contours: fused with the bounded pose correction "
                         "(default), fused as posed, fused and the vision outline shifted onto the touches, "

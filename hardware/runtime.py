@@ -96,11 +96,16 @@ def table_contour_mm(mask: np.ndarray, K: np.ndarray, cam_in_base: np.ndarray, s
     return ensure_ccw(resample_polyline(pts, spacing=spacing_mm))
 
 
+def rasterize_origin_mm(contour_mm: np.ndarray, mm_per_px: float, pad_px: int = 4) -> np.ndarray:
+    """Table mm of pixel (0, 0) of ``rasterize_table``'s mask: its mask mm plus this is table mm."""
+    return np.asarray(contour_mm, dtype=np.float64).min(axis=0) - pad_px * mm_per_px
+
+
 def rasterize_table(contour_mm: np.ndarray, mm_per_px: float, pad_px: int = 4) -> np.ndarray:
     """A top-down (column = x, row = y) mask of a table-mm contour: the database / reference-scan frame."""
     import cv2
 
-    lo = contour_mm.min(axis=0) - pad_px * mm_per_px
+    lo = rasterize_origin_mm(contour_mm, mm_per_px, pad_px)
     size = np.ceil((contour_mm.max(axis=0) - lo) / mm_per_px).astype(int) + pad_px + 1
     img = np.zeros((int(size[1]), int(size[0])), np.uint8)
     px = np.round((contour_mm - lo) / mm_per_px * 16).astype(np.int32)
@@ -291,14 +296,19 @@ def register(db: Any, det: Detection, mm_per_px: float, material: str | None, rg
     result = Retriever(db, cfg).identify(mask, mm_per_px, classify_material=(lambda: material) if material else None) \
         if len(db) else None
     # The ranked candidates are logged whatever the status, so Top-1/Top-3 can be scored afterwards.
+    # ``transform``: query mask mm -> stored mask mm; with ``query_origin_mm`` (table mm of the query
+    # mask's pixel (0, 0)) it maps the outline as it lies into the stored record's frame.
     top = [] if result is None else [{"id": c.id, "score": float(c.score), "iou": float(c.iou),
-                                      "mirrored": bool(c.mirrored), "angle_deg": float(c.angle_deg)}
+                                      "mirrored": bool(c.mirrored), "angle_deg": float(c.angle_deg),
+                                      "transform": np.round(np.asarray(c.transform, dtype=float), 6).tolist()}
                                      for c in result.candidates[:3]]
     fallback = bool(result is not None and result.fallback_used)
     frame = "camera_px" if contour_mm is None else "table_mm"
+    origin = None if contour_mm is None else np.round(rasterize_origin_mm(contour_mm, mm_per_px), 6).tolist()
     if result is not None and result.status == "match":
         return {"status": "match", "id": result.best.id, "score": result.best.score, "candidates": top,
-                "mirrored": bool(result.best.mirrored), "fallback_used": fallback, "frame": frame}
+                "mirrored": bool(result.best.mirrored), "fallback_used": fallback, "frame": frame,
+                "query_origin_mm": origin}
     db.insert(FragmentRecord(det.id, mask, mm_per_px, material,
                              sampling=SamplingInfo(source=source)))  # "sim" | "real": the rig kind
     return {"status": "inserted", "id": det.id, "query": None if result is None else result.status,
@@ -625,6 +635,136 @@ def execute_placements(rig: Rig, plan_json: dict[str, Any], grasps: dict[str, di
     return done
 
 
+# --- stage 4: matching on the database's stored data (the paper's protocol) ------------------------
+def reflection_about_grasp(pose: np.ndarray) -> np.ndarray:
+    """3x3 table-mm reflection about a tool-down pose's grasp line (``reflect_about_grasp`` as a matrix)."""
+    foot, d = grasp_line(pose)
+    R = 2.0 * np.outer(d, d) - np.eye(2)
+    M = np.eye(3)
+    M[:2, :2], M[:2, 2] = R, foot - R @ foot
+    return M
+
+
+@dataclass
+class StoredDataPlanner:
+    """Plans on what the indexing stage stored, not on what this run's camera and one grasp saw.
+
+    For every detection the database step identified (``register``: retrieval against the stored
+    masks), the outline as it lies now (vision, the sampling grasp's centring applied) is aligned onto
+    the stored record's outline (the retrieval's transform, refined by ICP); a record matched mirrored
+    lies face down relative to its index pose and is turned over (about its grasp line) first. The
+    pairwise matches and the assembly are then computed between the stored records: their outlines,
+    broken-outline labels and face patches (``reassembly.face_store``; the face term is on when
+    ``use_faces``). Each placement maps back to the table through the alignments:
+    P_d = L_anchor^-1 G_r L_d, where G_r is record r's placement in the anchor record's frame and L_d
+    takes detection d's footprint (after any turn-over) into its record's frame.
+
+    Detections that were not identified, or whose record has no stored edge profile, are left unplaced
+    with the reason; two detections identified as one record keep the better-scored one."""
+
+    db_path: str
+    use_faces: bool = True
+    icp_max_dist_mm: float = 3.0
+    kind: str = "stored"
+    uses_identities: bool = True
+
+    @property
+    def note(self) -> str:
+        return ("stored-data plan: pairs matched on the database's index outlines, broken-outline labels"
+                f"{' and face patches (face term on)' if self.use_faces else ' (face term off)'}, "
+                "placements mapped to the table through each piece's alignment to its record")
+
+    def align(self, contour_mm: np.ndarray, ident: dict[str, Any], pose: np.ndarray,
+              record_mm: np.ndarray) -> tuple[np.ndarray, bool, float]:
+        """(L: footprint after any turn-over -> record mm, turned over, ICP RMS mm)."""
+        from reassembly.geometry import apply_transform
+        from reassembly.icp import icp_2d
+
+        c = next(c for c in ident["candidates"] if c["id"] == ident["id"])
+        M0 = np.asarray(c["transform"], dtype=float) @ np.array([[1.0, 0.0, -ident["query_origin_mm"][0]],
+                                                                  [0.0, 1.0, -ident["query_origin_mm"][1]],
+                                                                  [0.0, 0.0, 1.0]])
+        turned = bool(np.linalg.det(M0[:2, :2]) < 0)
+        src = np.asarray(contour_mm, dtype=float)
+        init = M0
+        if turned:
+            F = reflection_about_grasp(pose)
+            src, init = apply_transform(F, src), M0 @ F  # F is its own inverse
+        res = icp_2d(src, record_mm, init=init, max_dist=self.icp_max_dist_mm, trim_fraction=0.05)
+        return np.asarray(res.transform), turned, float(res.rmse)
+
+    def __call__(self, detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,
+                 grasps: dict[str, dict[str, Any]], identities: dict[str, dict[str, Any]]) -> dict[str, Any]:
+        from reassembly.assembly import compute_pair_matches, plan_assembly
+        from reassembly.contour import FusedContour
+        from reassembly.face_store import FaceStore
+        from reassembly.geometry import invert_transform
+
+        unplaced: dict[str, str] = {}
+        lying, shifts, by_record = {}, {}, {}
+        for d in detections:
+            c = table_contour_mm(d.mask, K, cam_in_base)
+            sh = centring_shift_mm(c, np.asarray(grasps[d.id]["pose"]), PAD_HALF_WIDTH_MM) if d.id in grasps \
+                else np.zeros(2)
+            lying[d.id], shifts[d.id] = c + sh, sh
+            ident = identities.get(d.id, {})
+            if ident.get("status") != "match":
+                unplaced[d.id] = f"not identified in the database ({ident.get('query') or 'no query'})"
+                continue
+            r = ident["id"]
+            if r in by_record and by_record[r][1] >= ident["score"]:
+                unplaced[d.id] = f"identified as {r}, which {by_record[r][0]} matched better"
+                continue
+            if r in by_record:
+                unplaced[by_record[r][0]] = f"identified as {r}, which {d.id} matched better"
+            by_record[r] = (d.id, float(ident["score"]))
+        stored, faces, align = {}, {}, {}
+        with FaceStore(self.db_path) as fs:
+            for r, (did, _) in sorted(by_record.items()):
+                prof = fs.profile(r)
+                if prof is None:
+                    unplaced[did] = f"record {r} has no stored edge profile (not indexed)"
+                    continue
+                stored[r] = prof
+                faces[r] = fs.patches(r) if self.use_faces else []
+                L, turned, rms = self.align(lying[did], identities[did], np.asarray(grasps[did]["pose"]),
+                                            prof.contour_mm)
+                align[did] = {"record": r, "L": L, "turned": turned, "icp_rms_mm": rms}
+        contours = {r: FusedContour.from_points(p.contour_mm) for r, p in stored.items()}
+        use = {r: p.broken for r, p in stored.items()}
+        pairs = compute_pair_matches(contours, None, None, use, faces if self.use_faces else None) \
+            if len(contours) > 1 else {}
+        rec_plan = plan_assembly(contours, pairs, None, None, use) if len(contours) > 1 else None
+        det_of = {r: did for r, (did, _) in by_record.items()}
+        assemblies, turn = [], {did: a["turned"] for did, a in align.items()}
+        for asm in (rec_plan.assemblies if rec_plan is not None else []):
+            da = det_of[asm.anchor]
+            La_inv = invert_transform(align[da]["L"])
+            placements = []
+            for p in asm.placements:
+                dr = det_of[p.id]
+                P = np.eye(3) if p.order == 0 else La_inv @ p.transform @ align[dr]["L"]
+                placements.append({"id": dr, "order": p.order, "attached_to": det_of.get(p.attached_to),
+                                   "score": float(p.score), "verified": bool(p.verified), "record": p.id,
+                                   "transform": np.round(P, 6).tolist()})
+            assemblies.append({"parent_object": asm.parent_object, "anchor": da, "placements": placements,
+                               "loop_closures": [vars(lc) for lc in asm.loops]})
+        if rec_plan is not None:
+            unplaced.update({det_of[r]: why for r, why in rec_plan.unplaced.items()})
+        return {"assemblies": assemblies, "unplaced": unplaced, "frame": "table_mm", "turn_over": turn,
+                "centring_shift_mm": {i: np.round(v, 3).tolist() for i, v in shifts.items()},
+                "footprints_mm": {i: np.round(c, 3).tolist() for i, c in lying.items()},
+                "note": self.note, "planner": self.kind,
+                "alignment": {did: {"record": a["record"], "turned_over": a["turned"],
+                                    "icp_rms_mm": round(a["icp_rms_mm"], 4),
+                                    "transform": np.round(a["L"], 6).tolist()} for did, a in align.items()},
+                "record_plan": rec_plan.to_json() if rec_plan is not None else None,
+                "pairs": {f"{a}|{b}": {"accepted": bool(m.accepted), "total": float(m.scores.total),
+                                       "face": None if m.scores.face is None else float(m.scores.face),
+                                       "transform": np.round(m.transform, 6).tolist()}
+                          for (a, b), m in sorted(pairs.items())}}
+
+
 # --- the loop ---------------------------------------------------------------------------------------
 def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog: RunLog | None = None,
         execute: bool = True, contact: Any = None, planner: Any = None, use_touch: bool = True,
@@ -667,6 +807,7 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
                           tuple(f["centroid_px"]), f["area"]) for f in det_json["fragments"]]
         grasps: dict[str, dict[str, Any]] = {}
         touches: dict[str, list[dict[str, Any]]] = {}
+        identities: dict[str, dict[str, Any]] = {}  # id -> the database step's result (retrieval)
         for d in dets:
             def _grasp(d: Detection = d) -> dict[str, Any]:
                 pose, width = plan_sampling(d, K, cam, rig)
@@ -681,12 +822,19 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
                 "material": classify(classifier, rgb, d, runlog.load_image(s["frames"]["left"]))})["material"]
             # The scale at the fragment itself, not at the image centre: retrieval compares outlines in
             # mm, and with a tilted camera the centre's scale is off by a few % at the image edge.
-            runlog.step(f"database/{d.id}", lambda d=d, m=material: register(
+            identities[d.id] = runlog.step(f"database/{d.id}", lambda d=d, m=material: register(
                 db, d, mm_per_px_on_table(K, cam, np.asarray(d.centroid_px)), m, rgb,
                 "sim" if cfg.kind == "sim" else "real", table_contour_mm(d.mask, K, cam)))
-        plan_json = runlog.step("plan", lambda: plan(dets, K, cam, grasps, PAD_HALF_WIDTH_MM,
-                                                     touches=touches if use_touch else None, **(plan_options or {}))
-                                if planner is None else planner(dets, K, cam, grasps))
+
+        def _plan() -> dict[str, Any]:
+            if planner is None:
+                return plan(dets, K, cam, grasps, PAD_HALF_WIDTH_MM, touches=touches if use_touch else None,
+                            **(plan_options or {}))
+            if getattr(planner, "uses_identities", False):  # matches on what the database stored
+                return planner(dets, K, cam, grasps, identities=identities)
+            return planner(dets, K, cam, grasps)
+
+        plan_json = runlog.step("plan", _plan)
         placed = runlog.step("execute", lambda: execute_placements(rig, plan_json, grasps)) if execute else []
         rig.arm.move_j(rig.observe_joints, cfg.motion.joint_speed, cfg.motion.joint_accel)
     final = [e for e in placed if not e.get("park")]  # parking moves are on the way, not placements
