@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from core.postprocess import PostprocessParams, extract_fragments
 from training import fileio
 from training.datamodules.datasets import discover, load_sample, split_samples
 from training.errors import TransFragInputError
 from training.metrics import corner_errors, mask_iou
-from training.postprocess import PostprocessParams, extract_fragments
 
 # make_seg_testsets.py set names -> report column names (the train set is never evaluated)
 SUITE_NAMES = {"test_synthetic": "synthetic", "test_backgrounds": "backgrounds"}

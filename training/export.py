@@ -53,8 +53,8 @@ def export(
     The three files are written into a hidden staging folder beside ``out_dir`` and moved in only when
     all exist, so an export that fails half-way leaves no ONNX file without its metadata.
     """
+    from core.postprocess import PostprocessParams
     from training.checkpoint_io import model_from_checkpoint
-    from training.postprocess import PostprocessParams
 
     # Argument checks before the (slow) model rebuild and export.
     if deform_impl not in DEFORM_IMPLS:
@@ -125,30 +125,30 @@ def _export_into(out: Path, net: Any, hp: dict[str, Any], dm: dict[str, Any], hw
     from safetensors.torch import save_file
 
     from training.checkpoint_io import sha256_file
-    from training.datamodules.transforms import IMAGENET_MEAN, IMAGENET_STD
+    from training.infer.contracts import contact_contract, is_contact, segmenter_contract
 
     onnx_path, st_path, meta_path = out / "model.onnx", out / "model.safetensors", out / "model.json"
 
+    # Every I/O parameter comes from the model's contract (core.contracts): what the rig reads back and
+    # what training's evaluation uses.  Provenance and descriptive fields follow.
+    where = f"checkpoint={ckpt}"
+    contract = contact_contract(hp, params.threshold, where) if is_contact(hp) else \
+        segmenter_contract(hp, params, where)
+    if tuple(contract.input_size_hw) != tuple(hw):
+        raise TransFragInputError(f"{where}: data_meta input size {hw} disagrees with its contract")
     meta: dict[str, Any] = {
         "format": dm.get("format", "transfrag-segmentation/1"),
         "model": hp["model"],
-        "input_name": "image",
-        "output_name": "logits",
         "input_shape": ["batch", channels, *hw],
-        "input_size_hw": hw,
-        "channel_order": dm.get("channel_order", "RGB"),
-        "input_scale": "uint8/255 then (x-mean)/std",
-        "mean": list(dm.get("mean", IMAGENET_MEAN)),
-        "std": list(dm.get("std", IMAGENET_STD)),
-        "output": "logits (N,1,H,W); probability = sigmoid(logits)",
-        "threshold": params.threshold,
         "postprocess": params.to_dict(),
         "source_checkpoint": str(ckpt),
         "source_checkpoint_sha256": sha256_file(ckpt),
         "seed": hp.get("seed"),
         "opset": opset,
     }
-    meta.update(dm.get("export_meta") or {})  # task-specific fields the runtime needs (e.g. frame size)
+    # Descriptive task fields (e.g. "inputs"); none may contradict the contract, which is written last.
+    meta.update(dm.get("export_meta") or {})
+    meta.update(contract.to_metadata())
 
     x = torch.zeros(2, channels, *hw)  # batch 1 would be specialised away by torch.export (0/1 rule)
     batch = torch.export.Dim("batch", min=1, max=1024)

@@ -1,6 +1,7 @@
 """``python -m training.export_material --checkpoint CKPT [--out DIR]``: the material classifier as ONNX
-(dynamic batch) + safetensors + metadata (class names in logit order, input sizes, normalisation, crop
-policy, seed), then a PyTorch-vs-ONNX-Runtime parity check (exit 1 on failure).
+(dynamic batch) + safetensors + metadata (the I/O contract of core.contracts.material: class names in logit
+order, input sizes, normalisation, crop margin; plus provenance), then a PyTorch-vs-ONNX-Runtime parity
+check (exit 1 on failure).
 
 Graph inputs follow the variant: fused ``visual, tactile, has_tactile`` (has_tactile = 0 zeroes the tactile
 features, so the missing-tactile fallback runs in the same ONNX file); visual ``visual``; tactile
@@ -127,37 +128,26 @@ def _export_into(out: Path, net: nn.Module, hp: dict[str, Any], ckpt: Path, vari
     from safetensors.torch import save_file
 
     from training.checkpoint_io import sha256_file
+    from training.infer.contracts import material_contract
 
     dm = hp.get("data_meta") or {}
     onnx_path, st_path, meta_path = out / "model.onnx", out / "model.safetensors", out / "model.json"
     names = list(INPUTS[variant])
     shapes = {"visual": ["batch", 3, vs, vs], "tactile": ["batch", 3, ts, ts], "has_tactile": ["batch"]}
+    # The I/O parameters (crop margin included) come from the contract (core.contracts.material): what the
+    # rig reads back and what training cropped with.  Provenance fields follow.
+    contract = material_contract(hp, f"checkpoint={ckpt}")
     meta: dict[str, Any] = {
         "format": MATERIAL_FORMAT,
-        "variant": variant,
-        "class_names": list(hp.get("class_names") or []),
         "model": hp["model"],
-        "input_names": names,
         "input_shapes": {k: shapes[k] for k in names},
-        "output_name": "logits",
-        "output": "logits (N, C) in class_names order; probabilities = softmax(logits)",
-        "visual_size": vs,
-        "tactile_size": ts,
-        "channel_order": "RGB",
-        "input_scale": "uint8/255 then (x-mean)/std",
-        "visual_mean": list(dm.get("visual_mean", (0.485, 0.456, 0.406))),
-        "visual_std": list(dm.get("visual_std", (0.229, 0.224, 0.225))),
-        "tactile_mean": list(dm.get("tactile_mean", (0.5, 0.5, 0.5))),
-        "tactile_std": list(dm.get("tactile_std", (0.5, 0.5, 0.5))),
-        "visual_preprocess": "fragment crop, padded black to a square, resized to visual_size",
-        "tactile_preprocess": "GelSight RGB frame, centre-cropped to a square, resized to tactile_size",
-        "has_tactile": "fused only: 1 = a real frame, 0 = missing (tactile features zeroed)",
         "source_checkpoint": str(ckpt),
         "source_checkpoint_sha256": sha256_file(ckpt),
         "seed": hp.get("seed"),
         "split_seed": dm.get("split_seed"),
         "opset": opset,
         "exporter": exporter,
+        **contract.to_metadata(),
     }
 
     graph = GRAPHS[variant](net).eval()

@@ -1,5 +1,6 @@
 """Tiny ONNX models built with the onnx helper API: stand-ins for exported checkpoints in tests
-and dry runs (no training, no torch).  They carry the same metadata keys as training/export.py."""
+and dry runs (no training, no torch).  They carry a full I/O contract (core.contracts) in their
+metadata, as training/export.py and training/export_material.py write it."""
 
 from __future__ import annotations
 
@@ -7,6 +8,9 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from core.contracts import MaterialContract, SegmenterContract, encode_metadata
+from core.postprocess import PostprocessParams
 
 
 def brightness_segmenter(path: str | Path, size_hw: tuple[int, int] = (240, 320), threshold: float = 0.4,
@@ -28,10 +32,10 @@ def brightness_segmenter(path: str | Path, size_hw: tuple[int, int] = (240, 320)
     graph = helper.make_graph(nodes, "brightness_segmenter", [x], [y], inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8  # readable by onnxruntime >= 1.18
-    meta = {"format": "transfrag-segmentation/1", "input_name": "image", "output_name": "logits",
-            "input_size_hw": [h, w], "mean": [0.0, 0.0, 0.0], "std": [1.0, 1.0, 1.0], "threshold": 0.5,
-            "postprocess": {"threshold": 0.5, "smooth_sigma": 0.0, "min_fragment_area": min_fragment_area},
-            "channel_order": "RGB", "model": "toy brightness threshold"}
+    contract = SegmenterContract((h, w), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0),
+                                 PostprocessParams(threshold=0.5, smooth_sigma=0.0,
+                                                   min_fragment_area=min_fragment_area))
+    meta = {"format": "transfrag-segmentation/1", **contract.to_metadata(), "model": "toy brightness threshold"}
     for k, v in meta.items():
         e = model.metadata_props.add()
         e.key, e.value = k, v if isinstance(v, str) else json.dumps(v)
@@ -41,16 +45,18 @@ def brightness_segmenter(path: str | Path, size_hw: tuple[int, int] = (240, 320)
     return path
 
 
-def constant_classifier(path: str | Path, label_index: int = 0, n_classes: int = 5) -> Path:
-    """A classifier whose logits always pick ``label_index`` (tests the plumbing, not a model)."""
+def constant_classifier(path: str | Path, label_index: int = 0, n_classes: int = 5, crop_margin: float = 0.1) -> Path:
+    """A visual-only classifier whose logits always pick ``label_index`` (tests the plumbing, not a model)."""
     import onnx
     from onnx import TensorProto, helper
 
-    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, ["batch", 3, 64, 64])
+    from reassembly.types import MATERIALS
+
+    x = helper.make_tensor_value_info("visual", TensorProto.FLOAT, ["batch", 3, 64, 64])
     y = helper.make_tensor_value_info("logits", TensorProto.FLOAT, ["batch", n_classes])
     bias = np.full(n_classes, -5.0, np.float32)
     bias[label_index] = 5.0
-    nodes = [helper.make_node("ReduceMean", ["image"], ["m"], axes=[1, 2, 3], keepdims=0),
+    nodes = [helper.make_node("ReduceMean", ["visual"], ["m"], axes=[1, 2, 3], keepdims=0),
              helper.make_node("Unsqueeze", ["m", "ax"], ["m1"]),
              helper.make_node("Mul", ["m1", "zero"], ["z"]),
              helper.make_node("Add", ["z", "b"], ["logits"])]
@@ -60,8 +66,11 @@ def constant_classifier(path: str | Path, label_index: int = 0, n_classes: int =
     model = helper.make_model(helper.make_graph(nodes, "constant_classifier", [x], [y], inits),
                               opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
-    e = model.metadata_props.add()
-    e.key, e.value = "input_size_hw", json.dumps([64, 64])
+    names = (list(MATERIALS) + [f"class{k}" for k in range(len(MATERIALS), n_classes)])[:n_classes]
+    contract = MaterialContract("visual", tuple(names), crop_margin, visual_size=64)
+    for k, v in encode_metadata({"format": "transfrag-material/1", **contract.to_metadata()}).items():
+        e = model.metadata_props.add()
+        e.key, e.value = k, v
     onnx.checker.check_model(model)
     onnx.save(model, str(path))
     return Path(path)

@@ -26,7 +26,7 @@ ORACLE_NOTE = "ORACLE segmenter: ground-truth instance masks of the rendered sce
 
 @dataclass
 class OracleSegmenter:
-    """Per-instance masks from ``instances/<stem>.png``; interaction points as training.postprocess."""
+    """Per-instance masks from ``instances/<stem>.png``; interaction points as core.postprocess."""
 
     instances: np.ndarray  # (H, W) uint16, 0 = background
     min_area: int = 20
@@ -42,7 +42,7 @@ class OracleSegmenter:
         return cls(inst, min_area)
 
     def __call__(self, rgb: np.ndarray) -> tuple[np.ndarray, list[Any]]:
-        from training.postprocess import Fragment, longest_chord
+        from core.postprocess import Fragment, longest_chord
 
         if rgb.shape[:2] != self.instances.shape:
             raise ValueError(f"oracle segmenter: image {rgb.shape[:2]} != instance map {self.instances.shape}")

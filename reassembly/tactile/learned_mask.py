@@ -3,37 +3,35 @@
     seg = OnnxContactSegmenter("model.onnx")
     profile = reconstruct(frame, background, contact_mask=seg.predict(frame, background))
 
-The input preparation below is the single definition shared with training
-(``training.datamodules.tactile`` imports it), so what the rig feeds the network is what it learned on.
-Everything the segmenter needs (input size, channels, mean/std, threshold, expected frame size) comes
-from the model's own ONNX ``metadata_props``.
+The input preparation and output decoding are the contact U-Net's I/O contract
+(``core.contracts.contact``), shared with training (``training.datamodules.tactile`` imports it through
+this module), so what the rig feeds the network is what it learned on. Everything the segmenter needs
+(input size, channels, mean/std, threshold, expected frame size) comes from the model's own ONNX
+``metadata_props``.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
-import cv2
 import numpy as np
 
+from core.contracts import ContactContract, ContractError, decode_metadata
+
+# The input preparation is the contact U-Net's I/O contract (core.contracts.contact); re-exported here for
+# training.datamodules.tactile and older callers.
+from core.contracts.contact import (  # noqa: F401
+    DIFF_MEAN,
+    DIFF_STD,
+    FRAME_MEAN,
+    FRAME_STD,
+    INPUT_SCALE,
+    default_mean_std,
+    resize_pair,
+    stack_channels,
+)
 from reassembly.tactile.errors import TactileInputError
-
-# Per-channel normalisation of [frame/255, (frame - background)/255]. Fixed constants rather than
-# dataset statistics, so a real sensor's frames are normalised exactly as the simulated ones were.
-FRAME_MEAN = (0.5, 0.5, 0.5)
-FRAME_STD = (0.25, 0.25, 0.25)
-DIFF_MEAN = (0.0, 0.0, 0.0)
-DIFF_STD = (0.05, 0.05, 0.05)  # shading changes under a press are a few percent of full scale
-INPUT_SCALE = "channels 0-2: frame/255; channels 3-5 (if present): (frame - background)/255; then (x - mean)/std"
-
-
-def default_mean_std(use_difference: bool) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    if use_difference:
-        return FRAME_MEAN + DIFF_MEAN, FRAME_STD + DIFF_STD
-    return FRAME_MEAN, FRAME_STD
 
 
 def check_frame(img: np.ndarray, name: str, frame_size_hw: Sequence[int] | None = None) -> np.ndarray:
@@ -49,33 +47,6 @@ def check_frame(img: np.ndarray, name: str, frame_size_hw: Sequence[int] | None 
     return arr
 
 
-def resize_pair(
-    frame: np.ndarray, background: np.ndarray, size_hw: Sequence[int]
-) -> tuple[np.ndarray, np.ndarray]:
-    """Both uint8 frames to float32 [0, 1] at ``size_hw``; area averaging so downsampling does not alias."""
-    h, w = int(size_hw[0]), int(size_hw[1])
-    out = []
-    for img in (frame, background):
-        f = np.asarray(img, dtype=np.float32) / 255.0
-        if f.shape[:2] != (h, w):
-            f = cv2.resize(f, (w, h), interpolation=cv2.INTER_AREA)
-        out.append(f)
-    return out[0], out[1]
-
-
-def stack_channels(
-    frame01: np.ndarray, background01: np.ndarray, use_difference: bool, mean: Sequence[float], std: Sequence[float]
-) -> np.ndarray:
-    """(H, W, 3) float frames in [0, 1] -> normalised network input (C, H, W) float32."""
-    chans = [frame01, frame01 - background01] if use_difference else [frame01]
-    x = np.concatenate(chans, axis=-1)
-    m = np.asarray(mean, np.float32)
-    s = np.asarray(std, np.float32)
-    if m.shape != (x.shape[-1],) or s.shape != (x.shape[-1],):
-        raise ValueError(f"mean/std need {x.shape[-1]} values, got {m.shape[0]} and {s.shape[0]}")
-    return np.ascontiguousarray(((x - m) / s).transpose(2, 0, 1), dtype=np.float32)
-
-
 class OnnxContactSegmenter:
     """Contact mask of a GelSight frame from an exported ``tactile_unet`` ONNX model."""
 
@@ -89,21 +60,17 @@ class OnnxContactSegmenter:
             self.session = ort.InferenceSession(str(path), providers=providers or ["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types for non-models
             raise TactileInputError(f"{path}: not a loadable ONNX model ({str(e).splitlines()[0][:120]})") from None
-        meta: dict[str, Any] = {}
-        for k, v in self.session.get_modelmeta().custom_metadata_map.items():
-            try:
-                meta[k] = json.loads(v)
-            except json.JSONDecodeError:
-                meta[k] = v
+        meta = decode_metadata(self.session.get_modelmeta().custom_metadata_map)
         if "input_size_hw" not in meta or "use_difference" not in meta:
             raise TactileInputError(f"{path}: no tactile U-Net metadata (input_size_hw/use_difference) in the model")
+        try:
+            self.contract = ContactContract.from_metadata(meta, str(path))
+        except ContractError as e:
+            raise TactileInputError(str(e)) from None
+        c = self.contract
         self.meta = meta
-        self.input_hw = tuple(int(v) for v in meta["input_size_hw"])
-        self.frame_hw = tuple(int(v) for v in meta["frame_size_hw"]) if meta.get("frame_size_hw") else None
-        self.use_difference = bool(meta["use_difference"])
-        self.mean, self.std = meta["mean"], meta["std"]
-        self.threshold = float(meta.get("threshold", 0.5))
-        self.input_name = str(meta.get("input_name", "image"))
+        self.input_hw, self.frame_hw, self.use_difference = c.input_size_hw, c.frame_size_hw, c.use_difference
+        self.mean, self.std, self.threshold, self.input_name = c.mean, c.std, c.threshold, c.input_name
 
     def probability(self, frame: np.ndarray, background: np.ndarray) -> np.ndarray:
         """Contact probability (H, W) float32 at the frame's own resolution."""
@@ -111,16 +78,12 @@ class OnnxContactSegmenter:
         b = check_frame(background, "background", self.frame_hw)
         if f.shape != b.shape:
             raise TactileInputError(f"background: shape {b.shape} does not match frame {f.shape}")
-        f01, b01 = resize_pair(f, b, self.input_hw)
-        x = stack_channels(f01, b01, self.use_difference, self.mean, self.std)[None]
-        logits = self.session.run(None, {self.input_name: x})[0][0, 0]
-        prob = (1.0 / (1.0 + np.exp(-logits))).astype(np.float32)
-        if prob.shape != f.shape[:2]:
-            prob = cv2.resize(prob, (f.shape[1], f.shape[0]), interpolation=cv2.INTER_LINEAR)
-        return prob
+        x = self.contract.preprocess(f, b)
+        logits = self.session.run(None, {self.input_name: x})[0]
+        return self.contract.probability_from_logits(logits, f.shape[:2])
 
     def predict(self, frame: np.ndarray, background: np.ndarray) -> np.ndarray:
         """Boolean contact mask (H, W), thresholded at the exported threshold."""
-        return self.probability(frame, background) >= self.threshold
+        return self.contract.decode(self.probability(frame, background))
 
     __call__ = predict

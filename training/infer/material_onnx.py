@@ -1,9 +1,12 @@
 """Material classification with an exported fusion model: numpy + OpenCV + onnxruntime only (no torch).
 
-This module also owns the input contract (crop, resize, normalisation) that the training data module
-imports, so training and deployment cannot drift apart:
+The input contract (crop with its margin, resize, normalisation, output decoding) is
+``core.contracts.material``; its geometry helpers are re-exported here for the training data module,
+so training and deployment cannot drift apart:
 
-* visual: an RGB uint8 crop of one fragment, padded to a square (black), resized to ``visual_size``;
+* visual: the square around the fragment's mask, enlarged by the contract's ``crop_margin``, resized to
+  ``visual_size`` (:meth:`MaterialClassifier.classify_fragment` takes the full frame and the mask);
+  :meth:`MaterialClassifier.classify` takes a crop already made and only pads it to a square;
 * tactile: a GelSight RGB uint8 frame, centre-cropped to a square, resized to ``tactile_size``.
 
 The fragment database's fallback calls :func:`classify_material` (or ``MaterialClassifier.classify``):
@@ -13,20 +16,28 @@ result says ``used_tactile=False``.
 """
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
+from core.contracts import ContractError, MaterialContract, decode_metadata
+from core.contracts.material import (  # noqa: F401 - re-exported for training.datamodules.material
+    TACTILE_MEAN,
+    TACTILE_STD,
+    center_square,
+    crop_fragment,
+    crop_square,
+    normalize,
+    resize_square,
+    softmax,
+    square_box,
+)
 from training.errors import TransFragInputError
 
 MATERIAL_FORMAT = "transfrag-material/1"
-TACTILE_MEAN = (0.5, 0.5, 0.5)  # GelSight frames are not natural images: a neutral normalisation
-TACTILE_STD = (0.5, 0.5, 0.5)
 MIN_SIDE = 4  # smaller crops carry no usable texture and make cv2.resize degenerate
 
 
@@ -42,67 +53,6 @@ def check_rgb(image: Any, name: str) -> np.ndarray:
     if min(image.shape[:2]) < MIN_SIDE:
         raise TransFragInputError(f"{name}: image {image.shape[:2]} is smaller than {MIN_SIDE}x{MIN_SIDE} px")
     return image
-
-
-def square_box(bbox: Sequence[int], margin: float, min_side: int = 16) -> tuple[int, int, int]:
-    """(x0, y0, side) of a square centred on ``bbox`` = [x, y, w, h], enlarged by ``margin`` per side.
-
-    Square so that the later resize keeps the fragment's aspect ratio; the margin keeps a little of the
-    surroundings, whose refraction through the fragment is itself a material cue.
-    """
-    x, y, w, h = (int(v) for v in bbox)
-    side = max(int(round(max(w, h) * (1.0 + 2.0 * margin))), min_side)
-    cx, cy = x + w / 2.0, y + h / 2.0
-    return int(round(cx - side / 2.0)), int(round(cy - side / 2.0)), side
-
-
-def crop_square(image: np.ndarray, x0: int, y0: int, side: int) -> np.ndarray:
-    """The square [y0, y0+side) x [x0, x0+side); parts outside the image are black."""
-    h, w = image.shape[:2]
-    out = np.zeros((side, side, *image.shape[2:]), image.dtype)
-    sx0, sy0, sx1, sy1 = max(x0, 0), max(y0, 0), min(x0 + side, w), min(y0 + side, h)
-    if sx1 > sx0 and sy1 > sy0:
-        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = image[sy0:sy1, sx0:sx1]
-    return out
-
-
-def crop_fragment(image: np.ndarray, mask: np.ndarray, size: int, margin: float = 0.1,
-                  mask_background: bool = False) -> np.ndarray:
-    """Crop one fragment around its (H, W) bool mask into a ``size`` x ``size`` uint8 RGB image."""
-    ys, xs = np.nonzero(mask)
-    if xs.size == 0:
-        raise TransFragInputError("crop_fragment: the fragment mask is empty")
-    bbox = (xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1)
-    img = np.where(mask[..., None], image, 0).astype(np.uint8) if mask_background else image
-    x0, y0, side = square_box(bbox, margin)
-    return resize_square(crop_square(img, x0, y0, side), size)
-
-
-def resize_square(image: np.ndarray, size: int) -> np.ndarray:
-    """Pad (black, centred) to a square, then resize to ``size``: INTER_AREA down, INTER_LINEAR up."""
-    h, w = image.shape[:2]
-    if h != w:
-        side = max(h, w)
-        image = crop_square(image, (w - side) // 2, (h - side) // 2, side)
-    if image.shape[0] == size:
-        return np.ascontiguousarray(image)
-    interp = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
-    return cv2.resize(image, (size, size), interpolation=interp)
-
-
-def center_square(image: np.ndarray, size: int) -> np.ndarray:
-    """Centre-crop to a square (the press is centred on the gel) and resize to ``size``."""
-    h, w = image.shape[:2]
-    side = min(h, w)
-    sq = image[(h - side) // 2 : (h - side) // 2 + side, (w - side) // 2 : (w - side) // 2 + side]
-    interp = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
-    return np.ascontiguousarray(sq) if side == size else cv2.resize(sq, (size, size), interpolation=interp)
-
-
-def normalize(image_u8: np.ndarray, mean: Sequence[float], std: Sequence[float]) -> np.ndarray:
-    """(H, W, 3) uint8 -> (3, H, W) float32, scaled to [0, 1] then (x - mean) / std."""
-    x = image_u8.astype(np.float32).transpose(2, 0, 1) / 255.0
-    return (x - np.asarray(mean, np.float32)[:, None, None]) / np.asarray(std, np.float32)[:, None, None]
 
 
 # --------------------------------------------------------------------------- ONNX inference
@@ -123,9 +73,7 @@ class MaterialPrediction:
 
 
 def _softmax(logits: np.ndarray) -> np.ndarray:
-    z = logits - logits.max(axis=-1, keepdims=True)
-    e = np.exp(z)
-    return e / e.sum(axis=-1, keepdims=True)
+    return softmax(logits)  # the contract's decoding (core.contracts.material)
 
 
 class OnnxMaterialModel:
@@ -142,27 +90,33 @@ class OnnxMaterialModel:
         except Exception as e:  # noqa: BLE001 - onnxruntime raises its own pybind error types for bad files
             first = (str(e).strip().splitlines() or [type(e).__name__])[0][:160]
             raise TransFragInputError(f"material model {path}: not a loadable ONNX model ({first})") from None
-        self.meta: dict[str, Any] = {}
-        for k, v in self.session.get_modelmeta().custom_metadata_map.items():
-            try:
-                self.meta[k] = json.loads(v)
-            except json.JSONDecodeError:
-                self.meta[k] = v
+        self.meta: dict[str, Any] = decode_metadata(self.session.get_modelmeta().custom_metadata_map)
         if self.meta.get("format") != MATERIAL_FORMAT:
             raise TransFragInputError(f"material model {path}: format {self.meta.get('format')!r} is not "
                                       f"{MATERIAL_FORMAT!r} (export it with training.export_material)")
+        try:
+            self.contract = MaterialContract.from_metadata(self.meta, f"material model {path}")
+        except ContractError as e:
+            raise TransFragInputError(str(e)) from None
         self.path = path
-        self.variant: str = self.meta["variant"]
-        self.class_names: tuple[str, ...] = tuple(self.meta["class_names"])
+        self.variant: str = self.contract.variant
+        self.class_names: tuple[str, ...] = self.contract.class_names
         self.inputs = {i.name for i in self.session.get_inputs()}
 
     def visual_input(self, rgb_crop: np.ndarray) -> np.ndarray:
-        img = resize_square(check_rgb(rgb_crop, "rgb_crop"), int(self.meta["visual_size"]))
-        return normalize(img, self.meta["visual_mean"], self.meta["visual_std"])
+        """A crop already made (no margin added here) -> (3, S, S) float32."""
+        c = self.contract
+        return normalize(resize_square(check_rgb(rgb_crop, "rgb_crop"), c.visual_size), c.visual_mean, c.visual_std)
+
+    def fragment_input(self, frame: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Full frame + mask -> (3, S, S) float32, cropped with the contract's margin (as training did)."""
+        try:
+            return self.contract.visual_input(check_rgb(frame, "frame"), mask)
+        except ContractError as e:
+            raise TransFragInputError(str(e)) from None
 
     def tactile_input(self, frame: np.ndarray, k: int) -> np.ndarray:
-        img = center_square(check_rgb(frame, f"tactile_frames[{k}]"), int(self.meta["tactile_size"]))
-        return normalize(img, self.meta["tactile_mean"], self.meta["tactile_std"])
+        return self.contract.tactile_input(check_rgb(frame, f"tactile_frames[{k}]"), f"tactile_frames[{k}]")
 
     def probs(self, visual: np.ndarray | None, tactile: np.ndarray | None,
               has_tactile: np.ndarray | None) -> np.ndarray:
@@ -171,7 +125,8 @@ class OnnxMaterialModel:
         missing = [k for k in self.inputs if feeds.get(k) is None]
         if missing:
             raise TransFragInputError(f"material model {self.path.name} ({self.variant}) needs input(s) {missing}")
-        logits = self.session.run(["logits"], {k: feeds[k].astype(np.float32) for k in self.inputs})[0]
+        logits = self.session.run([self.contract.output_name],
+                                  {k: feeds[k].astype(np.float32) for k in self.inputs})[0]
         return _softmax(logits.astype(np.float64))
 
 
@@ -194,8 +149,17 @@ class MaterialClassifier:
                 raise TransFragInputError("visual_onnx: class names differ from the main model's")
         self.class_names = self.model.class_names
 
+    def classify_fragment(self, frame: np.ndarray, mask: np.ndarray,
+                          tactile_frames: Sequence[np.ndarray] | None = None) -> MaterialPrediction:
+        """Full camera frame + the fragment's mask: cropped by the contract (its margin), as in training."""
+        return self._classify(None if frame is None else (lambda m: m.fragment_input(frame, mask)), tactile_frames)
+
     def classify(self, rgb_crop: np.ndarray | None, tactile_frames: Sequence[np.ndarray] | None = None
                  ) -> MaterialPrediction:
+        """A crop already made (padded to a square, no margin added); see :meth:`classify_fragment`."""
+        return self._classify(None if rgb_crop is None else (lambda m: m.visual_input(rgb_crop)), tactile_frames)
+
+    def _classify(self, visual: Any, tactile_frames: Sequence[np.ndarray] | None) -> MaterialPrediction:
         frames = [] if tactile_frames is None else list(tactile_frames)
         variant = self.model.variant
         if variant == "tactile":
@@ -204,22 +168,22 @@ class MaterialClassifier:
             t = np.stack([self.model.tactile_input(f, k) for k, f in enumerate(frames)])
             p = self.model.probs(None, t, None).mean(axis=0)
             return self._result(p, True, len(frames), "")
-        if rgb_crop is None:
+        if visual is None:
             raise TransFragInputError(f"rgb_crop: the {variant} material model needs the fragment's RGB crop")
         if variant == "visual":
-            p = self.model.probs(self.model.visual_input(rgb_crop)[None], None, None)[0]
+            p = self.model.probs(visual(self.model)[None], None, None)[0]
             note = "visual-only model" + (f"; {len(frames)} tactile frame(s) ignored" if frames else "")
             return self._result(p, False, 0, note)
         if not frames:  # fused model without tactile: fall back to visual-only and say so
             if self.visual_model is not None:
-                p = self.visual_model.probs(self.visual_model.visual_input(rgb_crop)[None], None, None)[0]
+                p = self.visual_model.probs(visual(self.visual_model)[None], None, None)[0]
                 return self._result(p, False, 0, "no tactile frame: used the visual-only model")
-            v = self.model.visual_input(rgb_crop)[None]
+            v = visual(self.model)[None]
             size = int(self.model.meta["tactile_size"])
             t = np.zeros((1, 3, size, size), np.float32)
             p = self.model.probs(v, t, np.zeros((1,), np.float32))[0]
             return self._result(p, False, 0, "no tactile frame: fused model on its visual-only path (has_tactile=0)")
-        v = self.model.visual_input(rgb_crop)
+        v = visual(self.model)
         t = np.stack([self.model.tactile_input(f, k) for k, f in enumerate(frames)])
         vis = np.repeat(v[None], len(frames), axis=0)
         # Mean of per-frame probabilities: each press is an independent look at the same surface.
