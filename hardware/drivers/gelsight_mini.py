@@ -5,6 +5,12 @@ told apart by serial), crops the unlit border, resizes to the processed 320x240 
 pipeline expects, drops the first frames while auto exposure settles and averages a no-contact
 reference.  The capture source is injectable: anything with ``read() -> (ok, bgr)``,
 ``isOpened()``, ``release()`` (cv2.VideoCapture's protocol).
+
+Each reader carries the reconstruction calibration of its sensor (``calibration``): by default the
+real GelSight Mini calibration shipped with ``reassembly.tactile`` (``gelsight_mini_real``, fitted on
+real Mini ball presses; the simulator's ``default`` calibration is 2-3x off on real frames).  A file path
+selects a unit's own calibration (``python -m reassembly.tactile.calibrate``).  The simulated rig's
+sensor has no such attribute and keeps the simulator's calibration: ``tactile_calibration(sensor)``.
 """
 
 from __future__ import annotations
@@ -17,9 +23,11 @@ import cv2
 import numpy as np
 
 from hardware.drivers.v4l2_devices import VideoDevice, find_video_device, list_video_devices
-from hardware.errors import DeviceNotFound, SensorLost
+from hardware.errors import DeviceNotFound, RigConfigError, SensorLost
 
 PROCESSED_SIZE = (320, 240)  # (W, H) of frames handed to reassembly.tactile
+# A real Mini's reconstruction calibration unless the rig config names another (shipped name or JSON path).
+REAL_MINI_CALIBRATION = "gelsight_mini_real"
 
 
 class Capture(Protocol):
@@ -51,8 +59,12 @@ class MiniConfig:
     capture_width: int | None = None
     capture_height: int | None = None
     max_failed_reads: int = 3
+    calibration: str = REAL_MINI_CALIBRATION
 
     def __post_init__(self) -> None:
+        if not isinstance(self.calibration, str) or not self.calibration.strip():
+            raise ValueError(f"tactile.calibration: expected a shipped calibration name or a JSON path, "
+                             f"got {self.calibration!r}")
         if not 0.0 <= self.crop_fraction < 0.5:
             raise ValueError(f"tactile.crop_fraction: must be in [0, 0.5), got {self.crop_fraction}")
         if self.reference_frames < 1:
@@ -77,6 +89,14 @@ class GelSightMini:
         self.config = config
         self.name = name
         self.device = self._resolve(devices)
+        # Loaded (and validated) before the capture opens: a bad calibration is a config error, not a
+        # failure at the first press.  TactileInputError is a ValueError naming the file and field.
+        from reassembly.tactile.calibration import resolve_calibration
+
+        try:
+            self.calibration = resolve_calibration(config.calibration)
+        except ValueError as e:
+            raise RigConfigError(f"{name}.calibration: {e}") from None
         factory = capture_factory or (lambda p: opencv_capture(p, config.capture_width, config.capture_height))
         self._cap = factory(self.device.path)
         if not self._cap.isOpened():
@@ -127,4 +147,18 @@ class GelSightMini:
 
     def info(self) -> dict[str, Any]:
         return {"name": self.name, "device": self.device.path, "product": self.device.name,
-                "serial": self.device.serial}
+                "serial": self.device.serial, "calibration": self.config.calibration}
+
+
+def tactile_calibration(sensor: object) -> Any:
+    """The reconstruction calibration for frames of ``sensor``: its own (a real Mini's), else the simulator's.
+
+    A ``GelSightMini`` carries ``calibration`` (default ``gelsight_mini_real``); a simulated sensor has
+    none, and its frames come from the simulator the ``default`` calibration matches.
+    """
+    cal = getattr(sensor, "calibration", None)
+    if cal is not None:
+        return cal
+    from reassembly.tactile.calibration import default_calibration
+
+    return default_calibration()
