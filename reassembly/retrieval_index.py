@@ -37,32 +37,35 @@ _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
 def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, px: float) -> np.ndarray:
     """``geometry.rasterize(p, (size, size), origin, px)`` for every polygon, as a (k, size, size) bool stack.
 
-    The polygons are stacked vertically on one canvas (``size + 2`` rows apart) and filled by a
-    single ``cv2.fillPoly``: Python overhead once instead of per polygon. A polygon whose rows leave
-    its tile is filled on its own tile instead, since it would spill into its neighbour where the
-    per-polygon call clips it.
+    The fixed-point vertices of all polygons are computed in one array operation (the same
+    operations, in the same order, as ``rasterize``), and the polygons, stacked vertically on one
+    canvas ``size + 2`` rows apart, are filled by a single ``cv2.fillPoly``. A polygon whose rows
+    leave its tile is filled on its own tile instead: on the canvas it would spill into its
+    neighbour where the per-polygon call clips it.
     """
     k = len(polygons)
-    stride = size + 2
-    canvas = np.zeros((k * stride, size), np.uint8)
-    batch, alone = [], []
-    origin = np.asarray(origin, dtype=float)
-    for i, p in enumerate(polygons):
-        pix = np.round((np.asarray(p, dtype=float) - origin) / px * (1 << _SHIFT)).astype(np.int32)
-        y = pix[:, 1]
-        if y.min() < 0 or y.max() > (size - 1) << _SHIFT:
-            alone.append((i, pix))
-            continue
-        pix[:, 1] += (i * stride) << _SHIFT  # whole pixels in fixed point: the fill is unchanged
-        batch.append(pix.reshape(-1, 1, 2))
+    out = np.zeros((k, size + 2, size), np.uint8)
+    if k == 0:
+        return out[:, :size].astype(bool)
+    lengths = np.array([len(p) for p in polygons])
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    pts = np.concatenate([np.asarray(p, dtype=float) for p in polygons])
+    pix = np.round((pts - np.asarray(origin, dtype=float)) / px * (1 << _SHIFT)).astype(np.int32)
+    y_lo, y_hi = np.minimum.reduceat(pix[:, 1], starts), np.maximum.reduceat(pix[:, 1], starts)
+    inside = (y_lo >= 0) & (y_hi <= (size - 1) << _SHIFT)
+    shifted = pix.copy()
+    # Whole pixels in fixed point: moving a polygon down by tile rows does not change its fill.
+    shifted[:, 1] += np.repeat(np.arange(k, dtype=np.int32) * ((size + 2) << _SHIFT), lengths)
+    parts = np.split(shifted, starts[1:])
+    batch = [parts[i].reshape(-1, 1, 2) for i in np.flatnonzero(inside)]
     if batch:
-        cv2.fillPoly(canvas, batch, 1, lineType=cv2.LINE_8, shift=_SHIFT)
-    out = canvas.reshape(k, stride, size)[:, :size]
-    for i, pix in alone:
+        cv2.fillPoly(out.reshape(-1, size), batch, 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    for i in np.flatnonzero(~inside):
         tile = np.zeros((size, size), np.uint8)
-        cv2.fillPoly(tile, [pix.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=_SHIFT)
-        out[i] = tile
-    return out.astype(bool)
+        cv2.fillPoly(tile, [pix[starts[i]:starts[i] + lengths[i]].reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8,
+                     shift=_SHIFT)
+        out[i, :size] = tile
+    return out[:, :size].astype(bool)
 
 
 class IndexedSweep(RotationSweep):
@@ -83,19 +86,24 @@ class IndexedSweep(RotationSweep):
         posed = [apply_transform(make_transform(a, mirror=m), query.points) for m in self.mirrors for a in self.angles]
         self.Q = batch_rasterize(posed, g, self.origin, self.px).reshape(len(posed), -1).astype(np.float32)
         self.q_area = self.Q.sum(axis=1)
-        # Cells no query raster covers contribute exact zeros to every intersection: skip them.
-        self._support = np.flatnonzero(self.Q.any(axis=0))
-        self._Q_support = np.ascontiguousarray(self.Q[:, self._support])
+        # Cells no query raster covers contribute exact zeros to every intersection: only the bounding
+        # box of the covered cells enters the product (a slice, cheaper to take than the exact set).
+        rows, cols = np.nonzero(self.Q.reshape(-1, g, g).any(axis=0))
+        self._box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)) if len(rows) else \
+            (slice(0, 0), slice(0, 0))
+        self._Q_box = np.ascontiguousarray(self.Q.reshape(-1, g, g)[:, self._box[0], self._box[1]]) \
+            .reshape(len(self.Q), -1)
 
     def coarse_iou(self, targets: list[ShapeTemplate]) -> np.ndarray:
         """Best coarse-sweep IoU per target; the same values as ``RotationSweep.coarse_iou``."""
         if not targets:
             return np.zeros(0)
         g = self.cfg.grid_size
-        R = batch_rasterize([t.points for t in targets], g, self.origin, self.px).reshape(len(targets), -1)
+        R = batch_rasterize([t.points for t in targets], g, self.origin, self.px)
         # Intersections are integer counts below 2**24: exact in float32 whatever the summation order.
-        inter = self._Q_support @ R[:, self._support].T.astype(np.float32)
-        counts = R.sum(axis=1).astype(np.float32)
+        box = R[:, self._box[0], self._box[1]].reshape(len(targets), -1)
+        inter = self._Q_box @ box.T.astype(np.float32)
+        counts = R.reshape(len(targets), -1).sum(axis=1).astype(np.float32)
         areas = np.maximum(np.array([t.area for t in targets]) / self.px**2, counts)
         ious = inter / np.maximum(self.q_area[:, None] + areas[None, :] - inter, 1e-9)
         return ious.max(axis=0)
