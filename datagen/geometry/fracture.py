@@ -205,8 +205,9 @@ def _carve(
     if hull.is_empty():
         return manifold3d.Manifold(), remainder
     inner = _cell(walls, hull, -0.5 * margin)
-    outer = inner if margin <= 0.0 else _cell(walls, hull, 0.5 * margin)
-    return remainder ^ inner, remainder - outer
+    if margin <= 0.0:
+        return remainder.split(inner)  # one boolean for both sides of the same cutter
+    return remainder ^ inner, remainder - _cell(walls, hull, 0.5 * margin)
 
 
 def _voronoi(

@@ -142,8 +142,22 @@ def fit_cylinder(
         radial = d - np.outer(d @ axis, axis)
         return np.linalg.norm(radial, axis=1) - x[4]
 
+    def jac(x: np.ndarray) -> np.ndarray:
+        # Analytic: with rho the radial vector (perpendicular to the axis), t = d.axis and
+        # raw = a0 + x0 e1 + x1 e2, dr/dx0 = -t (rho^.e1)/|raw|, dr/dx2 = -(rho^.e1), dr/dx4 = -1
+        # (finite differences cost five residual calls per step and were most of the fit).
+        raw = a0 + x[0] * e1 + x[1] * e2
+        c, axis = unpack(x)
+        d = pts - c
+        t = d @ axis
+        radial = d - np.outer(t, axis)
+        unit = radial / np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-12)
+        u1, u2 = unit @ e1, unit @ e2
+        scale = -t / np.linalg.norm(raw)
+        return np.column_stack([scale * u1, scale * u2, -u1, -u2, -np.ones(len(pts))])
+
     x0 = np.array([0.0, 0.0, 0.0, 0.0, max(r0, 1e-6)])
-    res = least_squares(resid, x0, method="lm", max_nfev=200)
+    res = least_squares(resid, x0, jac=jac, method="lm", max_nfev=200)
     c, axis = unpack(res.x)
     rmse = float(np.sqrt(np.mean(res.fun**2)))
     return c, axis, float(abs(res.x[4])), rmse
@@ -294,12 +308,15 @@ def classify_shape(
         return PLANAR
     sheets = smooth_sheets(mesh, intact, sheet_angle_deg)
     intact_area = float(mesh.area_faces[intact].sum())
-    fits = [
-        fit_sheet(mesh, s, curved_rmse)
-        for s in sheets
-        if mesh.area_faces[s].sum() >= min_sheet_fraction * intact_area
-    ]
-    if not fits or any(f.kind not in ("cylinder", "sphere") for f in fits):
+    fits: list[SheetFit] = []
+    for s in sheets:
+        if mesh.area_faces[s].sum() < min_sheet_fraction * intact_area:
+            continue
+        fit = fit_sheet(mesh, s, curved_rmse)
+        if fit.kind not in ("cylinder", "sphere"):
+            return IRREGULAR  # one sheet that is not curved settles it; skip fitting the rest
+        fits.append(fit)
+    if not fits:
         return IRREGULAR
     axes = [f.axis for f in fits if f.kind == "cylinder" and f.axis is not None]
     for a in axes[1:]:
