@@ -28,8 +28,9 @@ import numpy as np
 
 from reassembly.database import CandidateRow, FragmentDB
 from reassembly.descriptors import ShapeDescriptor
-from reassembly.geometry import apply_transform, make_transform
-from reassembly.shape_align import AlignConfig, RotationSweep, ShapeTemplate
+from reassembly.geometry import apply_transform, chamfer, make_transform, rotation_deg
+from reassembly.icp import icp_2d
+from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate, combined_score
 
 _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
 
@@ -107,6 +108,62 @@ class IndexedSweep(RotationSweep):
         areas = np.maximum(np.array([t.area for t in targets]) / self.px**2, counts)
         ious = inter / np.maximum(self.q_area[:, None] + areas[None, :] - inter, 1e-9)
         return ious.max(axis=0)
+
+
+    def align(self, target: ShapeTemplate) -> Alignment:
+        """``RotationSweep.align``, step for step, with its query rasters filled in batches.
+
+        The coarse product covers the support box only; the fine-angle rasters of all peaks are
+        filled by one ``batch_rasterize`` call, and the IoU at the chosen fine angle is the one
+        already computed for it (the parent rasterises that angle a second time). Chamfer, ICP and
+        the choice rules are the parent's calls in the parent's order, so the result is the same
+        Alignment, bit for bit (``test_reasm_retrieval_index.py`` compares both on every query it
+        runs: a change to the parent's ``align`` must be mirrored here).
+        """
+        cfg = self.cfg
+        g = cfg.grid_size
+        t_raster = self._target_raster(target)
+        t_area_px = max(target.area / self.px**2, float(t_raster.sum()))
+        inter = self._Q_box @ t_raster[self._box[0], self._box[1]].ravel().astype(np.float32)
+        ious = inter / np.maximum(self.q_area + t_area_px - inter, 1e-9)
+        na = len(self.angles)
+        offsets = np.radians(np.arange(-cfg.angle_step_deg, cfg.angle_step_deg + 1e-9, cfg.fine_step_deg))
+        peaks: list[tuple[bool, np.ndarray]] = []  # (mirror, fine angles), in the parent's visiting order
+        for mi, mirror in enumerate(self.mirrors):
+            row = ious[mi * na:(mi + 1) * na]
+            k = np.nonzero((row >= np.roll(row, 1)) & (row >= np.roll(row, -1)))[0]
+            for kk in k[np.argsort(-row[k])][: cfg.refine_top]:
+                peaks.append((mirror, self.angles[kk] + offsets))
+        transforms = [make_transform(a, mirror=m) for m, fine in peaks for a in fine]
+        q = batch_rasterize([apply_transform(T, self.query.points) for T in transforms], g, self.origin, self.px)
+        # The parent's _iou_at, as float64 array arithmetic on the same integer counts.
+        inter_f = np.logical_and(q, t_raster).sum(axis=(1, 2)).astype(np.float64)
+        union = q.sum(axis=(1, 2)).astype(np.float64) + t_area_px - inter_f
+        fine_iou = np.where(union > 0, inter_f / np.where(union > 0, union, 1.0), 0.0)
+        best: tuple[float, float, float, np.ndarray] | None = None
+        start = 0
+        for mirror, fine in peaks:
+            j = int(np.argmax(fine_iou[start:start + len(fine)]))
+            T = make_transform(fine[j], mirror=mirror)
+            i = float(fine_iou[start + j])
+            start += len(fine)
+            ch = chamfer(apply_transform(T, self.query.points), target.points, tree_b=target.tree())
+            sc = combined_score(i, ch, cfg)
+            if best is None or sc > best[0]:
+                best = (sc, i, ch, T)
+        assert best is not None
+        sc, i, ch, T = best
+        if cfg.icp_refine:
+            res = icp_2d(self.query.points, target.points, init=T, max_iter=30,
+                         max_dist=max(4.0 * ch, 1e-6), target_tree=target.tree())
+            s2, i2, ch2 = self._evaluate(res.transform, target, t_raster, t_area_px)
+            if s2 >= sc:
+                sc, i, ch, T = s2, i2, ch2, res.transform
+        to_origin = make_transform(0.0, *(-self.query.centroid))
+        from_origin = make_transform(0.0, *target.centroid)
+        full = from_origin @ T @ to_origin
+        return Alignment(score=sc, iou=i, chamfer=ch, transform=full, angle_deg=rotation_deg(full),
+                         mirrored=bool(np.linalg.det(T[:2, :2]) < 0))
 
 
 class RetrievalIndex:
