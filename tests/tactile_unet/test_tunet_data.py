@@ -104,10 +104,11 @@ def test_bad_inputs_one_line(tmp_path: Path, sim_root: Path) -> None:
         TactileDataModule(str(sim_root), frame_size=(240, 320), num_workers=0).setup()
     assert "\n" not in str(e.value)
     bad = tmp_path / "real"
-    write_png(bad / "frames" / "a_c000.png", np.zeros((60, 80, 3), np.uint8))
+    # Coloured: a grey-level (R = G = B) frame is refused before the size check (test_tunet_bitdepth.py).
+    write_png(bad / "frames" / "a_c000.png", np.full((60, 80, 3), (90, 60, 120), np.uint8))
     write_png(bad / "masks" / "a_c000.png", np.zeros((60, 80), np.uint8))
     with pytest.raises(TransFragInputError, match="background.png"):
         discover_tactile(bad)
-    write_png(bad / "background.png", np.zeros((30, 40, 3), np.uint8))
+    write_png(bad / "background.png", np.full((30, 40, 3), (90, 60, 120), np.uint8))
     with pytest.raises(TransFragInputError, match="background is 40x30, frame is 80x60"):
         load_tactile(discover_tactile(bad)[0])

@@ -116,14 +116,27 @@ def _discover_folder(root: Path) -> list[TactileItem]:
 
 
 def _read_rgb(path: Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
-    if img is None:
+    """RGB uint8, or uint16 for a 16-bit real-sensor frame (``IMREAD_COLOR`` used to cut it to 8 bits and
+    turn a grey-level image into three equal channels, which the U-Net then trained on silently)."""
+    from reassembly.tactile.errors import TactileInputError
+    from reassembly.tactile.imageio import read_rgb
+
+    if not path.is_file():
         raise TransFragInputError(f"{path}: missing or not a readable image")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    try:
+        return read_rgb(path)
+    except TactileInputError as e:
+        raise TransFragInputError(str(e)) from None
+
+
+def _as_8bit_scale(img: np.ndarray) -> np.ndarray:
+    """A uint16 frame as float32 on the 0..255 scale the network input uses (``resize_pair`` divides by 255),
+    keeping its 16-bit precision; uint8 frames unchanged."""
+    return img.astype(np.float32) / 257.0 if img.dtype == np.uint16 else img
 
 
 def load_tactile(item: TactileItem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(frame uint8 HxWx3, background uint8 HxWx3, contact bool HxW)."""
+    """(frame HxWx3, background HxWx3, contact bool HxW); frames are uint8, or uint16 from a 16-bit folder."""
     if item.layout == "sim":
         from datagen.tactile_io import read_tactile_frame
         from datagen.writers.layout import DatasetFileError
@@ -261,7 +274,7 @@ class TactileDataset(Dataset):
             h, w = self.frame_size
             raise TransFragInputError(f"frame {it.frame_id}: size {rgb.shape[1]}x{rgb.shape[0]} != data.frame_size "
                                       f"{w}x{h} (W x H); set data.frame_size to the sensor's frame size or null")
-        f01, b01 = resize_pair(rgb, bg, self.input_size)
+        f01, b01 = resize_pair(_as_8bit_scale(rgb), _as_8bit_scale(bg), self.input_size)
         h, w = self.input_size
         # Area-average the mask then threshold: the downsampled mask follows the true boundary.
         m = cv2.resize(mask.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA) >= 0.5
