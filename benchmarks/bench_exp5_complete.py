@@ -13,7 +13,8 @@ The rendered silhouettes are exact, which no segmentation network delivers; a se
 (``--mask-noise-mm``, default 0.75 mm = exp4's 1.5 px at 2 px/mm, fixed a priori) degrades every
 visual mask with smooth boundary noise (``degrade_mask``) and repeats both runs on the same presses.
 
-Usage: python benchmarks/bench_exp5_complete.py [--quick] [--seed S]
+Usage: python benchmarks/bench_exp5_complete.py [--quick] [--seed S] [--objects N --kinds dish,pane,lid]
+                                                [--runs vision_only,visual_tactile_faces]
 Writes benchmarks/results/exp5_complete.json and exp5_complete.png (``_quick`` with --quick).
 """
 from __future__ import annotations
@@ -71,6 +72,7 @@ def _pool_verification(blocks: list[dict]) -> dict:
 
 
 TERMS = ("total", "edge", "gradient", "height", "face")
+ALL_RUNS = ("visual_tactile", "vision_only", "visual_tactile_faces")
 
 
 def _terms(m) -> dict:
@@ -127,7 +129,7 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dic
 
 
 def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.random.Generator,
-                  faces: dict | None = None) -> dict:
+                  faces: dict | None = None, wanted: list[str] | tuple[str, ...] = ALL_RUNS) -> dict:
     """The runs again with segmentation-like visual masks; the presses (and their pose errors) are kept."""
     from dataclasses import replace
 
@@ -142,6 +144,8 @@ def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.rando
     if faces is not None:
         runs.append(("visual_tactile_faces", fused, fused_use, faces))
     for run, contours, use, fc in runs:
+        if run not in wanted:
+            continue
         res, _, _ = evaluate_object(obj, contours, use, fc)  # ground truth (neighbours, poses) from the clean object
         out[run] = {k: v for k, v in res.items() if k not in ("placement_errors",)}
     return out
@@ -193,8 +197,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="broken objects; materials cycle, kinds change every 5 (default: one dish per material)")
     ap.add_argument("--kinds", default="dish", help="comma-separated flat kinds, in turn per 5 objects (dish,pane,lid)")
     ap.add_argument("--no-faces", action="store_true", help="skip the side presses on the fracture faces and their run")
+    ap.add_argument("--runs", default="visual_tactile,vision_only,visual_tactile_faces",
+                    help="comma-separated runs to score (visual_tactile, vision_only, visual_tactile_faces)")
     args = ap.parse_args(argv)
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
+    wanted = [r.strip() for r in args.runs.split(",") if r.strip()]
+    bad = sorted(set(wanted) - set(ALL_RUNS))
+    if bad or not wanted:
+        print(f"error: --runs: unknown run(s) {bad} (choose from {', '.join(ALL_RUNS)})", file=sys.stderr)
+        return 2
+    if args.no_faces:
+        wanted = [r for r in wanted if r != "visual_tactile_faces"]
     n_obj = 2 if args.quick else args.objects
     pieces = (4, 4) if args.quick else (5, 5)
     sampling = TactileSampling()
@@ -212,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
         fused = {f.id: fused_contour(f, profiles[f.id]) for f in obj.fragments}
         t_tactile = time.perf_counter() - t0
         faces, t_faces = None, 0.0
-        if not args.no_faces:
+        if "visual_tactile_faces" in wanted:
             t0 = time.perf_counter()
             frng = np.random.default_rng([args.seed, k, 7])  # its own stream: the other runs are unchanged by it
             cover: dict = {}
@@ -223,16 +236,21 @@ def main(argv: list[str] | None = None) -> int:
         # Ground-truth broken-outline labels on the fused contour too (as for the vision-only baseline):
         # the matcher needs the whole broken outline, of which the presses touch only part.
         fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm) for f in obj.fragments}
-        fused_res, plan, best = evaluate_object(obj, fused, fused_use)
-        vis_res, _, _ = evaluate_object(obj, {i: v[0] for i, v in vis.items()}, {i: v[1] for i, v in vis.items()})
-        faces_res = None
-        if faces is not None:
-            faces_res, plan_f, best_f = evaluate_object(obj, fused, fused_use, faces)
-            plan, best = plan_f, best_f  # the picture shows the run with every cue
+        res_by_run: dict = {}
+        plan = best = None
+        if "visual_tactile" in wanted:
+            res_by_run["visual_tactile"], plan, best = evaluate_object(obj, fused, fused_use)
+        if "vision_only" in wanted:
+            res_by_run["vision_only"], plan_v, best_v = evaluate_object(
+                obj, {i: v[0] for i, v in vis.items()}, {i: v[1] for i, v in vis.items()})
+            plan, best = (plan, best) if plan is not None else (plan_v, best_v)
+        if faces is not None and "visual_tactile_faces" in wanted:
+            res_by_run["visual_tactile_faces"], plan, best = evaluate_object(obj, fused, fused_use, faces)
+            # the picture shows the run with every cue
         degraded = None
         if args.mask_noise_mm > 0:
             degraded = degraded_pass(obj, profiles, args.mask_noise_mm / args.mm_per_px,
-                                     np.random.default_rng([args.seed, k, 99]), faces)
+                                     np.random.default_rng([args.seed, k, 99]), faces, wanted)
         n_prof = sum(len(p) for p in profiles.values())
         accepted = sum(a.accepted for c in fused.values() for a in c.alignments)
         per_object[name] = {
@@ -249,10 +267,8 @@ def main(argv: list[str] | None = None) -> int:
                         "side_presses": None if faces is None else sum(len(v) for v in faces.values()),
                         "edge_sampling": None if faces is None else cover,
                         "side_press_seconds": t_faces},
-            "visual_tactile": fused_res, "vision_only": vis_res,
+            **res_by_run,
         }
-        if faces_res is not None:
-            per_object[name]["visual_tactile_faces"] = faces_res
         if degraded is not None:
             per_object[name]["degraded_masks"] = degraded
         path = args.out / f"exp5_{name}.png"
@@ -271,10 +287,10 @@ def main(argv: list[str] | None = None) -> int:
         rows_img = [np.hstack(tiles[i:i + 5] + [np.full_like(tiles[0], 255)] * (5 - len(tiles[i:i + 5])))
                     for i in range(0, len(tiles), 5)]
         cv2.imwrite(str(args.out / f"{name}.png"), np.vstack(rows_img))
-    runs = ["visual_tactile", "vision_only"] + ([] if args.no_faces else ["visual_tactile_faces"])
+    runs = [r for r in ALL_RUNS if r in wanted]
     objs = list(per_object.values())
     summary: dict = {"total_per_object": {m: r["visual_tactile"]["mean_scores_true_pairs"]["total"]
-                                          for m, r in per_object.items()}}
+                                          for m, r in per_object.items() if "visual_tactile" in r}}
     for run in runs:
         rows = [o[run] for o in objs]
         summary[run] = _run_summary(rows)
@@ -292,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         "objects": n_obj, "kinds": kinds,
         "tolerance": {"rot_deg": ROT_TOL, "trans_mm": TRANS_TOL},
         "tactile_sampling": {k: v for k, v in vars(sampling).items() if k != "sim"},
-        "side_presses": None if args.no_faces else {**{k: v for k, v in vars(face_cfg).items()
+        "side_presses": None if "visual_tactile_faces" not in wanted else {**{k: v for k, v in vars(face_cfg).items()
                                                        if k not in ("sim", "face", "plan")},
                                                     "plan": vars(face_cfg.plan)},
         "notes": ("The GelSight simulator models a rigid indenter: material enters only through the fracture "

@@ -115,8 +115,12 @@ def icp_2d(source: np.ndarray, target: np.ndarray, init: np.ndarray | None = Non
     rmse, n_in, it, converged = np.inf, 0, 0, False
     for it in range(1, max_iter + 1):  # noqa: B007 - the last value is reported
         moved = apply_transform(T, src)
-        d, idx = tree.query(moved, k=1)
-        keep = np.ones(len(d), dtype=bool) if max_dist is None else d <= max_dist
+        if max_dist is None:
+            d, idx = tree.query(moved, k=1)
+            keep = np.ones(len(d), dtype=bool)
+        else:  # the bound prunes the tree search; points beyond it come back as inf and are dropped anyway
+            d, idx = tree.query(moved, k=1, distance_upper_bound=max_dist * (1 + 1e-9))
+            keep = d <= max_dist
         if trim_fraction > 0 and keep.sum() > 3:
             cut = np.quantile(d[keep], 1.0 - trim_fraction)
             keep &= d <= cut

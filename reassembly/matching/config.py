@@ -57,9 +57,16 @@ class MatchConfig:
     rim_centre_weight: float = 2.0  # weight of the centre pair against each junction pair in the re-fit
     band_mm: float = 2.5  # silhouettes of slanted breaks overlap by up to ~2 mm: the band of band_coverage
     min_band_coverage: float = 0.15  # a junction candidate needs this share of its fracture points in the band
+    # --- straight-side constraint for panes (matching/line.py; used where no rim circle is shared) ---
+    use_lines: bool = True
+    line_top: int = 4  # line hypotheses kept per pair
+    line_angle_deg: float = 4.0  # a candidate whose sides differ more than this in direction is not on them
+    line_offset_mm: float = 2.5  # ... or whose sides lie farther apart across the side
+    line_gap_mm: float = 6.0  # ... or whose sides leave a gap (or overlap) longer than this along it
     # --- fracture-face relief from side presses (matching/face.py; used only when face patches are given) ---
     face_weight: float = 0.5  # S = (1 - face_weight) S_paper + face_weight S_face where faces were touched
     face_refine: bool = True  # the winner takes the slide along the faces that lines their reliefs up
+    face_propose: bool = True  # the faces propose candidate poses too (FaceEvidence.hypotheses)
 
     def __post_init__(self) -> None:
         v.weights_sum_to_one(self, "w_edge", "w_grad", "w_height")
@@ -67,10 +74,11 @@ class MatchConfig:
                    "window_len_mm", "window_stride_mm", "max_window_rms_mm", "angle_bin_deg", "translation_bin_mm",
                    "icp_max_dist_mm", "overlap_raster_mm", "junction_tol_mm", "junction_angle_deg",
                    "rim_radius_tol", "rim_max_rms_mm", "rim_slide_sigma_mm", "rim_centre_tol_mm", "rim_centre_weight",
-                   "band_mm")
+                   "band_mm", "line_angle_deg", "line_offset_mm", "line_gap_mm")
         v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage", "min_band_coverage",
                         "face_weight")
         v.non_negative(self, "min_contact_mm")
-        v.positive_int(self, "n_bins", "extrema_k", "window_points", "max_hypotheses", "refine_top", "icp_max_iter")
+        v.positive_int(self, "n_bins", "extrema_k", "window_points", "max_hypotheses", "refine_top", "icp_max_iter",
+                       "line_top")
         if self.window_points < 3:
             v.fail(self, "window_points", "must be >= 3", self.window_points)

@@ -8,6 +8,7 @@ import numpy as np
 from reassembly.contour import FusedContour, profile_edge_samples
 from reassembly.geometry import arc_lengths
 from reassembly.matching.junctions import Circle, Junction, find_junctions, intact_circle
+from reassembly.matching.line import Line, intact_lines
 from reassembly.types import TactileProfile
 
 
@@ -29,6 +30,7 @@ class EdgeSet:
     junctions: list[Junction] = field(default_factory=list)
     circle: Circle | None = None
     intact: np.ndarray | None = None  # (m, 2) intact outline points, for the pair's common rim fit
+    lines: list[Line] = field(default_factory=list)  # straight intact sides (a pane's), when not round
 
 
 def _circular_runs(sel: np.ndarray) -> list[np.ndarray]:
@@ -58,6 +60,7 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None,
         structure = use is not None
     junctions: list[Junction] = []
     circle = intact = None
+    lines: list[Line] = []
     if structure and use is not None:
         junctions, _ = find_junctions(contour.points_mm, use)
         # The rim circle from the vision part of the intact outline: presses near a junction touch the
@@ -69,6 +72,8 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None,
         rim = seen if step[seen].sum() >= 15.0 else rim
         circle = intact_circle(contour.points_mm, ~rim)
         intact = contour.points_mm[rim]
+        if circle is None:
+            lines = intact_lines(contour.points_mm, np.asarray(use, dtype=bool))
     if use is None:
         use = contour.touch if contour.touch.any() else np.ones(len(contour.points_mm), dtype=bool)
     use = np.asarray(use, dtype=bool)
@@ -80,7 +85,7 @@ def edge_set_from_contour(contour: FusedContour, use: np.ndarray | None = None,
     return EdgeSet(points=contour.points_mm[order], height=contour.height_mm[order],
                    gradient=contour.gradient[order],
                    runs=[np.arange(sizes[i], sizes[i + 1]) for i in range(len(runs))], outline=contour.points_mm,
-                   junctions=junctions, circle=circle, intact=intact)
+                   junctions=junctions, circle=circle, intact=intact, lines=lines)
 
 
 def edge_set_from_profile(profile: TactileProfile, window_px: int = 5) -> EdgeSet:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reassembly.face_match import FaceConfig, FacePatch, FaceScore, face_score
+from reassembly.face_match import FaceConfig, FacePatch, FaceScore, face_score, facing_transform, patch_agreement
 
 
 @dataclass
@@ -29,12 +29,44 @@ class FaceEvidence:
     # weighted by var_outline / (var_outline + var_touch), like the rim slide (rim.rim_centred).
     outline_slide_sigma_mm: float = 0.5
     press_pose_sigma_mm: float = 0.3
+    # Pose proposals from the faces alone (``hypotheses``): patch pairs put face to face, slid along
+    # the edge by up to ``propose_slide_mm``, that agree at least ``propose_min_ncc``.
+    propose_slide_mm: float = 6.0
+    propose_min_ncc: float = 0.5
+    propose_top: int = 6
 
     def __bool__(self) -> bool:
         return bool(self.a) and bool(self.b)
 
     def score(self, T_ab: np.ndarray) -> FaceScore:
         return face_score(self.a, self.b, T_ab, self.config)
+
+    def hypotheses(self) -> list[np.ndarray]:
+        """Pair transforms (B mm -> A mm) proposed by the faces: every patch pair of A and B put face to
+        face and slid along the edge to its best agreement, the strongest ``propose_top`` first.
+
+        The outline proposes poses from shape, which fails where the broken outline is smooth or the
+        mask is noisy; a relief that interlocks at one slide proposes the pose on its own, to the
+        robot's pose error. The matcher refines and scores these like any other candidate.
+        """
+        found: list[tuple[float, np.ndarray]] = []
+        for pa in self.a:
+            for pb in self.b:
+                T = facing_transform(pa, pb)
+                ag = patch_agreement(pa, pb, T, self.config, search_s_mm=self.propose_slide_mm)
+                if ag is None or ag.ncc < self.propose_min_ncc:
+                    continue
+                T = T.copy()
+                T[:2, 2] -= ag.shift_s_mm * pa.axis  # B slid along A's edge to where the reliefs agree
+                found.append((ag.ncc * ag.overlap_mm2, T))
+        found.sort(key=lambda x: -x[0])
+        out: list[np.ndarray] = []
+        for _, T in found:  # one proposal per pose: patches of one shared face all propose about the same
+            if all(abs(_angle(T) - _angle(U)) > 2.0 or np.linalg.norm(T[:2, 2] - U[:2, 2]) > 1.5 for U in out):
+                out.append(T)
+            if len(out) >= self.propose_top:
+                break
+        return out
 
     def refine(self, T_ab: np.ndarray, fs: FaceScore | None = None) -> np.ndarray:
         """``T_ab`` moved along the shared face by the slide the agreeing patches ask for.
@@ -68,3 +100,7 @@ class FaceEvidence:
         out = np.array(T_ab, dtype=float, copy=True)
         out[:2, 2] += slide * ref
         return out
+
+
+def _angle(T: np.ndarray) -> float:
+    return float(np.degrees(np.arctan2(T[1, 0], T[0, 0])))

@@ -24,9 +24,12 @@ from reassembly.matching.face import FaceEvidence
 from reassembly.matching.flip import complement_gradients, flip_profile
 from reassembly.matching.gradient import gradient_score
 from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
+from reassembly.matching.line import line_centred, line_hypotheses
 from reassembly.matching.rim import (
+    _circles_compatible,
     band_coverage,
     junction_hypotheses,
+    matched_junctions,
     pair_rim,
     rim_centred,
     rim_refine,
@@ -150,6 +153,11 @@ def _face_refined(A: EdgeSet, B: EdgeSet, T: np.ndarray, sb: ScoreBreakdown, fac
     return T2, replace(sb2, coverage=sb.coverage)
 
 
+def _face_hypotheses(faces: FaceEvidence | None, cfg: MatchConfig) -> list[np.ndarray]:
+    """Poses the touched faces propose on their own (``FaceEvidence.hypotheses``), if enabled."""
+    return faces.hypotheses() if faces and cfg.face_propose else []
+
+
 def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
                     faces: FaceEvidence | None = None) -> PairMatch | None:
     """Best candidate proposed by junction pairs and re-fitted to the intact outline, or None.
@@ -162,17 +170,29 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
     Ranked by S(T) x band coverage.
     """
     best: tuple[float, np.ndarray, ScoreBreakdown, list[tuple[int, int]]] | None = None
-    H = junction_hypotheses(A, B) + (rim_sweep_hypotheses(A, B, cfg) if cfg.rim_sweep else [])
+    shared_rim = _circles_compatible(A, B, cfg)
+    lines = cfg.use_lines and not shared_rim
+    H = (junction_hypotheses(A, B) + (rim_sweep_hypotheses(A, B, cfg) if cfg.rim_sweep else [])
+         + (line_hypotheses(A, B, cfg) if lines else []) + _face_hypotheses(faces, cfg))
     for T0 in H:
         res = icp_2d(B.points, A.points, init=T0, max_iter=cfg.icp_max_iter, max_dist=cfg.band_mm, target_tree=tree,
                      trim_fraction=0.2)
         T1 = res.transform if res.n_inliers >= 3 else T0
-        T, jp, _ = rim_refine(A, B, T1, cfg)
-        if not jp:  # the ICP slid away from the junction: keep the junction's own pose
-            T, jp, _ = rim_refine(A, B, T0, cfg)
-        if cfg.rim_icp_rotation and res.n_inliers >= 3:
-            Tc = rim_centred(A, B, T1, cfg)
-            T = T if Tc is None else Tc
+        # A pane's shared side: rotation and offset from the side, the slide from the fracture fit. It
+        # comes before the junction re-fit, whose tangents are fitted on a few mm next to a corner.
+        Tl = line_centred(A, B, T1, cfg) if lines else None
+        if Tl is not None:
+            T, jp = Tl, matched_junctions(A, B, Tl, cfg)
+        else:
+            T, jp, _ = rim_refine(A, B, T1, cfg)
+            if not jp:  # the ICP slid away from the junction: keep the junction's own pose
+                T, jp, _ = rim_refine(A, B, T0, cfg)
+            if cfg.rim_icp_rotation and res.n_inliers >= 3:
+                Tc = rim_centred(A, B, T1, cfg)
+                T = T if Tc is None else Tc
+            if lines:
+                Tl = line_centred(A, B, T, cfg)
+                T = T if Tl is None else Tl
         sb = score_transform(A, B, T, cfg)
         if sb.overlap > cfg.max_overlap:
             continue
@@ -209,12 +229,13 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
         if jm is not None:
             return jm
     H = hypotheses(A, B, cfg)
-    if len(H) == 0:
+    H_face = _face_hypotheses(faces, cfg)
+    if len(H) == 0 and not H_face:
         return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 0.0, 0), False,
                          "no segment correspondence hypotheses", 0)
     best: tuple[float, np.ndarray, ScoreBreakdown] | None = None
     rejected_overlap = 0
-    for T0 in H[: cfg.refine_top]:
+    for T0 in list(H[: cfg.refine_top]) + H_face:
         res = icp_2d(B.points, A.points, init=T0, max_iter=cfg.icp_max_iter, max_dist=cfg.icp_max_dist_mm,
                      target_tree=tree)
         T = res.transform if res.n_inliers >= 3 else T0
@@ -228,7 +249,7 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
             best = (key, T, sb)
     if best is None:
         return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 1.0, 0), False,
-                         f"all {rejected_overlap} refined hypotheses interpenetrate", len(H))
+                         f"all {rejected_overlap} refined hypotheses interpenetrate", len(H) + len(H_face))
     _, T, sb = best
     # Final polish with a tight correspondence gate: only the points really in contact steer it.
     res = icp_2d(B.points, A.points, init=T, max_iter=cfg.icp_max_iter, max_dist=0.5 * cfg.contact_tol_mm,
@@ -243,7 +264,7 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
         reasons.append(f"coverage {sb.coverage:.2f} < {cfg.min_coverage}")
     if sb.contact_mm < cfg.min_contact_mm:
         reasons.append(f"contact {sb.contact_mm:.1f} mm < {cfg.min_contact_mm} mm")
-    return PairMatch(T, sb, not reasons, "; ".join(reasons), len(H))
+    return PairMatch(T, sb, not reasons, "; ".join(reasons), len(H) + len(H_face))
 
 
 def match_pair(a: FusedContour, b: FusedContour, config: MatchConfig | None = None,

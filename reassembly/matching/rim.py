@@ -91,6 +91,31 @@ def _lookup(grid: np.ndarray, origin: np.ndarray, raster_mm: float, pts: np.ndar
     return out
 
 
+SWEEP_RASTER_MM = 0.1  # raster of the sweep's "within the band of A's fracture points" test
+
+
+def _near_points(points: np.ndarray, radius_mm: float, raster_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Raster that is 1 within ``radius_mm`` of any of ``points`` (exact distances to the pixel centres
+    of the points, so the band's edge is off by at most raster_mm / sqrt(2)): (grid, origin)."""
+    lo = points.min(axis=0) - radius_mm - 2 * raster_mm
+    shape = tuple(int(np.ceil(x)) + 3 for x in ((points.max(axis=0) + radius_mm - lo) / raster_mm)[::-1])
+    seeds = np.full(shape, 255, np.uint8)
+    ij = np.round((points - lo) / raster_mm).astype(int)
+    seeds[ij[:, 1], ij[:, 0]] = 0
+    dist = cv2.distanceTransform(seeds, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * raster_mm
+    return (dist <= radius_mm).astype(np.uint8), lo
+
+
+def _lookup_many(grid: np.ndarray, origin: np.ndarray, raster_mm: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``_lookup`` for coordinate arrays of any shape (0 outside the grid)."""
+    i = np.round((x - origin[0]) / raster_mm).astype(int)
+    j = np.round((y - origin[1]) / raster_mm).astype(int)
+    ok = (i >= 0) & (j >= 0) & (i < grid.shape[1]) & (j < grid.shape[0])
+    out = np.zeros(x.shape, dtype=grid.dtype)
+    out[ok] = grid[j[ok], i[ok]]
+    return out
+
+
 def rim_sweep_hypotheses(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, step_deg: float = 1.0,
                          top: int = 4) -> list[np.ndarray]:
     """Rotations of B about the shared rim centre (centres coincide) at the strongest local maxima of
@@ -104,16 +129,21 @@ def rim_sweep_hypotheses(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, step_deg: flo
     if not _circles_compatible(A, B, cfg) or A.outline is None or B.outline is None:
         return []
     cA, cB = A.circle.centre, B.circle.centre
-    tree = cKDTree(A.points)
     depth, origin = _inside_depth(A.outline, cfg.overlap_raster_mm)
+    near, near_origin = _near_points(A.points, cfg.band_mm, SWEEP_RASTER_MM)
     th = np.radians(np.arange(0.0, 360.0, step_deg))
     Bf, Bo = B.points - cB, B.outline - cB
     score = np.empty(len(th))
-    for i, t in enumerate(th):
-        R = np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])  # row vectors: p @ R = rotate by t
-        d, _ = tree.query(Bf @ R + cA, k=1, distance_upper_bound=cfg.band_mm)
-        deep = _lookup(depth, origin, cfg.overlap_raster_mm, Bo @ R + cA) > cfg.band_mm
-        score[i] = np.mean(np.isfinite(d)) - np.mean(deep)
+    # All angles at once, in blocks (memory): lookups in A's "within the band" and "depth inside" rasters.
+    for i0 in range(0, len(th), 60):
+        t = th[i0:i0 + 60]
+        c, s_ = np.cos(t)[:, None], np.sin(t)[:, None]
+        # p @ R with R = [[c, s], [-s, c]] (rotate by t), for every angle of the block
+        fx, fy = Bf[None, :, 0] * c - Bf[None, :, 1] * s_ + cA[0], Bf[None, :, 0] * s_ + Bf[None, :, 1] * c + cA[1]
+        ox, oy = Bo[None, :, 0] * c - Bo[None, :, 1] * s_ + cA[0], Bo[None, :, 0] * s_ + Bo[None, :, 1] * c + cA[1]
+        hit = _lookup_many(near, near_origin, SWEEP_RASTER_MM, fx, fy) > 0
+        deep = _lookup_many(depth, origin, cfg.overlap_raster_mm, ox, oy) > cfg.band_mm
+        score[i0:i0 + 60] = hit.mean(axis=1) - deep.mean(axis=1)
     peak = (score >= np.roll(score, 1)) & (score > np.roll(score, -1)) & (score >= cfg.min_band_coverage)
     best = sorted(np.nonzero(peak)[0], key=lambda i: -score[i])[:top]
     out = []
