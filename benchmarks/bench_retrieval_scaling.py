@@ -3,8 +3,8 @@
 Synthetic random-polygon fragments (reassembly.synth) fill a SQLite database per size (10, 100,
 1000; 10000 with --large; 100000 with --huge). Fragment i is drawn from its own seeded generator,
 so a database of n fragments is the first n of any larger one; each database is built once and
-cached under benchmarks/results/cache/ (ignored by git through a .gitignore written there), the
-next size extending a copy of the previous one.
+cached under benchmarks/results/cache/ ($TRANSFRAG_BENCH_RESULTS/cache when that is set; ignored by
+git through a .gitignore written there), the next size extending a copy of the previous one.
 
 At each size a set of queries (stored fragments re-rasterised at a random rotation, half of them
 mirrored) runs through both paths of ``Retriever``: ``use_index=False`` (the original: SQL
@@ -137,9 +137,16 @@ def _stats(ms: list[float]) -> dict[str, float]:
 
 
 def _timed(fn: Any, *args: Any) -> tuple[Any, float]:
-    t0 = time.perf_counter()
+    """(result, wall ms); the process CPU ms of the last call is left in ``_LAST_CPU_MS``."""
+    global _LAST_CPU_MS
+    c0, t0 = time.process_time(), time.perf_counter()
     out = fn(*args)
-    return out, 1e3 * (time.perf_counter() - t0)
+    wall = 1e3 * (time.perf_counter() - t0)
+    _LAST_CPU_MS = 1e3 * (time.process_time() - c0)
+    return out, wall
+
+
+_LAST_CPU_MS = 0.0
 
 
 def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repeats: int,
@@ -157,14 +164,19 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
         new = Retriever(db)
         index_for(db).clear_cache()  # templates load afresh; the descriptor arrays' build is the cold start above
         t_old, t_new, t_warm, top1_old, top1_new, pre = [], [], [], 0, 0, []
+        c_old, c_new = [], []  # process CPU time: less sensitive than wall time to other jobs on the machine
         for j, (fid, mask) in enumerate(queries):
             # Alternate which path goes first, so neither always runs right after the other warmed a cache.
             if (j + rep) % 2:
                 r_new, ms_new = _timed(new.query, mask, MPP)
+                c_new.append(_LAST_CPU_MS)
                 r_old, ms_old = _timed(old.query, mask, MPP)
+                c_old.append(_LAST_CPU_MS)
             else:
                 r_old, ms_old = _timed(old.query, mask, MPP)
+                c_old.append(_LAST_CPU_MS)
                 r_new, ms_new = _timed(new.query, mask, MPP)
+                c_new.append(_LAST_CPU_MS)
             t_old.append(ms_old)
             t_new.append(ms_new)
             top1_old += bool(r_old.candidates) and r_old.candidates[0].id == fid
@@ -175,8 +187,11 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
         for _, mask in queries:  # the old path once more, its templates now cached
             t_warm.append(_timed(old.query, mask, MPP)[1])
         so, sn, sw = _stats(t_old), _stats(t_new), _stats(t_warm)
+        co, cn = _stats(c_old), _stats(c_new)
         reps.append({"old": so, "old_warm": sw, "new": sn, "ratio_mean": sn["mean"] / so["mean"],
                      "ratio_p95": sn["p95"] / so["p95"], "ratio_p95_vs_warm_old": sn["p95"] / sw["p95"],
+                     "cpu_old": co, "cpu_new": cn, "cpu_ratio_mean": cn["mean"] / co["mean"],
+                     "cpu_ratio_p95": cn["p95"] / co["p95"],
                      "top1_old": top1_old / len(queries), "top1_new": top1_new / len(queries),
                      "prefiltered_mean": float(np.mean(pre))})
         if rep == 0:
@@ -197,6 +212,9 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
         "new_ms": {"mean": agg("new", "mean"), "p95": agg("new", "p95")},
         "ratio_new_old": {"mean": agg("ratio_mean"), "p95": agg("ratio_p95"),
                           "p95_vs_warm_old": agg("ratio_p95_vs_warm_old")},
+        "cpu_old_ms": {"mean": agg("cpu_old", "mean"), "p95": agg("cpu_old", "p95")},
+        "cpu_new_ms": {"mean": agg("cpu_new", "mean"), "p95": agg("cpu_new", "p95")},
+        "cpu_ratio_new_old": {"mean": agg("cpu_ratio_mean"), "p95": agg("cpu_ratio_p95")},
         "per_repeat": reps,
     })
     if brute:  # every fragment passes the prefilter: what the prefilter saves
@@ -218,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pairs", type=int, default=5, help="pairwise-matching timings (0: skip)")
-    ap.add_argument("--cache-dir", type=Path, default=Path(__file__).resolve().parent / "results" / "cache")
+    ap.add_argument("--cache-dir", type=Path, default=RESULTS / "cache")
     ap.add_argument("--out", type=Path, default=RESULTS / "retrieval_scaling.json")
     args = ap.parse_args(argv)
     for name in ("queries", "repeats"):
