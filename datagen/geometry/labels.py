@@ -46,10 +46,19 @@ _MAX_FIT_POINTS = 300
 def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
     """Extents of the minimum-volume oriented bounding box, sorted ascending (metres).
 
+    The box is trimesh's (``trimesh.bounds.oriented_bounds``: candidate directions are the
+    convex hull's face normals, merged to 0.1 rad; per direction the minimum-area rectangle of
+    the hull's silhouette). Its per-direction Python loop was most of the fragment time, so the
+    search runs batched over all directions here (`_obb_extents_batched`) and picks the same
+    direction; any case the batch does not handle goes through trimesh itself.
+
     Falls back to the principal-axes box when trimesh's exact search fails (it can on
     near-degenerate hulls of slivers).
     """
     try:
+        fast = _obb_extents_batched(mesh)
+        if fast is not None:
+            return fast
         _, extents = trimesh.bounds.oriented_bounds(mesh)
         return np.sort(np.asarray(extents, dtype=np.float64))
     except (TypeError, ValueError, IndexError, np.linalg.LinAlgError):
@@ -57,6 +66,79 @@ def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
         centred = pts - pts.mean(axis=0)
         _, _, vt = np.linalg.svd(centred, full_matrices=False)
         return np.sort(np.ptp(centred @ vt.T, axis=0))
+
+
+def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
+    """trimesh's oriented-bounds search with all candidate directions at once; None where the
+    batch does not apply (degenerate hull, a direction without silhouette): trimesh decides."""
+    try:
+        hull = mesh.convex_hull
+    except Exception:  # qhull failure (flat input): trimesh has its own coplanar path
+        return None
+    vertices = np.asarray(hull.vertices, dtype=np.float64)
+    adj = np.asarray(hull.face_adjacency)
+    edge = np.asarray(hull.face_adjacency_edges)
+    hull_normals = np.asarray(hull.face_normals)
+    if len(adj) == 0 or len(vertices) < 4:
+        return None
+    sph = trimesh.util.vector_to_spherical(trimesh.util.vector_hemisphere(hull_normals))
+    sph = sph[trimesh.grouping.unique_rows(sph, digits=1)[0]]
+    normals = trimesh.util.spherical_to_vector(sph)
+    visible = (hull_normals @ normals.T).T > -1e-10  # (C, F)
+    live = visible.any(axis=1)
+    if not live.any():
+        return None
+    silhouette = visible[:, adj[:, 0]] ^ visible[:, adj[:, 1]]  # (C, A): exactly one face visible
+    projected = np.matmul(_to_plane(sph), vertices.T)  # (C, 3, N)
+    cand, which = np.nonzero(silhouette)
+    counts = np.bincount(cand, minlength=len(sph))
+    if np.any(counts[live] == 0):
+        return None
+    p0 = projected[cand[:, None], np.arange(2)[None, :], edge[which, 0][:, None]]  # (M, 2)
+    p1 = projected[cand[:, None], np.arange(2)[None, :], edge[which, 1][:, None]]
+    vec = p1 - p0
+    length = np.sqrt(np.dot(vec**2, [1, 1]))
+    good = length > 1e-10
+    n_good = np.bincount(cand[good], minlength=len(sph))
+    if np.any(n_good[live] == 0):
+        return None
+    # Pad every direction's silhouette to the longest by repeating its first point and first
+    # non-degenerate edge: repeats change no minimum or maximum, so no masks are needed.
+    first = np.cumsum(counts) - counts
+    slot = np.arange(len(cand)) - np.repeat(first, counts)
+    width = int(counts.max())
+    pts = np.repeat(p0[np.minimum(first, len(cand) - 1)][:, None, :], width, axis=1)
+    pts[cand, slot] = p0
+    gi = np.flatnonzero(good)
+    gfirst = np.cumsum(n_good) - n_good
+    gslot = np.arange(len(gi)) - np.repeat(gfirst, n_good)
+    unit = vec[gi] / length[gi, None]
+    dirs = np.repeat(unit[np.minimum(gfirst, len(gi) - 1)][:, None, :], width, axis=1)
+    dirs[cand[gi], gslot] = unit
+    axes = np.concatenate([dirs, np.stack([-dirs[..., 1], dirs[..., 0]], axis=-1)], axis=1)  # edge, perp
+    proj = np.matmul(axes, np.swapaxes(pts, 1, 2))  # (C, 2W, W): every point on every axis
+    span = proj.max(axis=2) - proj.min(axis=2)
+    area = (span[:, :width] * span[:, width:]).min(axis=1)
+    volume = np.where(live, area * np.ptp(projected[:, 2, :], axis=1), np.inf)
+    best = int(np.argmin(volume))  # first minimum, as trimesh's loop keeps the first
+    # The chosen direction's box, computed the way trimesh does it.
+    to_2d = trimesh.transformations.spherical_matrix(*sph[best]).T
+    ones = np.column_stack((vertices, np.ones(len(vertices)))).T
+    flat = np.dot(to_2d, ones).T[:, :3]
+    _, box = trimesh.bounds.oriented_bounds_2D(flat[:, :2])
+    return np.sort(np.append(box, np.ptp(flat[:, 2])))
+
+
+def _to_plane(sph: np.ndarray) -> np.ndarray:
+    """(C, 3, 3) rotations taking each spherical direction (theta, phi) to +z: the transposed
+    rotation part of trimesh's ``spherical_matrix`` (Euler 'sxyz' with angles 0, phi, theta)."""
+    st, ct = np.sin(sph[:, 0]), np.cos(sph[:, 0])
+    sp, cp = np.sin(sph[:, 1]), np.cos(sph[:, 1])
+    m = np.empty((len(sph), 3, 3))
+    m[:, 0, 0], m[:, 0, 1], m[:, 0, 2] = cp * ct, cp * st, -sp
+    m[:, 1, 0], m[:, 1, 1], m[:, 1, 2] = -st, ct, 0.0
+    m[:, 2, 0], m[:, 2, 1], m[:, 2, 2] = sp * ct, sp * st, cp
+    return m
 
 
 # --------------------------------------------------------------------------- primitive fits
