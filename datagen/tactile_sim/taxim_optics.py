@@ -68,7 +68,7 @@ class TaximTableOptics:
         self._features = np.stack([xx * xx, yy * yy, xx * yy, xx, yy, np.ones_like(xx)], axis=-1)
         self._flat = self._lookup(np.zeros((h, w, 2)))
 
-    def _lookup(self, gradient: np.ndarray) -> np.ndarray:
+    def _lookup(self, gradient: np.ndarray, window: tuple[slice, slice] | None = None) -> np.ndarray:
         gx, gy = gradient[..., 0], gradient[..., 1]
         mag = np.arctan(np.hypot(gx, gy))
         # Direction binning checked against the real recordings (benchmarks/bench_tactile_real.py): of the
@@ -81,7 +81,8 @@ class TaximTableOptics:
             ((direction + np.pi) / (2 * np.pi / (self._bins - 1))).astype(np.int64), 0, self._bins - 1
         )
         coeff = self._tables[:, i_mag, i_dir]  # (3, H, W, 6)
-        return np.einsum("chwf,hwf->hwc", coeff, self._features)
+        feats = self._features if window is None else self._features[window]
+        return np.einsum("chwf,hwf->hwc", coeff, feats)
 
     def background(self) -> np.ndarray:
         return self._background.copy()
@@ -90,3 +91,14 @@ class TaximTableOptics:
         return np.clip(
             self._background + self._lookup(np.asarray(gradient, dtype=np.float64)) - self._flat, 0, 1
         )
+
+    def ratio(self, gradient: np.ndarray, window: tuple[slice, slice] | None = None) -> np.ndarray:
+        """D = I/B - 1 of ``gradient``, unclipped; ``gradient`` may cover only ``window`` (rows, cols) of the frame.
+
+        The pipeline's own space (``normalised_difference``); a window renders one press without
+        evaluating the tables over the whole frame (ball-press training data, ``ball_press.py``).
+        """
+        g = np.asarray(gradient, dtype=np.float64)
+        win = window if window is not None else (slice(None), slice(None))
+        bg = self._background[win]
+        return (self._lookup(g, window) - self._flat[win]) / np.maximum(bg, 1e-6)
