@@ -14,7 +14,8 @@ alternating order, so both see the same machine load; the answers must be identi
 candidates, scores, transforms), else the benchmark fails. Each repeat starts both paths cold
 (a fresh Retriever for the old path, a fresh index for the new one); the old path is also timed
 warm (its template cache filled by the previous pass). Cold start is timed separately: opening the
-database, building the index, and the first query of each path.
+database, building the index, loading every template (from the stored table, and the old way from
+the contours), and the first query of each path.
 
 The brute-force pass (prefilter windows opened wide) and the pairwise matcher's per-pair cost (two
 halves of a jagged-cut disc; independent of the database size) are kept from the earlier version.
@@ -40,11 +41,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, machine  # noqa: E402
 
-from reassembly.database import SCHEMA_VERSION, FragmentDB, FragmentRecord  # noqa: E402
+from reassembly.database import SCHEMA_VERSION, TEMPLATE_POINTS, FragmentDB, FragmentRecord  # noqa: E402
 from reassembly.geometry import make_transform  # noqa: E402
 from reassembly.matching import match_pair  # noqa: E402
 from reassembly.retrieval import RetrievalConfig, RetrievalResult, Retriever  # noqa: E402
 from reassembly.retrieval_index import RetrievalIndex, index_for  # noqa: E402
+from reassembly.shape_align import ShapeTemplate  # noqa: E402
 from reassembly.synth import cut_disc, polygon_mask, random_polygon  # noqa: E402
 from reassembly.types import MATERIALS  # noqa: E402
 
@@ -155,8 +157,17 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
     # Cold start: what a fresh process pays before its first answer.
     db, open_ms = _timed(FragmentDB, path)
     index, index_ms = _timed(RetrievalIndex, db)
-    del index
     row["cold_start_ms"] = {"open_db": open_ms, "build_index": index_ms}
+    # Loading every template up front (neither path does: both load a query's candidates on demand),
+    # from the v2 table and, the old way, by decoding and resampling each stored contour.
+    ids = index.ids
+    row["cold_start_ms"]["all_templates_stored"] = _timed(db.stored_templates, ids)[1]
+    if n <= 10000:  # about a minute at 100000 on a quiet core; the per-fragment cost is the same
+        def from_contours() -> None:
+            for f in ids:
+                ShapeTemplate.from_contour(db.contour(f), TEMPLATE_POINTS)
+        row["cold_start_ms"]["all_templates_from_contours"] = _timed(from_contours)[1]
+    del index
     reps: list[dict[str, Any]] = []
     mismatches: list[str] = []
     for rep in range(repeats):
