@@ -20,6 +20,7 @@ and by SQLite's scan order there; nothing else may differ, and the tests check t
 """
 from __future__ import annotations
 
+import functools
 import weakref
 from collections import OrderedDict
 
@@ -69,6 +70,16 @@ def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, p
     return out[:, :size].astype(bool)
 
 
+@functools.lru_cache(maxsize=8)
+def _sweep_transforms(angle_step_deg: float, allow_mirror: bool) -> tuple[np.ndarray, ...]:
+    """The coarse sweep's transforms, in RotationSweep's order (they depend on the config alone)."""
+    angles = np.radians(np.arange(0.0, 360.0, angle_step_deg))
+    out = tuple(make_transform(a, mirror=m) for m in ((False, True) if allow_mirror else (False,)) for a in angles)
+    for T in out:
+        T.flags.writeable = False  # shared between queries
+    return out
+
+
 class IndexedSweep(RotationSweep):
     """``RotationSweep`` with batched rasterisation and a coarse IoU restricted to the query's support.
 
@@ -84,7 +95,7 @@ class IndexedSweep(RotationSweep):
         self.origin = np.full(2, -(g - 1) / 2.0 * self.px)
         self.angles = np.radians(np.arange(0.0, 360.0, cfg.angle_step_deg))
         self.mirrors = (False, True) if cfg.allow_mirror else (False,)
-        posed = [apply_transform(make_transform(a, mirror=m), query.points) for m in self.mirrors for a in self.angles]
+        posed = [apply_transform(T, query.points) for T in _sweep_transforms(cfg.angle_step_deg, cfg.allow_mirror)]
         self.Q = batch_rasterize(posed, g, self.origin, self.px).reshape(len(posed), -1).astype(np.float32)
         self.q_area = self.Q.sum(axis=1)
         # Cells no query raster covers contribute exact zeros to every intersection: only the bounding
