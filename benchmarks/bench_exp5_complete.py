@@ -281,8 +281,8 @@ def main(argv: list[str] | None = None) -> int:
             path.unlink()
         print(f"[{k + 1}/{n_obj}] {name}: {time.perf_counter() - t_start:.0f} s", flush=True)
     name = "exp5_complete_quick" if args.quick else "exp5_complete"  # a quick run never overwrites the full one
-    if args.objects != 5 and not args.quick:
-        name = f"exp5_complete_{args.objects}"
+    if not args.quick:  # other sets than the default get their own file
+        name += (f"_{args.objects}obj" if args.objects != 5 else "") + (f"_seed{args.seed}" if args.seed != 5 else "")
     if tiles:
         rows_img = [np.hstack(tiles[i:i + 5] + [np.full_like(tiles[0], 255)] * (5 - len(tiles[i:i + 5])))
                     for i in range(0, len(tiles), 5)]
