@@ -10,6 +10,7 @@ identical displaced surface and still fit together exactly.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import manifold3d
@@ -78,12 +79,20 @@ def make_bisector(
     b = np.asarray(b, dtype=np.float64)
     n = b - a
     n /= np.linalg.norm(n)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(n, helper)
+    helper = (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0)
+    e1 = _cross(n, helper)
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n, e1)  # (e1, e2, n) is right-handed
+    e2 = _cross(n, e1)  # (e1, e2, n) is right-handed
     noise = SmoothNoise.random(amplitude, resolution, size, rng) if amplitude > 0.0 else None
     return Bisector(0.5 * (a + b), n, e1, e2, noise, float(resolution))
+
+
+def _cross(p: np.ndarray, q: np.ndarray | tuple[float, float, float]) -> np.ndarray:
+    """p x q for 3-vectors: the products and differences np.cross forms, without its
+    per-call overhead (it was a fifth of the time spent drawing bisectors)."""
+    p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])
+    q0, q1, q2 = float(q[0]), float(q[1]), float(q[2])
+    return np.array([p1 * q2 - p2 * q1, p2 * q0 - p0 * q2, p0 * q1 - p1 * q0])
 
 
 def halfspace(bis: Bisector, points: np.ndarray, offset: float = 0.0) -> str | manifold3d.Manifold:
@@ -126,11 +135,22 @@ def _prism(us: np.ndarray, vs: np.ndarray, bottom: float) -> tuple[np.ndarray, n
     Returns (vertices, faces, number of top vertices); top vertices come first.
 
     The bottom is a fan around one centre vertex joined to the top's boundary ring, so only the
-    top (the sheet that actually cuts) carries the grid's triangles.
+    top (the sheet that actually cuts) carries the grid's triangles. The faces and the ring
+    depend on the grid's shape only and are built once per shape.
     """
     nu, nv = len(us) - 1, len(vs) - 1
+    faces, ring = _prism_topology(nu, nv)
     gu, gv = np.meshgrid(us, vs, indexing="ij")
     top = np.column_stack([gu.ravel(), gv.ravel(), np.zeros(gu.size)])
+    n_top = len(top)
+    bottom_ring = np.column_stack([top[ring, :2], np.full(len(ring), bottom)])
+    centre = np.array([[0.5 * (us[0] + us[-1]), 0.5 * (vs[0] + vs[-1]), bottom]])
+    return np.vstack([top, bottom_ring, centre]), faces.copy(), n_top
+
+
+@functools.lru_cache(maxsize=256)
+def _prism_topology(nu: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """Faces of the (nu x nv) grid prism and its top boundary ring (read-only arrays)."""
 
     def t(i: np.ndarray | int, j: np.ndarray | int) -> np.ndarray:
         return np.asarray(i) * (nv + 1) + np.asarray(j)
@@ -148,16 +168,16 @@ def _prism(us: np.ndarray, vs: np.ndarray, bottom: float) -> tuple[np.ndarray, n
             t(0, np.arange(nv, 0, -1)),
         ]
     )
-    n_top = len(top)
-    ring_xy = top[ring, :2]
-    bottom_ring = np.column_stack([ring_xy, np.full(len(ring), bottom)])
-    centre = np.array([[0.5 * (us[0] + us[-1]), 0.5 * (vs[0] + vs[-1]), bottom]])
-    verts = np.vstack([top, bottom_ring, centre])
+    n_top = (nu + 1) * (nv + 1)
+    n_verts = n_top + len(ring) + 1
     p = ring
     q = np.roll(ring, -1)
     pb = n_top + np.arange(len(ring))
     qb = np.roll(pb, -1)
     walls = np.vstack([np.column_stack([p, pb, qb]), np.column_stack([p, qb, q])])
-    cidx = np.full(len(ring), len(verts) - 1)
+    cidx = np.full(len(ring), n_verts - 1)
     base = np.column_stack([cidx, qb, pb])
-    return verts, np.vstack([top_faces, walls, base]), n_top
+    faces = np.vstack([top_faces, walls, base])
+    faces.flags.writeable = False
+    ring.flags.writeable = False
+    return faces, ring
