@@ -179,6 +179,13 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     if a.mask_noise_mm > 0 and (not sim or segmenter is not None):
         raise RigConfigError("--mask-noise-mm: degrades the simulator's oracle masks only (no --model/--smoke, "
                              "rig=sim)")
+    from hardware.sim.indexing import IndexConfig
+
+    try:  # checked before the rig connects or anything is written
+        icfg = IndexConfig(mm_per_px=a.index_mm_per_px,
+                           mask_noise_mm=a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm)
+    except ValueError as e:
+        raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm: {e}") from None
     rig = build_rig(cfg)
     if segmenter is None:  # only reachable on the simulated rig
         from hardware.sim.oracle import ORACLE_NOTE, OracleSegmenter
@@ -205,16 +212,17 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     index_info: dict[str, Any] | None = None
     indexed: list[Any] = []
     if sim:
-        from hardware.sim.indexing import IndexConfig, index_scene, index_summary
+        from hardware.sim.indexing import index_scene, index_summary
 
         if Path(cfg.database).exists():
             raise FileExistsError(f"database: {cfg.database} already exists; the index stage needs a fresh one")
         t = time.perf_counter()
-        noise = a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm
-        icfg = IndexConfig(mm_per_px=a.index_mm_per_px, mask_noise_mm=noise)
         log.info("3/5 stage 1 (index): imaging + edge sampling of every fragment (%.2f mm/px, mask noise %g mm)",
                  icfg.mm_per_px, icfg.mask_noise_mm)
-        indexed = index_scene(rig.world.scene, cfg.database, np.random.default_rng([a.seed, 7]), icfg)
+        try:
+            indexed = index_scene(rig.world.scene, cfg.database, np.random.default_rng([a.seed, 7]), icfg)
+        except ValueError as e:  # a scene the index stage cannot work on (no fracture labels, unknown material)
+            raise RigConfigError(f"stage 1 (index): {e}") from None
         times["stage1_index"] = time.perf_counter() - t
         index_info = {"mm_per_px": icfg.mm_per_px, "mask_noise_mm": icfg.mask_noise_mm, **index_summary(indexed),
                       "pose": "indexing station: each piece face up as in the intact object, seeded yaw "

@@ -312,7 +312,7 @@ def register(db: Any, det: Detection, mm_per_px: float, material: str | None, rg
     db.insert(FragmentRecord(det.id, mask, mm_per_px, material,
                              sampling=SamplingInfo(source=source)))  # "sim" | "real": the rig kind
     return {"status": "inserted", "id": det.id, "query": None if result is None else result.status,
-            "candidates": top, "fallback_used": fallback, "frame": frame}
+            "candidates": top, "fallback_used": fallback, "frame": frame, "query_origin_mm": origin}
 
 
 def _contour(pts: Any) -> Any:
@@ -674,24 +674,68 @@ class StoredDataPlanner:
                 f"{' and face patches (face term on)' if self.use_faces else ' (face term off)'}, "
                 "placements mapped to the table through each piece's alignment to its record")
 
-    def align(self, contour_mm: np.ndarray, ident: dict[str, Any], pose: np.ndarray,
-              record_mm: np.ndarray) -> tuple[np.ndarray, bool, float]:
-        """(L: footprint after any turn-over -> record mm, turned over, ICP RMS mm)."""
-        from reassembly.geometry import apply_transform
+    @staticmethod
+    def assign(detections: list[Detection], identities: dict[str, dict[str, Any]]
+               ) -> tuple[dict[str, tuple[str, float]], dict[str, str]]:
+        """One record per piece, one piece per record: (record -> (detection, score), detection -> how).
+
+        The pieces on the table are the indexed set, so identities are assigned one to one: matches first
+        (best score first), then pieces the retrieval called ambiguous or unknown take their best-scored
+        candidate (of its top 3) that no piece holds yet."""
+        pairs = []
+        for d in detections:
+            ident = identities.get(d.id, {})
+            matched = ident.get("status") == "match"
+            for c in ident.get("candidates", []):
+                if matched and c["id"] != ident["id"]:
+                    continue
+                pairs.append((not matched, -float(c["score"]), d.id, c["id"]))
+        by_record: dict[str, tuple[str, float]] = {}
+        how: dict[str, str] = {}
+        for ambiguous, neg, did, r in sorted(pairs):
+            if did in how or r in by_record:
+                continue
+            by_record[r] = (did, -neg)
+            how[did] = "assigned (retrieval was not decisive)" if ambiguous else "match"
+        return by_record, how
+
+    def align(self, seen_mm: np.ndarray, ident: dict[str, Any], pose: np.ndarray,
+              record_mm: np.ndarray) -> dict[str, Any]:
+        """Where the piece lies, from its record: ``L`` (footprint after the sampling grasp and any
+        turn-over -> record mm), ``turned``, ``icp_rms_mm``, ``shift`` (the grasp's centring, mm) and
+        ``lying`` (the record's outline where the piece lies after that grasp, table mm).
+
+        The camera's outline (``seen_mm``, before the grasp) is fitted onto the record by ICP from the
+        retrieval's transform; the centring shift is then computed on the record's outline placed there
+        (the index image is sharper than the table camera's, 0.25 vs ~0.6 mm/px)."""
+        from reassembly.geometry import apply_transform, invert_transform
         from reassembly.icp import icp_2d
 
         c = next(c for c in ident["candidates"] if c["id"] == ident["id"])
-        M0 = np.asarray(c["transform"], dtype=float) @ np.array([[1.0, 0.0, -ident["query_origin_mm"][0]],
-                                                                  [0.0, 1.0, -ident["query_origin_mm"][1]],
-                                                                  [0.0, 0.0, 1.0]])
-        turned = bool(np.linalg.det(M0[:2, :2]) < 0)
-        src = np.asarray(contour_mm, dtype=float)
-        init = M0
-        if turned:
-            F = reflection_about_grasp(pose)
-            src, init = apply_transform(F, src), M0 @ F  # F is its own inverse
-        res = icp_2d(src, record_mm, init=init, max_dist=self.icp_max_dist_mm, trim_fraction=0.05)
-        return np.asarray(res.transform), turned, float(res.rmse)
+        o = ident["query_origin_mm"]
+        M0 = np.asarray(c["transform"], dtype=float) @ np.array([[1.0, 0.0, -o[0]], [0.0, 1.0, -o[1]], [0.0, 0.0, 1.0]])
+        turned = bool(np.linalg.det(M0[:2, :2]) < 0)  # ICP keeps the parity of its start
+        res = icp_2d(np.asarray(seen_mm, dtype=float), record_mm, init=M0, max_dist=self.icp_max_dist_mm,
+                     trim_fraction=0.05)
+        seen_from_record = invert_transform(np.asarray(res.transform))  # record mm -> table mm, before the grasp
+        shift = centring_shift_mm(apply_transform(seen_from_record, record_mm), pose, PAD_HALF_WIDTH_MM)
+        lying = np.eye(3)
+        lying[:2, 2] = shift
+        lying = lying @ seen_from_record  # record -> table, as the piece lies after the grasp
+        A = reflection_about_grasp(pose) @ lying if turned else lying  # ... and after its turn-over
+        return {"L": invert_transform(A), "turned": turned, "icp_rms_mm": float(res.rmse), "shift": shift,
+                "lying": apply_transform(lying, record_mm)}
+
+    @staticmethod
+    def seen_contour_mm(mask: np.ndarray, K: np.ndarray, cam_in_base: np.ndarray, height_mm: float) -> np.ndarray:
+        """The mask's outline on the table, each pixel's ray cut at ``height_mm`` (half the piece's
+        thickness): the camera sees the top edge on the side away from it and the bottom edge on the side
+        towards it, so the plane z = 0 biases the outline away from the camera's nadir by ~r t / (2 h)."""
+        from reassembly.geometry import ensure_ccw, mask_to_contour, resample_polyline
+
+        z = TABLE_Z + height_mm / 1000.0
+        pts = np.array([pixel_to_table(p, K, cam_in_base, z)[:2] for p in mask_to_contour(mask)]) * 1000.0
+        return ensure_ccw(resample_polyline(pts, spacing=0.5))
 
     def __call__(self, detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,
                  grasps: dict[str, dict[str, Any]], identities: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -701,23 +745,20 @@ class StoredDataPlanner:
         from reassembly.geometry import invert_transform
 
         unplaced: dict[str, str] = {}
-        lying, shifts, by_record = {}, {}, {}
-        for d in detections:
+        lying, shifts = {}, {}
+        dets = {d.id: d for d in detections}
+        for d in detections:  # the vision footprint, for pieces that do not get a record's outline below
             c = table_contour_mm(d.mask, K, cam_in_base)
             sh = centring_shift_mm(c, np.asarray(grasps[d.id]["pose"]), PAD_HALF_WIDTH_MM) if d.id in grasps \
                 else np.zeros(2)
             lying[d.id], shifts[d.id] = c + sh, sh
-            ident = identities.get(d.id, {})
-            if ident.get("status") != "match":
-                unplaced[d.id] = f"not identified in the database ({ident.get('query') or 'no query'})"
-                continue
-            r = ident["id"]
-            if r in by_record and by_record[r][1] >= ident["score"]:
-                unplaced[d.id] = f"identified as {r}, which {by_record[r][0]} matched better"
-                continue
-            if r in by_record:
-                unplaced[by_record[r][0]] = f"identified as {r}, which {d.id} matched better"
-            by_record[r] = (d.id, float(ident["score"]))
+        by_record, how = self.assign(detections, identities)
+        for d in detections:
+            if d.id not in how:
+                ident = identities.get(d.id, {})
+                why = "; its candidates went to better-scored pieces" if ident.get("candidates") else ""
+                unplaced[d.id] = f"not identified in the database ({ident.get('query') or ident.get('status')}{why})"
+        identities = {did: {**identities[did], "id": r} for r, (did, _) in by_record.items()}
         stored, faces, align = {}, {}, {}
         with FaceStore(self.db_path) as fs:
             for r, (did, _) in sorted(by_record.items()):
@@ -727,9 +768,11 @@ class StoredDataPlanner:
                     continue
                 stored[r] = prof
                 faces[r] = fs.patches(r) if self.use_faces else []
-                L, turned, rms = self.align(lying[did], identities[did], np.asarray(grasps[did]["pose"]),
-                                            prof.contour_mm)
-                align[did] = {"record": r, "L": L, "turned": turned, "icp_rms_mm": rms}
+                half_t = 0.5 * float(prof.report.get("thickness_mm") or 0.0)
+                seen = self.seen_contour_mm(dets[did].mask, K, cam_in_base, half_t)
+                align[did] = {"record": r, **self.align(seen, identities[did], np.asarray(grasps[did]["pose"]),
+                                                        prof.contour_mm)}
+                lying[did], shifts[did] = align[did]["lying"], align[did]["shift"]
         contours = {r: FusedContour.from_points(p.contour_mm) for r, p in stored.items()}
         use = {r: p.broken for r, p in stored.items()}
         pairs = compute_pair_matches(contours, None, None, use, faces if self.use_faces else None) \
@@ -755,6 +798,7 @@ class StoredDataPlanner:
                 "centring_shift_mm": {i: np.round(v, 3).tolist() for i, v in shifts.items()},
                 "footprints_mm": {i: np.round(c, 3).tolist() for i, c in lying.items()},
                 "note": self.note, "planner": self.kind,
+                "identified": how,
                 "alignment": {did: {"record": a["record"], "turned_over": a["turned"],
                                     "icp_rms_mm": round(a["icp_rms_mm"], 4),
                                     "transform": np.round(a["L"], 6).tolist()} for did, a in align.items()},

@@ -146,7 +146,9 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         rep: dict[str, Any] = {}
         patches = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=broken, report=rep)
         touched = touched_flags(contour, patches)
+        lo, hi = frag.mesh_table.bounds[:, 2]
         rep.update({"fragment": fid, "patches": len(patches), "seconds": round(time.perf_counter() - t, 2),
+                    "thickness_mm": round(float(hi - lo) * 1000.0, 3),  # measured at the station (its depth camera)
                     "broken_points": int(broken.sum()), "touched_broken_points": int((touched & broken).sum())})
         profile = EdgeProfile(contour, broken, touched, rep)
         rep["measured_coverage"] = profile.coverage()  # of the stored outline (sim_faces: the same 0.5 mm rule)

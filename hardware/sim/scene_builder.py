@@ -34,15 +34,21 @@ def prism(polygon_xy: np.ndarray, thickness: float) -> trimesh.Trimesh:
     return mesh
 
 
-def wedge(radius: float, a0: float, a1: float, arc_points: int = 12) -> np.ndarray:
+def wedge(radius: float, a0: float, a1: float, arc_points: int = 12,
+          apex: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """The disc's arc from angle a0 to a1 closed through ``apex`` (the point all cuts share)."""
     ang = np.linspace(a0, a1, arc_points)
-    return np.vstack([[0.0, 0.0], np.c_[radius * np.cos(ang), radius * np.sin(ang)]])
+    return np.vstack([list(apex), np.c_[radius * np.cos(ang), radius * np.sin(ang)]])
 
 
 def write_toy_dataset(root: str | Path, rng: np.random.Generator, n_fragments: int = 3, radius: float = 0.035,
                       thickness: float = 0.003, size: tuple[int, int] = (640, 480), height: float = 0.45,
-                      focal: float = 700.0, stem: str = "000000") -> Path:
-    """Write one sample (image, mask, instances, depth, meta, meshes) and return the root."""
+                      focal: float = 700.0, stem: str = "000000", apex: tuple[float, float] = (0.0, 0.0)) -> Path:
+    """Write one sample (image, mask, instances, depth, meta, meshes) and return the root.
+
+    The cuts run from the disc's rim to ``apex`` (metres from its centre): at the centre every wedge is
+    mirror-symmetric, so its outline cannot tell which face is up; an apex off the centre breaks that.
+    The radial sides are labelled as fracture faces in the PLY (``fractured``, as the generator does)."""
     root = Path(root)
     for d in ("images", "masks", "instances", "depth", "meta", "meshes"):
         (root / d).mkdir(parents=True, exist_ok=True)
@@ -59,7 +65,7 @@ def write_toy_dataset(root: str | Path, rng: np.random.Generator, n_fragments: i
     fragments = []
     for k in range(n_fragments):
         a0, a1 = cuts[k], cuts[(k + 1) % n_fragments] + (2 * np.pi if k == n_fragments - 1 else 0.0)
-        poly = wedge(radius, a0, a1) if n_fragments > 1 else wedge(radius, 0, 2 * np.pi, 40)[1:]
+        poly = wedge(radius, a0, a1, apex=apex) if n_fragments > 1 else wedge(radius, 0, 2 * np.pi, 40)[1:]
         centroid = poly.mean(axis=0)
         local = prism(poly - centroid, thickness)
         to_parent = make_pose(np.eye(3), [*centroid, 0.0])
@@ -68,6 +74,14 @@ def write_toy_dataset(root: str | Path, rng: np.random.Generator, n_fragments: i
         xy = spots[order[k % len(spots)]] + rng.uniform(-0.01, 0.01, 2)
         pose_world = make_pose([[c, -s, 0], [s, c, 0], [0, 0, 1]], [*xy, 0.0])
         fid = f"{stem}_o0_f{k:02d}"
+        if n_fragments > 1:
+            # The two radial sides are the breaks: side faces touching the disc centre (the wedge's vertex
+            # 0). Stored as the PLY's per-face ``fractured`` property, as the generator writes it.
+            ctr = np.asarray(apex) - centroid
+            tri = np.asarray(local.vertices)[np.asarray(local.faces)]
+            side = np.abs(local.face_normals[:, 2]) < 0.5
+            at_centre = (np.linalg.norm(tri[:, :, :2] - ctr, axis=2) < 1e-9).any(axis=1)
+            local.face_attributes["fractured"] = (side & at_centre).astype(np.uint8)
         local.export(root / "meshes" / f"{fid}.ply")
         top = (poly - centroid) @ pose_world[:2, :2].T + pose_world[:2, 3]
         pts_cam = (world_to_cam @ np.c_[top, np.full(len(top), thickness), np.ones(len(top))].T)[:3]
