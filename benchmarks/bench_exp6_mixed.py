@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,19 +32,23 @@ from common import RESULTS, verification_summary, write_result  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
 from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo  # noqa: E402
+from reassembly.face_store import EdgeProfile, FaceStore  # noqa: E402
 from reassembly.geometry import invert_transform  # noqa: E402
 from reassembly.matching import match_pair  # noqa: E402
 from reassembly.retrieval import RetrievalConfig, Retriever  # noqa: E402
 from reassembly.shape_align import AlignConfig  # noqa: E402
+from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
 from reassembly.sim_scenes import (  # noqa: E402
     SimFragment,
     SimObject,
     TactileSampling,
     break_object,
     fused_contour,
+    gt_pair_transform,
     pose_error,
     replace_on_table,
     sample_edge_profiles,
+    true_neighbours,
     vision_contour,
 )
 from reassembly.types import MATERIALS  # noqa: E402
@@ -81,6 +86,49 @@ def insert(db: FragmentDB, frags: list[SimFragment], fused: dict | None = None) 
         db.insert(FragmentRecord(f.id, f.mask, f.mm_per_px, f.material, f.parent,
                                  SamplingInfo("sim", "gelsight-mini-sim"),
                                  fused=None if fused is None else fused.get(f.id)))
+
+
+def _touched(contour_mm: np.ndarray, patches: list, tol_mm: float = 0.5) -> np.ndarray:
+    """Outline points within ``tol_mm`` of a column some press actually touched (the edge profile's flags)."""
+    from scipy.spatial import cKDTree
+
+    pts = [p.touched_points_mm() for p in patches]
+    pts = [q for q in pts if len(q)]
+    if not pts:
+        return np.zeros(len(contour_mm), dtype=bool)
+    d, _ = cKDTree(np.vstack(pts)).query(contour_mm, k=1)
+    return d < tol_mm
+
+
+def index_faces(db_path: Path, frags: dict[str, SimFragment], seed: int,
+                cfg: FacePressConfig | None = None) -> dict[str, dict]:
+    """Indexing stage (b): side presses on every database fragment's fracture faces, stored in the DB file.
+
+    Each fragment gets its own seeded stream ([seed, 4, k], k its rank in sorted ids), so the presses
+    neither shift the streams of the scene, the top presses or the classifier nor depend on the other
+    fragments. Returns the per-fragment sampling report (coverage, grasps, rig seconds, press seconds).
+    """
+    cfg = cfg or FacePressConfig()
+    reports: dict[str, dict] = {}
+    with FaceStore(db_path) as fs:
+        for k, fid in enumerate(sorted(frags)):
+            f = frags[fid]
+            contour = f.contour_mm(0.5)  # the frame of the stored mask (visual_contour_mm of record.mask)
+            broken = f.fracture_flags(contour)
+            rep: dict = {}
+            t0 = time.perf_counter()
+            patches = sample_face_presses(f, np.random.default_rng([seed, 4, k]), cfg, contour_mm=contour,
+                                          broken=broken, report=rep)
+            rep["press_seconds"] = time.perf_counter() - t0
+            fs.put(fid, patches, EdgeProfile(contour, broken, _touched(contour, patches), rep))
+            reports[fid] = rep
+    return reports
+
+
+def load_faces(db_path: Path, ids: list[str]) -> dict[str, list]:
+    """The stored face patches of the given fragments, read back from the database file."""
+    with FaceStore(db_path) as fs:
+        return {i: fs.patches(i) for i in ids}
 
 
 def identify_all(db: FragmentDB, scene: list[SimFragment], db_frags: dict[str, SimFragment],
@@ -154,28 +202,79 @@ def retrieval_summary(rows: list[dict]) -> dict:
     }
 
 
+def _placed_ci(per_object: dict[str, tuple[int, int]], rng: np.random.Generator,
+               n_boot: int = 2000) -> list[float] | None:
+    """95 % bootstrap interval over objects of the pooled placed share ((placed, n) per object)."""
+    keys = sorted(per_object)
+    if len(keys) < 2:
+        return None
+    ok = np.array([per_object[k][0] for k in keys], float)
+    n = np.array([per_object[k][1] for k in keys], float)
+    boots = []
+    for _ in range(n_boot):
+        i = rng.integers(0, len(keys), len(keys))
+        boots.append(ok[i].sum() / max(n[i].sum(), 1.0))
+    return [float(x) for x in np.percentile(boots, [2.5, 97.5])]
+
+
 def assemble(rows: list[dict], db_frags: dict[str, SimFragment], contours: dict, use: dict | None,
-             png: Path | None) -> dict:
-    """Plan the assembly of every identified fragment, grouped by its database parent object."""
+             png: Path | None, faces: dict | None = None) -> dict:
+    """Plan the assembly of every identified fragment, grouped by its database parent object.
+
+    ``faces``: stored face patches per database fragment (the face term of the pair score).
+    Placed = a known scene fragment identified as itself and placed within 1 mm / 2 deg.
+    """
     ident = [r["final_id"] for r in rows if r["final_id"] is not None]
     ids = sorted(set(ident))
     frs = {i: contours[i] for i in ids}
     parents = {i: db_frags[i].parent for i in ids}
+    fr_use = None if use is None else {i: use[i] for i in ids}
+    fr_faces = None if faces is None else {i: faces[i] for i in ids if i in faces}
     t0 = time.perf_counter()
-    pairs = compute_pair_matches(frs, parents, None, None if use is None else {i: use[i] for i in ids})
+    pairs = compute_pair_matches(frs, parents, None, fr_use, fr_faces)
     t_pairs = time.perf_counter() - t0
-    plan = plan_assembly(frs, pairs, parents, None, None if use is None else {i: use[i] for i in ids})
+    plan = plan_assembly(frs, pairs, parents, None, fr_use)
     gt = {i: db_frags[i].gt_pose for i in ids}
     errs: dict[str, tuple[float, float]] = {}
     for a in plan.assemblies:
         errs.update(assembly_errors(a, gt, frs))
     known = [r for r in rows if r["known"]]
-    within = sum(1 for r in known if r["final_id"] == r["id"] and r["id"] in errs
-                 and errs[r["id"]][0] <= ROT_TOL and errs[r["id"]][1] <= TRANS_TOL)
+
+    def placed(r: dict) -> bool:
+        return (r["final_id"] == r["id"] and r["id"] in errs
+                and errs[r["id"]][0] <= ROT_TOL and errs[r["id"]][1] <= TRANS_TOL)
+
+    per_object: dict[str, list[int]] = {}
+    for r in known:
+        c = per_object.setdefault(db_frags[r["id"]].parent, [0, 0])
+        c[0] += int(placed(r))
+        c[1] += 1
+    within = sum(c[0] for c in per_object.values())
+    # Pairs that really touch in the intact object (among the identified fragments): is the matcher's
+    # transform for them within 1 mm / 2 deg?
+    by_parent: dict[str, list[SimFragment]] = {}
+    for i in ids:
+        by_parent.setdefault(parents[i], []).append(db_frags[i])
+    neighbours = {p for fs in by_parent.values() for p in true_neighbours(fs)}
+    right = {}
+    for a, b in sorted(neighbours):
+        m = pairs.get((a, b))
+        if m is None:
+            continue
+        r, t = pose_error(m.transform, gt_pair_transform(db_frags[a], db_frags[b]), db_frags[b])
+        right[f"{a}-{b}"] = bool(m.accepted and r <= ROT_TOL and t <= TRANS_TOL)
     if png is not None:
         render_assembly(plan, frs, png, gt)
     return {"n_identified": len(ids), "n_pairs": len(pairs), "seconds_per_pair": t_pairs / max(len(pairs), 1),
+            "n_with_faces": None if fr_faces is None else sum(1 for v in fr_faces.values() if v),
             "placed_within_1mm_2deg": within / max(len(known), 1),
+            "placed_pieces": f"{within} of {len(known)}",
+            "placed_ci95_bootstrap_objects": _placed_ci({k: (c[0], c[1]) for k, c in per_object.items()},
+                                                        np.random.default_rng(1)),
+            "placed_per_object": {k: f"{c[0]} of {c[1]}" for k, c in sorted(per_object.items())},
+            "true_pairs": len(right),
+            "true_pairs_correct_transform": float(np.mean(list(right.values()))) if right else None,
+            "true_pair_correct": right,
             "placements_on_consistent_loops": verification_summary(plan.assemblies, errs, ROT_TOL, TRANS_TOL),
             "assemblies": [{"parent": a.parent_object, "anchor": a.anchor, "n": len(a.placements)}
                            for a in plan.assemblies],
@@ -223,14 +322,28 @@ def scale_scene(seed: int, n_target: int, mpp: float, n_pairs: int) -> dict:
             "n_pairs_timed": len(pair_t)}
 
 
+def _sampling_summary(reports: dict[str, dict]) -> dict:
+    """Edge coverage and cost of the side presses, over the database fragments."""
+    cov = [r["measured_coverage"] for r in reports.values()]
+    return {"n_fragments": len(reports), "frames": int(sum(r["frames"] for r in reports.values())),
+            "measured_coverage_mean": float(np.mean(cov)) if cov else None,
+            "fragments_at_80pct": float(np.mean([c >= 0.8 for c in cov])) if cov else None,
+            "rig_seconds_per_fragment": float(np.mean([r["rig_seconds"] for r in reports.values()])) if cov else None,
+            "press_seconds_per_fragment": float(np.mean([r["press_seconds"] for r in reports.values()]))
+            if cov else None}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="10-fragment scene, vision-only assembly, 30-fragment scale")
     ap.add_argument("--seed", type=int, default=6)
     ap.add_argument("--mm-per-px", type=float, default=0.25)
     ap.add_argument("--classifier-accuracy", type=float, default=0.95)
+    ap.add_argument("--no-faces", action="store_true",
+                    help="skip the side presses on the fracture faces and the assembly run that uses them")
     args = ap.parse_args(argv)
-    name = "exp6_mixed_quick" if args.quick else "exp6_mixed"
+    name = "exp6_mixed_quick" if args.quick else "exp6_mixed" + (f"_seed{args.seed}" if args.seed != 6 else "")
+    with_faces = not (args.quick or args.no_faces)  # --quick has no touch at all (vision-only assembly)
     t_start = time.perf_counter()
     objs, unknown_obj = build_database_objects(args.seed, args.quick, args.mm_per_px)
     db_frags = {f.id: f for o in objs for f in o.fragments}
@@ -248,16 +361,33 @@ def main(argv: list[str] | None = None) -> int:
         fused = {i: fused_contour(f, sample_edge_profiles(f, trng, TactileSampling())) for i, f in db_frags.items()}
     t_index = time.perf_counter() - t0
     vis = {i: vision_contour(f) for i, f in db_frags.items()}
-    db = FragmentDB(":memory:")
-    insert(db, list(db_frags.values()), fused)
-    rows = identify_all(db, scene, db_frags, np.random.default_rng([args.seed, 3]), args.classifier_accuracy)
-    summary = retrieval_summary(rows)
     RESULTS.mkdir(parents=True, exist_ok=True)
     assembly = {}
+    # The database lives in a file (the face store shares FragmentDB's SQLite file); a scratch folder,
+    # removed afterwards, so nothing of a stopped run is left behind.
+    with tempfile.TemporaryDirectory(prefix="exp6_db_") as tmp:
+        db_path = Path(tmp) / "fragments.sqlite"
+        db = FragmentDB(db_path)
+        insert(db, list(db_frags.values()), fused)
+        side, t_side = None, 0.0
+        if with_faces:
+            t0 = time.perf_counter()
+            side = index_faces(db_path, db_frags, args.seed)
+            t_side = time.perf_counter() - t0
+        rows = identify_all(db, scene, db_frags, np.random.default_rng([args.seed, 3]), args.classifier_accuracy)
+        faces = None
+        if with_faces:
+            faces = load_faces(db_path, sorted({r["final_id"] for r in rows if r["final_id"] is not None}))
+        db.close()
+    summary = retrieval_summary(rows)
     if fused is not None:
         # Ground-truth broken-outline labels on the fused contours, as for the vision-only run.
         fused_use = {i: db_frags[i].fracture_flags(c.points_mm) for i, c in fused.items()}
-        assembly["visual_tactile"] = assemble(rows, db_frags, fused, fused_use, RESULTS / f"{name}.png")
+        assembly["visual_tactile"] = assemble(rows, db_frags, fused, fused_use,
+                                              None if faces is not None else RESULTS / f"{name}.png")
+        if faces is not None:  # the same contours and labels, plus the stored face patches (the picture)
+            assembly["visual_tactile_faces"] = assemble(rows, db_frags, fused, fused_use, RESULTS / f"{name}.png",
+                                                        faces)
     assembly["vision_only"] = assemble(rows, db_frags, {i: v[0] for i, v in vis.items()},
                                        {i: v[1] for i, v in vis.items()},
                                        RESULTS / f"{name}.png" if fused is None else None)
@@ -271,11 +401,15 @@ def main(argv: list[str] | None = None) -> int:
                                                                                              "jagged_amplitude_m")}}
                                                          for o in objs},
                   "unknown": scene[0].id if not scene[0].id.startswith("PL") else scene[0].id,
-                  "indexing_seconds": t_index},
+                  "indexing_seconds": t_index, "side_press_seconds": t_side,
+                  "edge_sampling": None if side is None else _sampling_summary(side)},
+        "side_presses": None if side is None else side,
         "retrieval": summary, "assembly": assembly, "scale_100": scale, "queries": rows,
         "notes": ("Top-1/Top-3 are the first, vision-only query; final_correct is after the fallback. The "
                   "fallback's material classifier is an oracle with the given accuracy. Near-duplicates are "
-                  "the CF/CL twins (same geometry seed, jag amplitude x0.9)."),
+                  "the CF/CL twins (same geometry seed, jag amplitude x0.9). visual_tactile_faces: the "
+                  "visual_tactile run plus the face patches of side presses made at indexing and stored in the "
+                  "database file (reassembly.face_store); retrieval never reads them."),
         "wall_seconds": time.perf_counter() - t_start,
     }
     figures["scene"]["unknown"] = [r["id"] for r in rows if not r["known"]]
@@ -285,8 +419,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{f['fallback_fired']} final correct {f['final_correct_all_queries']:.2f}")
     print("similar:", summary["similar_look_case"], "\nunknown:", summary["unknown_fragment"])
     for k, a in assembly.items():
-        print(k, "placed within 1 mm / 2 deg:", round(a["placed_within_1mm_2deg"], 3), "s/pair",
-              round(a["seconds_per_pair"], 3), "unplaced", list(a["unplaced"]))
+        print(k, "placed within 1 mm / 2 deg:", a["placed_pieces"], "CI95", a["placed_ci95_bootstrap_objects"],
+              "pairs right", a["true_pairs_correct_transform"], "s/pair", round(a["seconds_per_pair"], 3),
+              "unplaced", list(a["unplaced"]))
     print("scale:", scale)
     return 0
 
