@@ -47,8 +47,12 @@ def export(
     threshold: float | None = None,
     postprocess: dict[str, Any] | None = None,
     parity: dict[str, Any] | None = None,
+    exporter: str = "dynamo",
 ) -> dict[str, Any]:
     """Export a checkpoint; returns the metadata dict (also written as ``model.json``).
+
+    ``exporter``: ``dynamo`` (torch's default; the only one with DeformConv) or ``legacy`` (TorchScript,
+    several times faster, for networks of plain ops such as the U-Net), as training.export_material has.
 
     The three files are written into a hidden staging folder beside ``out_dir`` and moved in only when
     all exist, so an export that fails half-way leaves no ONNX file without its metadata.
@@ -57,6 +61,8 @@ def export(
     from training.checkpoint_io import model_from_checkpoint
 
     # Argument checks before the (slow) model rebuild and export.
+    if exporter not in ("dynamo", "legacy"):
+        raise TransFragInputError(f"exporter={exporter!r}: must be dynamo or legacy")
     if deform_impl not in DEFORM_IMPLS:
         raise TransFragInputError(f"deform_impl={deform_impl!r}: must be one of {list(DEFORM_IMPLS)}")
     check_opset(opset, "opset")
@@ -82,7 +88,7 @@ def export(
     check_postprocess(params.to_dict(), "postprocess")
     out, created = fileio.ensure_dir(Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem, "out_dir")
     with fileio.staging_dir(out, created) as stage:
-        meta = _export_into(stage, net, hp, dm, hw, channels, params, ckpt, opset, parity)
+        meta = _export_into(stage, net, hp, dm, hw, channels, params, ckpt, opset, parity, exporter)
         fileio.publish(stage, out, ["model.onnx", "model.safetensors", "model.json"])
     return meta
 
@@ -119,7 +125,8 @@ def check_opset(opset: object, name: str) -> int:
 
 
 def _export_into(out: Path, net: Any, hp: dict[str, Any], dm: dict[str, Any], hw: list[int], channels: int,
-                 params: Any, ckpt: Path, opset: int, parity: dict[str, Any] | None) -> dict[str, Any]:
+                 params: Any, ckpt: Path, opset: int, parity: dict[str, Any] | None,
+                 exporter: str = "dynamo") -> dict[str, Any]:
     """Write model.onnx, model.safetensors and model.json into ``out`` (a staging folder)."""
     import torch
     from safetensors.torch import save_file
@@ -145,6 +152,7 @@ def _export_into(out: Path, net: Any, hp: dict[str, Any], dm: dict[str, Any], hw
         "source_checkpoint_sha256": sha256_file(ckpt),
         "seed": hp.get("seed"),
         "opset": opset,
+        "exporter": exporter,
     }
     # Descriptive task fields (e.g. "inputs"); none may contradict the contract, which is written last.
     meta.update(dm.get("export_meta") or {})
@@ -154,11 +162,15 @@ def _export_into(out: Path, net: Any, hp: dict[str, Any], dm: dict[str, Any], hw
     batch = torch.export.Dim("batch", min=1, max=1024)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prog = torch.onnx.export(
-            net, (x,), dynamo=True, opset_version=opset, input_names=["image"], output_names=["logits"],
-            dynamic_shapes={"x": {0: batch}}, external_data=False, verbose=False,
-        )
-    prog.save(str(onnx_path))
+        if exporter == "legacy":
+            torch.onnx.export(net, (x,), str(onnx_path), dynamo=False, opset_version=opset, input_names=["image"],
+                              output_names=["logits"], dynamic_axes={"image": {0: "batch"}, "logits": {0: "batch"}})
+        else:
+            prog = torch.onnx.export(
+                net, (x,), dynamo=True, opset_version=opset, input_names=["image"], output_names=["logits"],
+                dynamic_shapes={"x": {0: batch}}, external_data=False, verbose=False,
+            )
+            prog.save(str(onnx_path))
     set_onnx_metadata(onnx_path, meta)
 
     hp_json = json.dumps({k: hp.get(k) for k in ("model", "postprocess", "data_meta", "seed", "threshold")})
