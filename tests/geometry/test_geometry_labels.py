@@ -102,3 +102,47 @@ def test_obb_extents_sorted() -> None:
     mesh = trimesh.creation.box(extents=(0.05, 0.003, 0.03))
     mesh.apply_transform(trimesh.transformations.random_rotation_matrix(np.random.default_rng(2).random(3)))
     np.testing.assert_allclose(obb_extents(mesh), [0.003, 0.03, 0.05], atol=1e-9)
+
+
+def test_cylinder_fit_with_analytic_jacobian_matches_finite_differences() -> None:
+    """fit_cylinder's Jacobian is analytic; the same model fitted with scipy's finite
+    differences must land on the same cylinder (a wrong derivative would stop elsewhere)."""
+    from scipy.optimize import least_squares
+
+    rng = np.random.default_rng(7)
+    theta, z = rng.uniform(0.0, 1.2, 300), rng.uniform(0.0, 0.05, 300)
+    axis_true = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])
+    e1 = np.cross(axis_true, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis_true, e1)
+    radial = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
+    pts = 0.035 * radial + z[:, None] * axis_true + rng.normal(0.0, 2e-4, (300, 3))
+    centre, axis, radius, rmse = fit_cylinder(pts, radial)
+
+    def resid(x: np.ndarray) -> np.ndarray:  # point on axis (3), axis angles (2), radius
+        a = np.array([np.sin(x[3]) * np.cos(x[4]), np.sin(x[3]) * np.sin(x[4]), np.cos(x[3])])
+        d = pts - x[:3]
+        return np.linalg.norm(d - np.outer(d @ a, a), axis=1) - x[5]
+
+    x0 = np.r_[centre, np.arccos(abs(axis[2])), np.arctan2(axis[1] * np.sign(axis[2]), axis[0] * np.sign(axis[2])),
+               radius + 1e-3]
+    ref = least_squares(resid, x0, method="lm")
+    assert rmse == pytest.approx(float(np.sqrt(np.mean(ref.fun**2))), rel=1e-6)
+    assert radius == pytest.approx(abs(ref.x[5]), rel=1e-5)
+    assert radius == pytest.approx(0.035, rel=0.02)
+
+
+def test_batched_obb_search_gives_trimesh_extents() -> None:
+    """obb_extents batches trimesh's oriented-bounds search; it must pick the same box."""
+    from datagen.geometry.labels import _obb_extents_batched
+
+    rng = np.random.default_rng(3)
+    meshes = [trimesh.creation.box(extents=(0.05, 0.03, 0.004)), trimesh.creation.icosphere(2, 0.03)]
+    for _ in range(6):
+        hull = trimesh.convex.convex_hull(rng.normal(size=(40, 3)) * [0.06, 0.03, 0.005])
+        meshes.append(trimesh.Trimesh(hull.vertices, hull.faces))
+    for m in meshes:
+        mine = _obb_extents_batched(trimesh.Trimesh(m.vertices.copy(), m.faces.copy(), process=False))
+        _, ref = trimesh.bounds.oriented_bounds(trimesh.Trimesh(m.vertices.copy(), m.faces.copy(), process=False))
+        assert mine is not None
+        np.testing.assert_array_equal(mine, np.sort(ref))
