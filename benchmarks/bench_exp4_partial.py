@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, write_result  # noqa: E402
 
 from reassembly.geometry import apply_transform, iou, mask_to_contour  # noqa: E402
-from reassembly.partial import GapConfig, GapMatch, find_gaps, match_fragments_to_gaps  # noqa: E402
+from reassembly.partial import gap_fit, reassemble_partial  # noqa: E402
 from reassembly.sim_scenes import (  # noqa: E402
     SimFragment,
     break_object,
@@ -89,7 +89,8 @@ def _pose_err(T_est: np.ndarray, T_true: np.ndarray, centre: np.ndarray) -> tupl
     return float(rot), float(np.linalg.norm((T_est @ p - T_true @ p)[:2]))
 
 
-def run_case(idx: int, kind: str, material: str, seed: int, mpp: float, noise_px: float) -> tuple[dict, np.ndarray]:
+def run_case(idx: int, kind: str, material: str, seed: int, mpp: float, noise_px: float,
+             improved: bool = True) -> tuple[dict, np.ndarray]:
     rng = np.random.default_rng([seed, idx])
     obj = break_object(f"P{idx + 1}", kind, material, rng, "partial", mpp, (1, 2), orientation="upright")
     body, pieces = obj.fragments[0], obj.fragments[1:]
@@ -119,10 +120,15 @@ def run_case(idx: int, kind: str, material: str, seed: int, mpp: float, noise_px
     frag_masks = [degrade_mask(v.mask, nrng, noise_px) for v in views]
     t0 = time.perf_counter()
     method, outline = expected_outline(body_mask)
-    gaps = find_gaps(body_mask, GapConfig(), expected_outline=outline)
-    matches, unassigned = fill_gaps(frag_masks, gaps)
+    res = reassemble_partial(body_mask, frag_masks, outline, widen=improved, refine=improved)
+    gaps, matches, unassigned = res.gaps, res.matches, res.unassigned
     seconds = time.perf_counter() - t0
     rows = []
+    # The ground-truth missing region: every detached piece at its true place (the overhang band included).
+    true_missing = np.logical_or.reduce([_paste(fm, v.gt_pose, body_mask.shape)
+                                         for v, fm in zip(views, frag_masks, strict=True)])
+    all_gaps = np.logical_or.reduce(gaps) if gaps else np.zeros_like(body_mask)
+    all_body_gaps = np.logical_or.reduce(res.body_gaps) if res.body_gaps else np.zeros_like(body_mask)
     vis = np.dstack([body_mask * 180] * 3).astype(np.uint8)
     for g in gaps:
         vis[g] = (60, 60, 230)
@@ -136,47 +142,27 @@ def run_case(idx: int, kind: str, material: str, seed: int, mpp: float, noise_px
         centre = mask_to_contour(frag_masks[m.fragment]).mean(axis=0)
         r, t = _pose_err(a.transform, v.gt_pose, centre)
         gt_mask = _paste(frag_masks[m.fragment], v.gt_pose, body_mask.shape)
+        on_body_gap = gap_fit(frag_masks[m.fragment], res.body_gaps[m.gap], a.transform)
         right_gap = int(np.argmax([np.count_nonzero(gt_mask & g) for g in gaps]))
         rows.append({"fragment": v.id, "gap": m.gap, "correct_gap": m.gap == right_gap, "iou": a.iou,
                      "chamfer_px": a.chamfer, "score": a.score, "mirrored": a.mirrored, "fragment_flipped": v.flipped,
                      "rot_err_deg": r, "trans_err_px": t, "trans_err_mm": t * mpp,
                      "gt_placement_iou_vs_gap": iou(gt_mask, gaps[m.gap]),
+                     # Beside the paper's figures (which compare with the detected gap, so a wrong gap can
+                     # score well): the placed piece against the piece at its true place, full resolution.
+                     "iou_vs_true_placement": iou(_paste(frag_masks[m.fragment], a.transform, body_mask.shape),
+                                                  gt_mask),
+                     # The sweep's figures against the gap as the body mask gives it (before widening).
+                     "iou_vs_body_gap": on_body_gap.iou, "chamfer_px_vs_body_gap": on_body_gap.chamfer,
                      "fragment_area_px": int(frag_masks[m.fragment].sum())})
         pts = apply_transform(a.transform, mask_to_contour(frag_masks[m.fragment]))
         cv2.polylines(vis, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], True, (0, 200, 0), 2)
     result = {"object": obj.name, "kind": kind, "material": material, "gap_method": method, "n_gaps": len(gaps),
+              "gap_iou_vs_true_missing": iou(all_gaps, true_missing),
+              "body_gap_iou_vs_true_missing": iou(all_body_gaps, true_missing),
               "n_detached": len(views), "unassigned": [views[i].id for i in unassigned], "seconds": seconds,
               "matches": rows, "body_mask_px": list(body_mask.shape)}
     return result, vis
-
-
-def fill_gaps(frag_masks: list[np.ndarray], gaps: list[np.ndarray], min_score: float = 0.3,
-              open_px: int = 5) -> tuple[list[GapMatch], list[int]]:
-    """Sequential gap filling: place the best (fragment, gap) pair, remove it from the gap, repeat.
-
-    Two neighbouring pieces leave one merged gap, which no single fragment fills (the one-to-one
-    assignment of ``match_fragments_to_gaps`` then leaves one, often both, unassigned). Placing the
-    best-fitting piece first and matching the rest against what is left of the gap handles that.
-    ``match.gap`` indexes the original gaps (the one the residual came from).
-    """
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
-    left = list(range(len(frag_masks)))
-    residual = [(i, g.copy()) for i, g in enumerate(gaps)]
-    out: list[GapMatch] = []
-    while left and residual:
-        res = match_fragments_to_gaps([frag_masks[i] for i in left], [g for _, g in residual], min_score=min_score)
-        if not res.matches:
-            break
-        m = res.matches[0]
-        src, gap = residual[m.gap]
-        out.append(GapMatch(left[m.fragment], src, m.alignment))
-        placed = _paste(frag_masks[left[m.fragment]], m.alignment.transform, gap.shape)
-        rest = cv2.morphologyEx((gap & ~placed).astype(np.uint8), cv2.MORPH_OPEN, k)
-        n, lab, stats, _ = cv2.connectedComponentsWithStats(rest, connectivity=8)
-        residual.pop(m.gap)
-        residual += [(src, lab == j) for j in range(1, n) if stats[j, cv2.CC_STAT_AREA] >= 50]
-        left.pop(m.fragment)
-    return out, left
 
 
 def _tile(imgs: list[np.ndarray], h: int = 360) -> np.ndarray:
@@ -203,6 +189,11 @@ def _summary(cases: list[dict]) -> dict:
         "trans_err_mm_median": float(np.median([r["trans_err_mm"] for r in rows])),
         "within_1mm_2deg_share": len(ok) / len(rows),
         "gt_placement_iou_vs_gap_mean": float(np.mean([r["gt_placement_iou_vs_gap"] for r in rows])),
+        "iou_vs_true_placement_mean": float(np.mean([r["iou_vs_true_placement"] for r in rows])),
+        "iou_vs_body_gap_mean": float(np.mean([r["iou_vs_body_gap"] for r in rows])),
+        "chamfer_px_vs_body_gap_mean": float(np.mean([r["chamfer_px_vs_body_gap"] for r in rows])),
+        "gap_iou_vs_true_missing_mean": float(np.mean([c["gap_iou_vs_true_missing"] for c in cases])),
+        "body_gap_iou_vs_true_missing_mean": float(np.mean([c["body_gap_iou_vs_true_missing"] for c in cases])),
     }
 
 
@@ -216,17 +207,22 @@ def main(argv: list[str] | None = None) -> int:
     cases = CASES[:2] if args.quick else CASES
     passes = {"clean": 0.0} if args.quick else {"clean": 0.0, "noisy_masks": NOISE_PX}
     name = "exp4_partial_quick" if args.quick else "exp4_partial"
+    if args.seed != 4:  # the tuning seed keeps the plain name; a report seed gets its own file
+        name += f"_seed{args.seed}"
     t0 = time.perf_counter()
     out: dict[str, dict] = {}
     pngs = []
     for pname, noise in passes.items():
-        results = []
+        results, before = [], []
         for i, (kind, material) in enumerate(cases):
             r, vis = run_case(i, kind, material, args.seed, mpp, noise)
             results.append(r)
+            # The same scene through the earlier pipeline (body-mask gap, sweep + ICP only), for comparison.
+            before.append(run_case(i, kind, material, args.seed, mpp, noise, improved=False)[0])
             if pname == "clean":
                 pngs.append(vis)
-        out[pname] = {"noise_px": noise, "summary": _summary(results), "cases": results}
+        out[pname] = {"noise_px": noise, "summary": _summary(results),
+                      "summary_without_widening_and_refinement": _summary(before), "cases": results}
     RESULTS.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(RESULTS / f"{name}.png"), _tile(pngs))
     figures = {"seed": args.seed, "quick": args.quick, "px_per_mm": args.px_per_mm, "paper": PAPER,
@@ -237,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
     for pname, o in out.items():
         s = o["summary"]
         print(pname, {k: (np.round(v, 3).tolist() if isinstance(v, (float, list)) else v) for k, v in s.items()})
+        s = o["summary_without_widening_and_refinement"]
+        print("  before:", {k: (np.round(v, 3).tolist() if isinstance(v, (float, list)) else v) for k, v in s.items()})
     return 0
 
 

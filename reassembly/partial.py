@@ -25,10 +25,11 @@ from typing import Protocol
 import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from reassembly import _validate as v
-from reassembly.geometry import mask_to_contour
-from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate
+from reassembly.geometry import apply_transform, chamfer, make_transform, mask_to_contour, rasterize
+from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate, combined_score
 
 GAP_METHODS: tuple[str, ...] = ("hull", "ellipse", "closing")
 
@@ -131,3 +132,226 @@ def match_fragments_to_gaps(fragment_masks: list[np.ndarray], gap_masks: list[np
                 assigned.add(int(r))
     matches.sort(key=lambda m: -m.alignment.score)
     return GapAssignment(matches, S, [i for i in range(len(fragment_masks)) if i not in assigned])
+
+
+# --------------------------------------------------------------------------- overhang band, metrics, joint fill
+
+
+def gap_fit(fragment_mask: np.ndarray, gap_mask: np.ndarray, transform: np.ndarray,
+            config: AlignConfig | None = None) -> Alignment:
+    """IoU / Chamfer / score of a fragment placed by ``transform`` (fragment px -> gap px) in a gap.
+
+    The figures are defined exactly as ``RotationSweep.align`` reports them (IoU on the sweep's grid
+    around the gap centroid, Chamfer between the ``n_points``-resampled contours), so a placement
+    found some other way is scored on the same footing as the sweep's own.
+    """
+    cfg = config or AlignConfig(chamfer_scale=3.0)
+    q = ShapeTemplate.from_contour(mask_to_contour(fragment_mask), cfg.n_points)
+    t = ShapeTemplate.from_contour(mask_to_contour(gap_mask), cfg.n_points)
+    # The sweep's grid (RotationSweep.__init__): side grid_size, half-extent grid_margin x the query's
+    # radius, centred on the gap centroid; a test pins these figures to the sweep's own.
+    g = cfg.grid_size
+    px = 2.0 * cfg.grid_margin * q.radius / g
+    origin = np.full(2, -(g - 1) / 2.0 * px)
+    T = np.asarray(transform, dtype=float)
+    Tc = _translation(-t.centroid) @ T @ _translation(q.centroid)
+    q_r = rasterize(apply_transform(Tc, q.points), (g, g), origin, px)
+    t_r = rasterize(t.points, (g, g), origin, px)
+    t_area = max(t.area / px**2, float(t_r.sum()))  # a gap larger than the grid counts whole, as in the sweep
+    inter = float(np.logical_and(q_r, t_r).sum())
+    union = float(q_r.sum()) + t_area - inter
+    i = inter / union if union > 0 else 0.0
+    ch = chamfer(apply_transform(Tc, q.points), t.points, tree_b=t.tree())
+    s = combined_score(i, ch, cfg)
+    return Alignment(s, i, ch, T, float(np.degrees(np.arctan2(T[1, 0], T[0, 0]))), bool(np.linalg.det(T[:2, :2]) < 0))
+
+
+def _translation(t: np.ndarray) -> np.ndarray:
+    T = np.eye(3)
+    T[:2, 2] = t
+    return T
+
+
+def widen_gap(gap_mask: np.ndarray, body_mask: np.ndarray, target_area_px: float, max_px: float = 40.0) -> np.ndarray:
+    """The gap grown into the body until its area is ``target_area_px`` (the fragments' total area).
+
+    Why: a break is slanted, so seen from above the body's fracture face and the piece's overhang
+    each other by a band ``thickness x tan(slant)`` wide. The body's silhouette covers that band, so
+    the body mask's gap is smaller than the missing piece by exactly the band's area (a pane piece in
+    exp4: 11 % of it), which caps the IoU of even the true placement at 1 - band / piece. The band
+    follows the body's broken outline, so the gap is grown into the body (only there: beyond the
+    expected outline is background) by the one distance that gives it the pieces' area. The width is
+    found by bisection; nothing moves when the gap is already as large as the pieces.
+    """
+    gap = np.asarray(gap_mask, dtype=bool)
+    body = np.asarray(body_mask, dtype=bool)
+    if gap.shape != body.shape:
+        raise ValueError(f"widen_gap: gap_mask shape {gap.shape} != body_mask shape {body.shape}")
+    if gap.sum() >= target_area_px or not gap.any():
+        return gap.copy()
+    d = cv2.distanceTransform((~gap).astype(np.uint8), cv2.DIST_L2, 5)
+    lo, hi = 0.0, float(max_px)
+    for _ in range(20):
+        mid = 0.5 * (lo + hi)
+        if np.count_nonzero(gap | (body & (d <= mid))) < target_area_px:
+            lo = mid
+        else:
+            hi = mid
+    return gap | (body & (d <= hi))
+
+
+def refine_alignment(fragment_mask: np.ndarray, gap_mask: np.ndarray, init: Alignment,
+                     config: AlignConfig | None = None, step_deg: float = 0.5, step_px: float = 0.5,
+                     max_rounds: int = 30) -> Alignment:
+    """Local pattern search of (angle, tx, ty) about ``init`` on the full-resolution score.
+
+    The sweep's IoU lives on a 64-cell grid (4-5 px cells on an exp4 piece), so its optimum is only
+    as fine as that grid; here each candidate is the fragment mask warped into the gap image, scored
+    by pixel IoU and the contour Chamfer with the sweep's weights. The result is reported with
+    ``gap_fit`` (the sweep's own definition) and kept only if that score does not drop.
+    """
+    cfg = config or AlignConfig(chamfer_scale=3.0)
+    frag = np.asarray(fragment_mask, dtype=bool)
+    gap = np.asarray(gap_mask, dtype=bool)
+    contour = mask_to_contour(frag)
+    centre = contour.mean(axis=0)
+    g_tree = cKDTree(mask_to_contour(gap))
+    g_area = float(gap.sum())
+
+    def score(T: np.ndarray) -> float:
+        placed = cv2.warpAffine(frag.astype(np.uint8), T[:2], (gap.shape[1], gap.shape[0]),
+                                flags=cv2.INTER_NEAREST).astype(bool)
+        inter = float(np.count_nonzero(placed & gap))
+        i = inter / max(float(placed.sum()) + g_area - inter, 1.0)
+        pts = contour @ T[:2, :2].T + T[:2, 2]
+        da = g_tree.query(pts, k=1)[0].mean()
+        db = cKDTree(pts).query(g_tree.data, k=1)[0].mean()
+        return combined_score(i, 0.5 * (da + db), cfg)
+
+    def moved(T: np.ndarray, da: float, dx: float, dy: float) -> np.ndarray:
+        # Rotate about the placed fragment's centre so angle and translation steps stay independent.
+        c = T[:2, :2] @ centre + T[:2, 2]
+        R = make_transform(np.radians(da))
+        return _translation(c + (dx, dy)) @ R @ _translation(-c) @ T
+
+    T = np.asarray(init.transform, dtype=float)
+    best = score(T)
+    steps = np.array([step_deg, step_px, step_px]) * 4.0
+    for _ in range(max_rounds):
+        improved = False
+        for k in range(3):
+            for sgn in (-1.0, 1.0):
+                delta = np.zeros(3)
+                delta[k] = sgn * steps[k]
+                T2 = moved(T, *delta)
+                s2 = score(T2)
+                if s2 > best + 1e-9:
+                    T, best, improved = T2, s2, True
+        if not improved:
+            if steps[0] <= step_deg + 1e-9:
+                break
+            steps /= 2.0
+    out = gap_fit(frag, gap, T, cfg)
+    return out if out.score >= init.score else init
+
+
+def fill_gaps(fragment_masks: list[np.ndarray], gap_masks: list[np.ndarray], min_score: float = 0.3,
+              open_px: int = 5, config: AlignConfig | None = None) -> tuple[list[GapMatch], list[int]]:
+    """Sequential gap filling: place the best (fragment, gap) pair, remove it from the gap, repeat.
+
+    Two neighbouring pieces leave one merged gap, which no single fragment fills (the one-to-one
+    assignment of ``match_fragments_to_gaps`` then leaves one, often both, unassigned). Placing the
+    best-fitting piece first and matching the rest against what is left of the gap handles that.
+    ``match.gap`` indexes the original gaps (the one the residual came from); each match's IoU and
+    Chamfer are against the residual it was placed in.
+    """
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
+    left = list(range(len(fragment_masks)))
+    residual = [(i, np.asarray(g, dtype=bool).copy()) for i, g in enumerate(gap_masks)]
+    out: list[GapMatch] = []
+    while left and residual:
+        res = match_fragments_to_gaps([fragment_masks[i] for i in left], [g for _, g in residual], config,
+                                      min_score=min_score)
+        if not res.matches:
+            break
+        m = res.matches[0]
+        src, gap = residual[m.gap]
+        out.append(GapMatch(left[m.fragment], src, m.alignment))
+        placed = _warp(fragment_masks[left[m.fragment]], m.alignment.transform, gap.shape)
+        rest = cv2.morphologyEx((gap & ~placed).astype(np.uint8), cv2.MORPH_OPEN, k)
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(rest, connectivity=8)
+        residual.pop(m.gap)
+        residual += [(src, lab == j) for j in range(1, n) if stats[j, cv2.CC_STAT_AREA] >= 50]
+        left.pop(m.fragment)
+    return out, left
+
+
+def _warp(mask: np.ndarray, T: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    return cv2.warpAffine(np.asarray(mask).astype(np.uint8), np.asarray(T, dtype=float)[:2], (shape[1], shape[0]),
+                          flags=cv2.INTER_NEAREST).astype(bool)
+
+
+@dataclass
+class PartialResult:
+    """What ``reassemble_partial`` found: the gaps it matched against and one match per placed piece."""
+
+    gaps: list[np.ndarray]  # the (widened, when asked) gaps, largest first
+    body_gaps: list[np.ndarray]  # the gaps as the body mask gives them (before widening)
+    matches: list[GapMatch]  # IoU / Chamfer of each against its gap less the other pieces placed there
+    unassigned: list[int]
+
+
+def _joint_refine(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], matches: list[GapMatch],
+                  cfg: AlignConfig, rounds: int = 2) -> list[GapMatch]:
+    """Each piece re-fitted to its gap less the other pieces placed in that gap (block coordinate ascent).
+
+    Why: in a gap two pieces share, the first piece was placed against the whole gap (the second
+    one's room included), which pulls it off its place; once the second is placed, the first's own
+    room is known. A re-fit (a new sweep, and a local search from the current pose) is kept only if
+    it raises that piece's score against that room.
+    """
+    out = list(matches)
+    for _ in range(rounds):
+        for j, m in enumerate(out):
+            others = [_warp(fragment_masks[o.fragment], o.alignment.transform, gaps[m.gap].shape)
+                      for o in out if o is not m and o.gap == m.gap]
+            room = gaps[m.gap] & ~np.logical_or.reduce(others) if others else gaps[m.gap]
+            if np.count_nonzero(room) < 50:
+                continue
+            n, lab, stats, _ = cv2.connectedComponentsWithStats(room.astype(np.uint8), connectivity=8)
+            room = lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))  # slivers beside the others are noise
+            cur = gap_fit(fragment_masks[m.fragment], room, m.alignment.transform, cfg)
+            cands = [cur, refine_alignment(fragment_masks[m.fragment], room, cur, cfg)]
+            swept = match_fragments_to_gaps([fragment_masks[m.fragment]], [room], cfg, min_score=0.0).matches
+            if swept:
+                cands.append(refine_alignment(fragment_masks[m.fragment], room, swept[0].alignment, cfg))
+            best = max(cands, key=lambda a: a.score)
+            out[j] = GapMatch(m.fragment, m.gap, best)
+    return out
+
+
+def reassemble_partial(body_mask: np.ndarray, fragment_masks: list[np.ndarray], expected_outline: np.ndarray,
+                       config: AlignConfig | None = None, widen: bool = True, refine: bool = True,
+                       gap_config: GapConfig | None = None, min_score: float = 0.3) -> PartialResult:
+    """Gaps from the body and its expected outline, pieces filled in, gaps widened by the overhang band, re-filled.
+
+    1. ``find_gaps`` against the expected outline, ``fill_gaps`` (sequential, best pair first).
+    2. ``widen``: each gap grown into the body to the total area of the pieces placed in it
+       (``widen_gap``: the slanted break's overhang band), then filled again from scratch.
+    3. ``refine``: every piece re-fitted against its gap less the others (``_joint_refine``), at full
+       resolution (``refine_alignment``).
+    """
+    cfg = config or AlignConfig(chamfer_scale=3.0)
+    body = np.asarray(body_mask, dtype=bool)
+    body_gaps = find_gaps(body, gap_config or GapConfig(), expected_outline=expected_outline)
+    matches, left = fill_gaps(fragment_masks, body_gaps, min_score=min_score, config=cfg)
+    gaps = body_gaps
+    if widen and matches:
+        areas = [float(sum(np.count_nonzero(fragment_masks[m.fragment]) for m in matches if m.gap == g))
+                 for g in range(len(body_gaps))]
+        gaps = [widen_gap(g, body, a) if a > 0 else g for g, a in zip(body_gaps, areas, strict=True)]
+        matches, left = fill_gaps(fragment_masks, gaps, min_score=min_score, config=cfg)
+    if refine and matches:
+        matches = _joint_refine(fragment_masks, gaps, matches, cfg)
+    matches.sort(key=lambda m: -m.alignment.score)
+    return PartialResult(gaps, body_gaps, matches, left)
