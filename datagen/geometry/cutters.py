@@ -89,7 +89,7 @@ def make_bisector(
 
 def _cross(p: np.ndarray, q: np.ndarray | tuple[float, float, float]) -> np.ndarray:
     """p x q for 3-vectors: the products and differences np.cross forms, without its
-    per-call overhead (it was a fifth of the time spent drawing bisectors)."""
+    per-call overhead (over half of make_bisector's time in the profile)."""
     p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])
     q0, q1, q2 = float(q[0]), float(q[1]), float(q[2])
     return np.array([p1 * q2 - p2 * q1, p2 * q0 - p0 * q2, p0 * q1 - p1 * q0])

@@ -176,15 +176,19 @@ def _polytope(walls: list[Bisector], lo: np.ndarray, hi: np.ndarray, slack: floa
 def _cell(walls: list[Bisector], hull: manifold3d.Manifold, offset: float) -> manifold3d.Manifold:
     """Jagged cell within `hull`: the hull cut by every wall's sheet (moved by `offset`)."""
     cell = hull
+    verts = None  # the cell's vertices, fetched again only after a cut changed it
     for wall in walls:
-        if cell.is_empty():
-            break
-        hs = halfspace(wall, cell.to_mesh64().vert_properties[:, :3], offset)
+        if verts is None:
+            if cell.is_empty():
+                break
+            verts = cell.to_mesh64().vert_properties[:, :3]
+        hs = halfspace(wall, verts, offset)
         if isinstance(hs, str):
             if hs == "none":
                 return manifold3d.Manifold()
             continue
         cell = cell ^ hs
+        verts = None
     return cell
 
 
