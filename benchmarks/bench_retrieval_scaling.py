@@ -12,8 +12,8 @@ prefilter, each candidate's contour decoded and resampled on first use, one rast
 ``use_index=True`` (reassembly.retrieval_index). Each query is timed on both paths back to back, in
 alternating order, so both see the same machine load; the answers must be identical (status,
 candidates, scores, transforms), else the benchmark fails. Each repeat starts both paths cold
-(a fresh Retriever for the old path, a fresh index for the new one); the old path is also timed
-warm (its template cache filled by the previous pass). Cold start is timed separately: opening the
+(a fresh Retriever for the old path, a fresh index for the new one); after the first repeat the old
+path is also timed warm (its template cache filled by that repeat). Cold start is timed separately: opening the
 database, building the index, loading every template (from the stored table, and the old way from
 the contours), and the first query of each path.
 
@@ -170,11 +170,12 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
     del index
     reps: list[dict[str, Any]] = []
     mismatches: list[str] = []
+    warm: list[float] = []
     for rep in range(repeats):
         old = Retriever(db, use_index=False)  # fresh: its template cache starts empty
         new = Retriever(db)
         index_for(db).clear_cache()  # templates load afresh; the descriptor arrays' build is the cold start above
-        t_old, t_new, t_warm, top1_old, top1_new, pre = [], [], [], 0, 0, []
+        t_old, t_new, top1_old, top1_new, pre = [], [], 0, 0, []
         c_old, c_new = [], []  # process CPU time: less sensitive than wall time to other jobs on the machine
         for j, (fid, mask) in enumerate(queries):
             # Alternate which path goes first, so neither always runs right after the other warmed a cache.
@@ -195,12 +196,12 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
             pre.append(r_new.n_prefiltered)
             if not _same(r_old, r_new):
                 mismatches.append(f"n={n} repeat {rep} query {fid}")
-        for _, mask in queries:  # the old path once more, its templates now cached
-            t_warm.append(_timed(old.query, mask, MPP)[1])
-        so, sn, sw = _stats(t_old), _stats(t_new), _stats(t_warm)
+        if rep == 0:  # the old path once more, its templates now cached (a reference, not the baseline)
+            for _, mask in queries:
+                warm.append(_timed(old.query, mask, MPP)[1])
+        so, sn = _stats(t_old), _stats(t_new)
         co, cn = _stats(c_old), _stats(c_new)
-        reps.append({"old": so, "old_warm": sw, "new": sn, "ratio_mean": sn["mean"] / so["mean"],
-                     "ratio_p95": sn["p95"] / so["p95"], "ratio_p95_vs_warm_old": sn["p95"] / sw["p95"],
+        reps.append({"old": so, "new": sn, "ratio_mean": sn["mean"] / so["mean"], "ratio_p95": sn["p95"] / so["p95"],
                      "cpu_old": co, "cpu_new": cn, "cpu_ratio_mean": cn["mean"] / co["mean"],
                      "cpu_ratio_p95": cn["p95"] / co["p95"],
                      "top1_old": top1_old / len(queries), "top1_new": top1_new / len(queries),
@@ -219,10 +220,10 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
         "top1_old": reps[0]["top1_old"], "top1_new": reps[0]["top1_new"],
         "identical_answers": not mismatches, "mismatches": mismatches[:10],
         "old_ms": {"mean": agg("old", "mean"), "p95": agg("old", "p95")},
-        "old_warm_ms": {"mean": agg("old_warm", "mean"), "p95": agg("old_warm", "p95")},
+        "old_warm_ms": _stats(warm),  # one pass, after repeat 0
         "new_ms": {"mean": agg("new", "mean"), "p95": agg("new", "p95")},
-        "ratio_new_old": {"mean": agg("ratio_mean"), "p95": agg("ratio_p95"),
-                          "p95_vs_warm_old": agg("ratio_p95_vs_warm_old")},
+        "ratio_new_old": {"mean": agg("ratio_mean"), "p95": agg("ratio_p95")},
+        "ratio_new_p95_median_to_warm_old_p95": float(np.median([r["new"]["p95"] for r in reps])) / _stats(warm)["p95"],
         "cpu_old_ms": {"mean": agg("cpu_old", "mean"), "p95": agg("cpu_old", "p95")},
         "cpu_new_ms": {"mean": agg("cpu_new", "mean"), "p95": agg("cpu_new", "p95")},
         "cpu_ratio_new_old": {"mean": agg("cpu_ratio_mean"), "p95": agg("cpu_ratio_p95")},
