@@ -256,25 +256,30 @@ def refine_alignment(fragment_mask: np.ndarray, gap_mask: np.ndarray, init: Alig
 
 
 def fill_gaps(fragment_masks: list[np.ndarray], gap_masks: list[np.ndarray], min_score: float = 0.3,
-              open_px: int = 5, config: AlignConfig | None = None) -> tuple[list[GapMatch], list[int]]:
+              open_px: int = 5, config: AlignConfig | None = None,
+              first: int | None = None) -> tuple[list[GapMatch], list[int]]:
     """Sequential gap filling: place the best (fragment, gap) pair, remove it from the gap, repeat.
 
     Two neighbouring pieces leave one merged gap, which no single fragment fills (the one-to-one
     assignment of ``match_fragments_to_gaps`` then leaves one, often both, unassigned). Placing the
     best-fitting piece first and matching the rest against what is left of the gap handles that.
     ``match.gap`` indexes the original gaps (the one the residual came from); each match's IoU and
-    Chamfer are against the residual it was placed in.
+    Chamfer are against the residual it was placed in. ``first``: the fragment placed first
+    (``reassemble_partial`` tries each: the best-scoring first piece is not always the right one).
     """
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
     left = list(range(len(fragment_masks)))
     residual = [(i, np.asarray(g, dtype=bool).copy()) for i, g in enumerate(gap_masks)]
     out: list[GapMatch] = []
     while left and residual:
-        res = match_fragments_to_gaps([fragment_masks[i] for i in left], [g for _, g in residual], config,
-                                      min_score=min_score)
+        pool = [first] if first is not None and not out else left
+        # A forced first piece may be the small one of a shared gap: its IoU is capped by its area share.
+        res = match_fragments_to_gaps([fragment_masks[i] for i in pool], [g for _, g in residual], config,
+                                      min_score=0.0 if pool is not left else min_score)
         if not res.matches:
             break
         m = res.matches[0]
+        m = GapMatch(left.index(pool[m.fragment]), m.gap, m.alignment)
         src, gap = residual[m.gap]
         out.append(GapMatch(left[m.fragment], src, m.alignment))
         placed = _warp(fragment_masks[left[m.fragment]], m.alignment.transform, gap.shape)
@@ -311,11 +316,14 @@ def _joint_refine(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], matc
     it raises that piece's score against that room.
     """
     out = list(matches)
+    open_k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     for _ in range(rounds):
         for j, m in enumerate(out):
             others = [_warp(fragment_masks[o.fragment], o.alignment.transform, gaps[m.gap].shape)
                       for o in out if o is not m and o.gap == m.gap]
             room = gaps[m.gap] & ~np.logical_or.reduce(others) if others else gaps[m.gap]
+            if others:  # the same opening as fill_gaps' residuals: slivers along the others' outlines go
+                room = cv2.morphologyEx(room.astype(np.uint8), cv2.MORPH_OPEN, open_k).astype(bool)
             if np.count_nonzero(room) < 50:
                 continue
             n, lab, stats, _ = cv2.connectedComponentsWithStats(room.astype(np.uint8), connectivity=8)
@@ -328,6 +336,27 @@ def _joint_refine(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], matc
             best = max(cands, key=lambda a: a.score)
             out[j] = GapMatch(m.fragment, m.gap, best)
     return out
+
+
+def _best_fill(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], min_score: float,
+               cfg: AlignConfig) -> tuple[list[GapMatch], list[int]]:
+    """``fill_gaps`` with each fragment placed first; the fill with the highest total score wins.
+
+    Why: in a gap two pieces share, the piece that fits the whole gap best is placed first and
+    may be placed wrong (it spreads into its neighbour's room), which leaves the neighbour a
+    residual it no longer fits (exp4 P4: the second piece was left unassigned). A fill that
+    places every piece well scores more in total; unassigned pieces count 0.
+    """
+    best = fill_gaps(fragment_masks, gaps, min_score=min_score, config=cfg)
+    if len(fragment_masks) < 2:
+        return best
+    total = sum(m.alignment.score for m in best[0])
+    for f in range(len(fragment_masks)):
+        cand = fill_gaps(fragment_masks, gaps, min_score=min_score, config=cfg, first=f)
+        t = sum(m.alignment.score for m in cand[0])
+        if t > total + 1e-9:
+            best, total = cand, t
+    return best
 
 
 def reassemble_partial(body_mask: np.ndarray, fragment_masks: list[np.ndarray], expected_outline: np.ndarray,
@@ -344,13 +373,13 @@ def reassemble_partial(body_mask: np.ndarray, fragment_masks: list[np.ndarray], 
     cfg = config or AlignConfig(chamfer_scale=3.0)
     body = np.asarray(body_mask, dtype=bool)
     body_gaps = find_gaps(body, gap_config or GapConfig(), expected_outline=expected_outline)
-    matches, left = fill_gaps(fragment_masks, body_gaps, min_score=min_score, config=cfg)
+    matches, left = _best_fill(fragment_masks, body_gaps, min_score, cfg)
     gaps = body_gaps
     if widen and matches:
         areas = [float(sum(np.count_nonzero(fragment_masks[m.fragment]) for m in matches if m.gap == g))
                  for g in range(len(body_gaps))]
         gaps = [widen_gap(g, body, a) if a > 0 else g for g, a in zip(body_gaps, areas, strict=True)]
-        matches, left = fill_gaps(fragment_masks, gaps, min_score=min_score, config=cfg)
+        matches, left = _best_fill(fragment_masks, gaps, min_score, cfg)
     if refine and matches:
         matches = _joint_refine(fragment_masks, gaps, matches, cfg)
     matches.sort(key=lambda m: -m.alignment.score)
