@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, write_result  # noqa: E402
 
 from reassembly.geometry import apply_transform, iou, mask_to_contour  # noqa: E402
-from reassembly.partial import gap_fit, reassemble_partial  # noqa: E402
+from reassembly.partial import gap_fit, reassemble_partial, refit_primitive  # noqa: E402
 from reassembly.sim_scenes import (  # noqa: E402
     SimFragment,
     break_object,
@@ -74,7 +74,11 @@ def expected_outline(body: np.ndarray) -> tuple[str, np.ndarray]:
         edge = mask_to_contour(masks[k])
         fits[k] = float(cKDTree(edge).query(hull.reshape(-1, 2), k=1)[0].mean())
     best = min(fits, key=fits.get)
-    return (best, masks[best]) if fits[best] <= tol else ("hull", masks["hull"])
+    if fits[best] > tol:
+        return "hull", masks["hull"]
+    # Re-fitted by least squares to the outline points on it (the hull rides on a noisy mask's bulges).
+    params = cv2.fitEllipse(hull) if best == "ellipse" else cv2.minAreaRect(hull)
+    return best, refit_primitive(body, best, params)
 
 
 def _paste(mask: np.ndarray, T: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

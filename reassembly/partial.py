@@ -384,3 +384,55 @@ def reassemble_partial(body_mask: np.ndarray, fragment_masks: list[np.ndarray], 
         matches = _joint_refine(fragment_masks, gaps, matches, cfg)
     matches.sort(key=lambda m: -m.alignment.score)
     return PartialResult(gaps, body_gaps, matches, left)
+
+
+def refit_primitive(body_mask: np.ndarray, kind: str, params: tuple, tol_px: float = 3.0) -> np.ndarray:
+    """An ellipse or rectangle outline re-fitted by least squares to the body's outline points near it.
+
+    Why: ``fitEllipse`` / ``minAreaRect`` on the convex hull ride on the outermost outline points, and
+    on a segmentation-like mask those are the noise's outward bulges: the primitive comes out a pixel
+    or two too large all round, and the excess shows up as slivers of false gap along the whole
+    outline (exp4, a noisy pane: gap IoU against the true missing region 0.64). The outline points
+    within ``tol_px`` of the first fit are the intact outline (the break lies well inside it); a
+    least-squares fit to them averages the noise out instead. ``params``: the first fit, as
+    ``cv2.fitEllipse`` (kind ``"ellipse"``) or ``cv2.minAreaRect`` (kind ``"rectangle"``) give it.
+    """
+    body = np.asarray(body_mask, dtype=bool)
+    pts = mask_to_contour(body)
+    out = np.zeros(body.shape, np.uint8)
+    if kind == "ellipse":
+        cv2.ellipse(out, params, 1, thickness=-1)
+        edge = mask_to_contour(out.astype(bool))
+        near = pts[cKDTree(edge).query(pts, k=1)[0] <= tol_px]
+        if len(near) >= 20:
+            out[:] = 0
+            cv2.ellipse(out, cv2.fitEllipse(near.astype(np.float32)), 1, thickness=-1)
+        return out.astype(bool)
+    if kind != "rectangle":
+        raise ValueError(f"refit_primitive: kind must be 'ellipse' or 'rectangle', got {kind!r}")
+    corners = cv2.boxPoints(params).astype(float)
+    lines = []
+    for k in range(4):
+        a, b = corners[k], corners[(k + 1) % 4]
+        d = (b - a) / max(np.linalg.norm(b - a), 1e-9)
+        n = np.array([-d[1], d[0]])
+        s = (pts - a) @ d
+        sel = (np.abs((pts - a) @ n) <= tol_px) & (s > 0.1 * np.linalg.norm(b - a)) & (s < 0.9 * np.linalg.norm(b - a))
+        if sel.sum() < 10:  # too little of that side is left: keep the first fit's side
+            lines.append((a, d))
+            continue
+        p = pts[sel]
+        c = p.mean(axis=0)
+        dd = np.linalg.svd(p - c, full_matrices=False)[2][0]
+        lines.append((c, dd if dd @ d >= 0 else -dd))
+    quad = []
+    for k in range(4):  # corner k is where side k-1 meets side k
+        (p1, d1), (p2, d2) = lines[k - 1], lines[k]
+        A = np.column_stack([d1, -d2])
+        if abs(np.linalg.det(A)) < 1e-9:
+            quad.append(corners[k])
+            continue
+        t = np.linalg.solve(A, p2 - p1)
+        quad.append(p1 + t[0] * d1)
+    cv2.fillPoly(out, [np.round(np.array(quad)).astype(np.int32)], 1)
+    return out.astype(bool)
