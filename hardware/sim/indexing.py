@@ -169,6 +169,8 @@ def index_summary(indexed: list[IndexedFragment]) -> dict[str, Any]:
     rows = [{k: r.report.get(k) for k in ("fragment", "planned_coverage", "measured_coverage_first_pass",
                                           "measured_coverage", "presses", "retouch_presses", "grasps", "patches",
                                           "broken_length_mm", "rig_seconds", "seconds")} for r in indexed]
+    for row, r in zip(rows, indexed, strict=True):  # for offline scoring only; nothing in the loop reads it
+        row["sim_truth_index_to_object_mm"] = np.round(np.asarray(r.frag.gt_pose), 6).tolist()
     cov = [r["measured_coverage"] for r in rows if r["measured_coverage"] is not None]
     return {"fragments": rows, "mean_coverage": round(float(np.mean(cov)), 4) if cov else None,
             "min_coverage": round(float(np.min(cov)), 4) if cov else None,

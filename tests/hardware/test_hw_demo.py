@@ -37,6 +37,10 @@ def test_demo_end_to_end_tiny(tmp_path: Path) -> None:
         assert report["execution"]["median_rms_mm"] < 3.0
     assert {"observe", "sample", "plan"} <= set(report["step_times"])
     assert report["phase_seconds"]["total"] > 0 and "generate_scene" in report["phase_seconds"]
+    # The paper's four stages: indexed with edge sampling, then found, identified and planned on the stored data.
+    assert report["planner"]["kind"] == "stored" and report["index"]["grasps"] > 0
+    assert len(report["index"]["fragments"]) == s["fragments"]  # oracle masks: every true piece is found
+    assert set(report["stages"]) == {"1_index", "2_scatter", "3_find_identify", "4_reassemble_place"}
 
 
 def _toy_rig_with_detection(toy_dataset: Path, tmp_path: Path):
