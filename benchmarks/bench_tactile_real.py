@@ -147,10 +147,19 @@ def annotation_ceiling(presses) -> dict[str, Any]:
     }
 
 
-def sim_optics(presses) -> dict[str, Any]:
+def fit_optics(presses):
+    """(Lambertian optics, gel sigma, RMS) fitted on the calibration half (``fit_lambertian``)."""
+    from datagen.tactile_sim.fit_real import fit_lambertian
+    from reassembly.tactile.calibration import normalised_difference
+
+    return fit_lambertian([normalised_difference(presses.frames[i], presses.background) for i in CALIB_SPLIT],
+                          [presses.circle(i) for i in CALIB_SPLIT], presses.ball_radius_mm, presses.mm_per_px)
+
+
+def sim_optics(presses, fit) -> dict[str, Any]:
     """Simulator optics against the real presses at the annotated geometry: per-channel residual of D."""
     from datagen.tactile_sim import TaximTableOptics
-    from datagen.tactile_sim.fit_real import RatioLambertian, ball_press_gradient, channel_residual, fit_lambertian
+    from datagen.tactile_sim.fit_real import RatioLambertian, ball_press_gradient, channel_residual
     from reassembly.tactile.calibration import normalised_difference
     from reassembly.tactile.taxim_data import fetch_taxim_mini
 
@@ -164,8 +173,7 @@ def sim_optics(presses) -> dict[str, Any]:
         return ball_press_gradient(shape, presses.circle(TEST_SPLIT[k]), presses.ball_radius_mm, presses.mm_per_px,
                                    sigma)
 
-    fitted, sigma, fit_rms = fit_lambertian([diffs[i] for i in CALIB_SPLIT], [presses.circle(i) for i in CALIB_SPLIT],
-                                            presses.ball_radius_mm, presses.mm_per_px)
+    fitted, sigma, fit_rms = fit
     nominal = RatioLambertian.from_vector(RatioLambertian.nominal_vector())
     taxim = TaximTableOptics(calib_dir=fetch_taxim_mini())
     tb = taxim.background()
@@ -187,7 +195,223 @@ def sim_optics(presses) -> dict[str, Any]:
     return out
 
 
-def panel(presses, cal: Calibration, idx, path: Path) -> None:
+# --------------------------------------------------------------------------- contact U-Net, sim -> real
+# Half resolution (160 x 120, contact radii 5-17 px): the U-Net sees the whole press at a fraction of the
+# CPU cost; its probability map is resized back to 320 x 240 for scoring, as OnnxContactSegmenter does.
+UNET_HW = (120, 160)
+UNET_CHANNELS = (8, 16, 32, 64)  # the paper's topology at 1/8 width: trains on a CPU in minutes
+CROP = 48  # training crops (half-res px): one press with its halo and some untouched gel
+
+
+def _unet_input(frame: np.ndarray, background: np.ndarray) -> np.ndarray:
+    from reassembly.tactile.learned_mask import default_mean_std, resize_pair, stack_channels
+
+    mean, std = default_mean_std(True)
+    f, b = resize_pair(frame, background, UNET_HW)
+    return stack_channels(f, b, True, mean, std)
+
+
+def _crop_around(x: np.ndarray, y: np.ndarray, cx: float, cy: float, rng: np.random.Generator,
+                 jitter: float = 12.0) -> tuple[np.ndarray, np.ndarray]:
+    """A CROP x CROP window of (C, H, W) input and (H, W) label near half-res point (cx, cy)."""
+    h, w = UNET_HW
+    x0 = int(np.clip(round(cx - CROP / 2 + rng.uniform(-jitter, jitter)), 0, w - CROP))
+    y0 = int(np.clip(round(cy - CROP / 2 + rng.uniform(-jitter, jitter)), 0, h - CROP))
+    return x[:, y0:y0 + CROP, x0:x0 + CROP], y[None, y0:y0 + CROP, x0:x0 + CROP]
+
+
+def _half_res_label(mask: np.ndarray) -> np.ndarray:
+    # Area-averaged: a soft label that keeps the sub-pixel circle edge.
+    return cv2.resize(mask.astype(np.float32), (UNET_HW[1], UNET_HW[0]), interpolation=cv2.INTER_AREA)
+
+
+def sim_ball_press_crops(presses, optics, gel_sigma_mm: float, n: int, seed: int,
+                         saturation: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` simulated presses (fitted Lambertian optics, jittered per press, or the Taxim tables) as crops.
+
+    No real press frame enters: the real no-contact frame is the background (every sensor gives one),
+    and the optics were fitted on the calibration half (``fit_lambertian``).
+    """
+    from datagen.tactile_sim import TaximTableOptics
+    from datagen.tactile_sim.ball_press import (
+        BallPressRanges,
+        jittered_lambertian,
+        lambertian_renderer,
+        simulate_ball_press,
+    )
+    from reassembly.tactile.taxim_data import fetch_taxim_mini
+
+    rng = np.random.default_rng(seed)
+    taxim = TaximTableOptics(calib_dir=fetch_taxim_mini())
+    # Gel kernel around the fitted width; contact radii and ball sizes wider than the recordings.
+    ranges = BallPressRanges(gel_sigma_mm=(0.5 * gel_sigma_mm, 1.5 * gel_sigma_mm), saturation=saturation)
+    xs, ys = [], []
+    for _ in range(n):
+        renderers = [lambertian_renderer(jittered_lambertian(optics, rng)), taxim.ratio]
+        frame, ref, contact, draws = simulate_ball_press(rng, presses.background, renderers, presses.mm_per_px,
+                                                         ranges)
+        x, y = _crop_around(_unet_input(frame, ref), _half_res_label(contact), draws["cx"] / 2, draws["cy"] / 2, rng)
+        xs.append(x)
+        ys.append(y)
+    return np.stack(xs), np.stack(ys)
+
+
+def real_press_crops(presses, idx, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` crops of the real presses ``idx`` (annotated circles as labels) at random offsets."""
+    rng = np.random.default_rng(seed)
+    full = {i: (_unet_input(presses.frames[i], presses.background), _half_res_label(presses.circle_mask(i)))
+            for i in idx}
+    xs, ys = [], []
+    for k in range(n):
+        i = idx[k % len(idx)]
+        cx, cy, _r = presses.circle(i)
+        x, y = _crop_around(*full[i], cx / 2, cy / 2, rng)
+        xs.append(x)
+        ys.append(y)
+    return np.stack(xs), np.stack(ys)
+
+
+def train_unet(x: np.ndarray, y: np.ndarray, steps: int, lr: float, seed: int, net=None, batch: int = 16):
+    """BCE + soft Dice, Adam with a one-cycle schedule; one thread (a shared 2-core machine slows down
+    tenfold with two oversubscribed threads)."""
+    import torch
+
+    from training.models.tactile_unet import TactileUNet
+
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)
+    if net is None:
+        net = TactileUNet(6, UNET_CHANNELS)
+    net.train()
+    xt, yt = torch.from_numpy(x), torch.from_numpy(y)
+    opt = torch.optim.Adam(net.parameters(), lr)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=steps)
+    gen = torch.Generator().manual_seed(seed)
+    losses = []
+    for _ in range(steps):
+        i = torch.randint(0, len(xt), (batch,), generator=gen)
+        logits = net(xt[i])
+        target = yt[i]
+        prob = torch.sigmoid(logits)
+        dice = 1 - (2 * (prob * target).sum((1, 2, 3)) + 1) / (prob.sum((1, 2, 3)) + target.sum((1, 2, 3)) + 1)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, target) + dice.mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(loss.item())
+    net.eval()
+    return net, float(np.mean(losses[-20:]))
+
+
+def unet_masks(net, presses, idx) -> dict[int, np.ndarray]:
+    """Contact masks (320 x 240) of the presses ``idx``: probability >= 0.5, resized back like the segmenter."""
+    import torch
+
+    out = {}
+    h, w = presses.background.shape[:2]
+    with torch.no_grad():
+        for i in idx:
+            logits = net(torch.from_numpy(_unet_input(presses.frames[i], presses.background))[None])[0, 0].numpy()
+            prob = cv2.resize(1.0 / (1.0 + np.exp(-logits)), (w, h), interpolation=cv2.INTER_LINEAR)
+            out[i] = prob >= 0.5
+    return out
+
+
+def mask_scores(presses, masks: dict[int, np.ndarray]) -> dict[str, Any]:
+    ious = {i: round(_iou(m, presses.circle_mask(i)), 4) for i, m in masks.items()}
+    area = [float(m.sum() / presses.circle_mask(i).sum()) for i, m in masks.items()]
+    return {"mean_contact_iou": round(float(np.mean(list(ious.values()))), 4),
+            "min_contact_iou": round(float(min(ious.values())), 4),
+            "mean_area_over_annotated": round(float(np.mean(area)), 3), "per_press_iou": ious}
+
+
+def shading_centroid(presses, i: int, level_dn: float = 30.0) -> tuple[float, float]:
+    """Centre of the press's shading (|frame - background| summed over channels, above ``level_dn``)."""
+    d = np.abs(presses.frames[i].astype(np.float64) - presses.background).sum(-1)
+    cx, cy, _r = presses.circle(i)
+    h, w = d.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    wgt = d * ((d > level_dn) & (np.hypot(xx - cx, yy - cy) < 70))
+    return float((wgt * xx).sum() / wgt.sum()), float((wgt * yy).sum() / wgt.sum())
+
+
+def centred_ceiling(presses, idx) -> dict[str, Any]:
+    """Best mean IoU against the annotations of a detector centred on each press's shading.
+
+    Upper bound, optimistic on purpose: the radius is chosen per press to fit its annotation best, and one
+    common offset of the centre (the LEDs make the shading slightly asymmetric) is fitted on ``idx``
+    itself.  Within each recorded series the ball stays put (shading centroids within 2-3 px), while the
+    annotated centres move by up to 12 px, so no frame-based mask can follow them.
+    """
+    cents = {i: shading_centroid(presses, i) for i in idx}
+    x0, y0 = 100, 40  # a 150 px window holds every press: same IoUs, far fewer pixels
+    yy, xx = np.mgrid[y0:y0 + 150, x0:x0 + 150]
+    ann = {i: presses.circle_mask(i)[y0:y0 + 150, x0:x0 + 150] for i in idx}
+    best = (0.0, None, None)
+    for dx, dy in itertools.product(np.arange(-6, 6.1, 1.0), np.arange(-6, 6.1, 1.0)):
+        per = []
+        for i in idx:
+            d = np.hypot(xx - cents[i][0] - dx, yy - cents[i][1] - dy)
+            per.append(max(_iou(d <= r, ann[i]) for r in np.arange(14, 32, 0.5)))
+        if np.mean(per) > best[0]:
+            best = (float(np.mean(per)), [float(dx), float(dy)], per)
+    shift = [float(np.hypot(*(np.array(cents[i]) - presses.centres[i]))) for i in idx]
+    return {"best_mean_iou": round(best[0], 4), "common_offset_px": best[1],
+            "per_press": {i: round(v, 4) for i, v in zip(idx, best[2], strict=True)},
+            "annotated_centre_to_shading_centroid_px": {"mean": round(float(np.mean(shift)), 2),
+                                                         "max": round(float(np.max(shift)), 2)},
+            "shading_centroid_spread_px_per_series": [
+                round(float(np.ptp([cents[i][k] for i in idx if (i <= 12) == first])), 2)
+                for first in (True, False) for k in (0, 1)]}
+
+
+# Saturating response range of the second simulated training set (BallPressRanges.saturation).
+SATURATION = (0.06, 0.25)
+def unet_sim_to_real(presses, fitted, gel_sigma_mm: float, n_sim: int, sim_steps: int, ft_steps: int,
+                     seed: int) -> tuple[dict[str, Any], Any]:
+    """Contact U-Net trained on simulated presses only, then fine-tuned on the calibration half; both scored
+    on the test half.  Also a U-Net trained on the calibration half alone (same steps) as the control for
+    what the simulation buys.  Returns (figures, fine-tuned net)."""
+    import copy
+    import time
+
+    t0 = time.perf_counter()
+    variants = {}
+    for name, sat in (("linear_response", None), ("saturating_response", SATURATION)):
+        xs, ys = sim_ball_press_crops(presses, fitted, gel_sigma_mm, n_sim, seed, sat)
+        net, loss = train_unet(xs, ys, sim_steps, 5e-3, seed)
+        variants[name] = {"net": net, "final_loss": round(loss, 4), "saturation": sat,
+                          "test": mask_scores(presses, unet_masks(net, presses, TEST_SPLIT)),
+                          "calibration_half": mask_scores(presses, unet_masks(net, presses, CALIB_SPLIT))}
+    t_sim = time.perf_counter() - t0
+    # The variant to fine-tune is chosen on the calibration half, never on the test half.
+    chosen = max(variants, key=lambda k: variants[k]["calibration_half"]["mean_contact_iou"])
+    sim_net = variants[chosen]["net"]
+    xr, yr = real_press_crops(presses, CALIB_SPLIT, 20 * len(CALIB_SPLIT), seed + 1)
+    ft_net, ft_loss = train_unet(xr, yr, ft_steps, 1e-3, seed + 1, net=copy.deepcopy(sim_net))
+    real_net, real_loss = train_unet(xr, yr, ft_steps, 5e-3, seed + 1)
+    t_all = time.perf_counter() - t0
+    return {
+        "input": f"{UNET_HW[1]}x{UNET_HW[0]} (area-resized 320x240 frame and frame - background), "
+                 f"channels {list(UNET_CHANNELS)} + bottleneck, {CROP}x{CROP} training crops, "
+                 "mask = probability >= 0.5 resized to 320x240",
+        "sim_training": {"presses": n_sim, "steps": sim_steps, "batch": 16, "lr": 5e-3, "seed": seed,
+                         "optics": "Lambertian fitted on the calibration half (jittered per press) or Taxim tables, "
+                                   "half each; background = the real no-contact frame; no real press frame",
+                         "gel_sigma_mm_range": [0.5 * gel_sigma_mm, 1.5 * gel_sigma_mm]},
+        "sim_only": {k: {kk: vv for kk, vv in v.items() if kk != "net"} for k, v in variants.items()},
+        "sim_variant_finetuned": chosen + " (higher calibration-half IoU)",
+        "finetune": {"frames": list(CALIB_SPLIT), "crops": len(xr), "steps": ft_steps, "lr": 1e-3,
+                     "final_loss": round(ft_loss, 4)},
+        "test_finetuned": mask_scores(presses, unet_masks(ft_net, presses, TEST_SPLIT)),
+        "test_real_only_control": {**mask_scores(presses, unet_masks(real_net, presses, TEST_SPLIT)),
+                                   "final_loss": round(real_loss, 4)},
+        "cpu_seconds_wall": {"simulate_and_train_sim": round(t_sim, 1), "total": round(t_all, 1)},
+    }, ft_net
+
+
+def panel(presses, cal: Calibration, idx, path: Path, unet: dict[int, np.ndarray] | None = None) -> None:
     rows = []
     for i in idx:
         prof = reconstruct(presses.frames[i], presses.background, cal)
@@ -200,12 +424,20 @@ def panel(presses, cal: Calibration, idx, path: Path) -> None:
         # A 2x view of the 120 x 120 px around the press: the whole frame makes the contact tiny.
         x0 = int(np.clip(round(cx) - 60, 0, rgb.shape[1] - 120))
         y0 = int(np.clip(round(cy) - 60, 0, rgb.shape[0] - 120))
-        rgb, con, hgt = (cv2.resize(np.ascontiguousarray(im[y0:y0 + 120, x0:x0 + 120]), (240, 240),
-                                    interpolation=cv2.INTER_NEAREST) for im in (rgb, con, hgt))
-        for img, text in ((rgb, f"press {i}"), (con, "contact / annotated (red)"),
-                          (hgt, f"max {prof.height_mm.max():.2f} mm, cap {presses.cap_depth_mm(i):.2f}")):
+        cols = [(rgb, f"press {i}"), (con, "level-rule contact / annotated"),
+                (hgt, f"max {prof.height_mm.max():.2f} mm, cap {presses.cap_depth_mm(i):.2f}")]
+        if unet is not None:
+            un = np.zeros_like(rgb)
+            un[unet[i]] = (200, 200, 200)
+            cv2.circle(un, (round(cx), round(cy)), round(r), (0, 0, 255), 1, cv2.LINE_AA)
+            cols.append((un, "U-Net (sim + fine-tune)"))
+        row = []
+        for img, text in cols:
+            img = cv2.resize(np.ascontiguousarray(img[y0:y0 + 120, x0:x0 + 120]), (240, 240),
+                             interpolation=cv2.INTER_NEAREST)
             cv2.putText(img, text, (5, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
-        rows.append(np.concatenate([rgb, con, hgt], axis=1))
+            row.append(img)
+        rows.append(np.concatenate(row, axis=1))
     path.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(path), np.concatenate(rows, axis=0)):
         raise OSError(f"{path}: could not write")
@@ -214,7 +446,16 @@ def panel(presses, cal: Calibration, idx, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ship", action="store_true", help=f"also write {SHIP.name} (the shipped real calibration)")
+    ap.add_argument("--unet-sims", type=int, default=500, help="simulated presses per sim training set")
+    ap.add_argument("--unet-steps", type=int, default=450, help="sim training steps (batch 16)")
+    ap.add_argument("--finetune-steps", type=int, default=150, help="fine-tuning steps on the calibration half")
+    ap.add_argument("--no-unet", action="store_true", help="skip the contact U-Net (minutes of CPU)")
+    ap.add_argument("--seed", type=int, default=2026)
     args = ap.parse_args(argv)
+    for name in ("unet_sims", "unet_steps", "finetune_steps"):
+        if getattr(args, name) < 1:
+            print(f"error: --{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}", file=sys.stderr)
+            return 2
     try:
         presses = load_mini_presses()
     except TaximDataUnavailable as exc:
@@ -242,16 +483,34 @@ def main(argv: list[str] | None = None) -> int:
         "test_linear": score(presses, linear, TEST_SPLIT),
         "test_sim_default_calibration": score(presses, sim_default, TEST_SPLIT),
         "annotation_ceiling": annotation_ceiling(presses),
-        "sim_optics": sim_optics(presses),
+        "annotation_ceiling_test_half_centred": centred_ceiling(presses, TEST_SPLIT),
     }
+    fit = fit_optics(presses)
+    figures["sim_optics"] = sim_optics(presses, fit)
+    unet = None
+    if not args.no_unet:
+        figures["contact_unet"], ft_net = unet_sim_to_real(presses, fit[0], fit[1], args.unet_sims, args.unet_steps,
+                                                           args.finetune_steps, args.seed)
+        # The threshold masks on the same split, from this same run (the U-Net's baselines).
+        figures["contact_unet"]["test_threshold_masks"] = {
+            "noise_threshold (simulator default calibration)":
+                figures["test_sim_default_calibration"]["mean_contact_iou"],
+            "level_rule (gelsight_mini_real)": figures["test_poly"]["mean_contact_iou"]}
+        unet = unet_masks(ft_net, presses, TEST_SPLIT)
     out = write_result("tactile_real", figures)
-    panel(presses, poly, TEST_SPLIT[::2], RESULTS / "tactile_real.png")
+    panel(presses, poly, TEST_SPLIT[::2], RESULTS / "tactile_real.png", unet)
     if args.ship:
         poly.save(SHIP)
     t = figures["test_poly"]
     print(f"{out}\npoly: IoU {t['mean_contact_iou']}, depth ratio mean {t['mean_depth_ratio']}, "
           f"extremum inside {t['extremum_inside_contact']}; linear IoU {figures['test_linear']['mean_contact_iou']}, "
           f"depth {figures['test_linear']['mean_depth_ratio']}; ceiling {figures['annotation_ceiling']}")
+    if unet is not None:
+        u = figures["contact_unet"]
+        print("U-Net sim only " + ", ".join(f"{k} {v['test']['mean_contact_iou']}" for k, v in u["sim_only"].items())
+              + f"; fine-tuned {u['test_finetuned']['mean_contact_iou']}; real only "
+              f"{u['test_real_only_control']['mean_contact_iou']}; centred ceiling "
+              f"{figures['annotation_ceiling_test_half_centred']['best_mean_iou']}")
     return 0
 
 

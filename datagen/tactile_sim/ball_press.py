@@ -43,6 +43,10 @@ class BallPressRanges:
     noise_dn: tuple[float, float] = (0.8, 2.2)
     background_gain: tuple[float, float] = (0.92, 1.08)  # per channel
     signal_gain: tuple[float, float] = (0.8, 1.2)  # scales D: press-to-press LED / gel differences
+    # Optional saturating response D -> s tanh(D / s), s drawn from this range (None: off).  Why: on the
+    # real Mini the colour is already strong at small slopes near the press centre and hardly grows
+    # towards the contact edge (camera tone curve / LED response), which the fitted optics do not show.
+    saturation: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name in ("ball_radius_mm", "contact_radius_px", "gel_sigma_mm", "noise_dn", "background_gain",
@@ -50,6 +54,8 @@ class BallPressRanges:
             lo, hi = getattr(self, name)
             if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi):
                 raise ValueError(f"BallPressRanges.{name}: need 0 <= low <= high, got ({lo}, {hi})")
+        if self.saturation is not None and not (0 < self.saturation[0] <= self.saturation[1]):
+            raise ValueError(f"BallPressRanges.saturation: need 0 < low <= high, got {self.saturation}")
         if not all(np.isfinite(v) and v >= 0 for v in self.centre_offset_px):
             raise ValueError(f"BallPressRanges.centre_offset_px: need two values >= 0, got {self.centre_offset_px}")
 
@@ -104,6 +110,9 @@ def simulate_ball_press(
     grad = ball_press_gradient((y1 - y0, x1 - x0), (cx - x0, cy - y0, a), ball, mm_per_px, sigma)
     d = np.zeros((h, w, 3))
     d[win] = np.asarray(renderers[k](grad, win), dtype=np.float64) * u(ranges.signal_gain)
+    sat = u(ranges.saturation) if ranges.saturation is not None else None
+    if sat is not None:
+        d = sat * np.tanh(d / sat)
     bg = bg0.astype(np.float64) * rng.uniform(*ranges.background_gain, size=3)
     noise = u(ranges.noise_dn)
     frame = bg * (1.0 + d) + rng.normal(0.0, noise, bg.shape)
@@ -112,6 +121,6 @@ def simulate_ball_press(
     yy, xx = np.mgrid[0:h, 0:w]
     contact = np.hypot(xx - cx, yy - cy) <= a
     draws = {"ball_radius_mm": ball, "contact_radius_px": a, "cx": float(cx), "cy": float(cy), "gel_sigma_mm": sigma,
-             "renderer": k, "noise_dn": noise}
+             "renderer": k, "noise_dn": noise, "saturation": sat}
     q = lambda x: np.clip(np.rint(x), 0, 255).astype(np.uint8)  # noqa: E731
     return q(frame), q(ref), contact, draws

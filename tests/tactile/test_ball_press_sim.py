@@ -77,3 +77,17 @@ def test_taxim_ratio_window_matches_the_whole_frame() -> None:
     bg = optics.background()
     assert np.allclose((optics.render(grad) / bg - 1)[win], whole[win], atol=1e-9)
     assert np.abs(optics.ratio(np.zeros((240, 320, 2)))).max() == 0.0
+
+
+def test_saturation_compresses_only_when_asked() -> None:
+    plain = BallPressRanges(noise_dn=(0.0, 0.0), background_gain=(1.0, 1.0), signal_gain=(1.0, 1.0))
+    sat = BallPressRanges(noise_dn=(0.0, 0.0), background_gain=(1.0, 1.0), signal_gain=(1.0, 1.0),
+                          saturation=(0.05, 0.05))
+    f0, ref, _c, d0 = _press(4, plain)
+    f1, _r, _c, d1 = _press(4, sat)
+    assert d0["saturation"] is None and d1["saturation"] == 0.05
+    diff0 = np.abs(f0.astype(float) / ref - 1).max()
+    diff1 = np.abs(f1.astype(float) / ref - 1).max()
+    assert diff1 <= 0.05 + 0.01 < diff0
+    with pytest.raises(ValueError, match="saturation"):
+        BallPressRanges(saturation=(0.0, 0.1))
