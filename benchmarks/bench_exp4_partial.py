@@ -3,17 +3,21 @@
 Six flat objects (2 panes, 2 plate-like dishes, 2 lids) lose 1-2 pieces each (the data
 generator's partial fracture). The body lies as in the intact object; each detached piece lies on
 its most stable face (it may be upside down: the sweep includes the mirror). Silhouettes are
-rendered top-down at --px-per-mm. The gap is found from the body mask alone (``find_gaps``: convex
-a fitted ellipse or rectangle, or the convex hull, chosen by a fixed rule below), and the detached pieces
-are assigned to the gaps by centroid alignment + rotation sweep (``match_fragments_to_gaps``).
-Reported per pair: IoU and Chamfer (px) as in the paper's table, the rotation and translation error
-of the recovered placement against the ground truth, and the IoU the ground-truth placement
-itself reaches against the detected gap (what gap detection allows). A second pass degrades the
-masks with smooth boundary noise (``degrade_mask``, amplitude fixed a priori) as a stand-in for a
-segmentation network's masks.
+rendered top-down at --px-per-mm. The gap is found from the body mask alone against an expected
+outline (a fitted ellipse or rectangle, re-fitted by least squares to the outline points on it, or the
+convex hull, chosen by a fixed rule below); ``reassemble_partial`` then fills the gaps (rotation sweep,
+each piece tried first in a shared gap), grows each gap into the body by the slanted break's overhang
+band (to the pieces' area), fills again and re-fits every piece against its gap less the others.
+Reported per pair: IoU and Chamfer (px) as in the paper's table (the sweep's definition, against the
+gap the piece was placed in), the rotation and translation error of the recovered placement, the IoU
+against the piece at its true place, and the IoU the ground-truth placement itself reaches against the
+detected gap; per scene the detected gaps' IoU against the true missing region. A second pass degrades
+the masks with smooth boundary noise (``degrade_mask``, amplitude fixed a priori) as a stand-in for a
+segmentation network's masks. Seed 4 (default) is the tuning seed; report with another (e.g. 40).
 
 Usage: python benchmarks/bench_exp4_partial.py [--quick] [--seed S]
-Writes benchmarks/results/exp4_partial.json and exp4_partial.png (``_quick`` with --quick).
+Writes benchmarks/results/exp4_partial.json and exp4_partial.png (``_quick`` with --quick, ``_seedS``
+for a seed other than 4).
 """
 from __future__ import annotations
 
@@ -221,7 +225,8 @@ def main(argv: list[str] | None = None) -> int:
         for i, (kind, material) in enumerate(cases):
             r, vis = run_case(i, kind, material, args.seed, mpp, noise)
             results.append(r)
-            # The same scene through the earlier pipeline (body-mask gap, sweep + ICP only), for comparison.
+            # The same scene without the band widening and the re-fit (fill order search and the least-squares
+            # outline kept): what those two add.
             before.append(run_case(i, kind, material, args.seed, mpp, noise, improved=False)[0])
             if pname == "clean":
                 pngs.append(vis)
