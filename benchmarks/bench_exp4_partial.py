@@ -128,7 +128,7 @@ def run_case(idx: int, kind: str, material: str, seed: int, mpp: float, noise_px
     frag_masks = [degrade_mask(v.mask, nrng, noise_px) for v in views]
     t0 = time.perf_counter()
     method, outline = expected_outline(body_mask)
-    res = reassemble_partial(body_mask, frag_masks, outline, widen=improved, refine=improved)
+    res = reassemble_partial(body_mask, frag_masks, outline, widen=improved, refine=improved, place_all=improved)
     gaps, matches, unassigned = res.gaps, res.matches, res.unassigned
     seconds = time.perf_counter() - t0
     rows = []

@@ -19,7 +19,7 @@ Gap finders (``find_gaps``):
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import cv2
@@ -306,6 +306,24 @@ class PartialResult:
     unassigned: list[int]
 
 
+def _sweep_each_side(fragment_mask: np.ndarray, gap_mask: np.ndarray, cfg: AlignConfig) -> list[Alignment]:
+    """The sweep's best placement face up and, if mirrors are allowed, face down, each on its own.
+
+    Why: a sector-like piece and its mirror image differ only in the jag of the break, which the
+    sweep's coarse grid hardly sees, so it can pick the wrong face (exp4: lids and dish pieces
+    placed 20-170 deg off with the mirror wrong). Both go on to the full-resolution refinement,
+    where the break's jag decides.
+    """
+    frag = np.asarray(fragment_mask, dtype=bool)
+    side = replace(cfg, allow_mirror=False)
+    out = [m.alignment for m in match_fragments_to_gaps([frag], [gap_mask], side, min_score=0.0).matches]
+    if cfg.allow_mirror:
+        flip = np.array([[-1.0, 0.0, frag.shape[1] - 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # x -> W-1-x
+        for m in match_fragments_to_gaps([frag[:, ::-1]], [gap_mask], side, min_score=0.0).matches:
+            out.append(gap_fit(frag, gap_mask, m.alignment.transform @ flip, cfg))
+    return out
+
+
 def _joint_refine(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], matches: list[GapMatch],
                   cfg: AlignConfig, rounds: int = 2) -> list[GapMatch]:
     """Each piece re-fitted to its gap less the other pieces placed in that gap (block coordinate ascent).
@@ -328,14 +346,34 @@ def _joint_refine(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], matc
                 continue
             n, lab, stats, _ = cv2.connectedComponentsWithStats(room.astype(np.uint8), connectivity=8)
             room = lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))  # slivers beside the others are noise
-            cur = gap_fit(fragment_masks[m.fragment], room, m.alignment.transform, cfg)
-            cands = [cur, refine_alignment(fragment_masks[m.fragment], room, cur, cfg)]
-            swept = match_fragments_to_gaps([fragment_masks[m.fragment]], [room], cfg, min_score=0.0).matches
-            if swept:
-                cands.append(refine_alignment(fragment_masks[m.fragment], room, swept[0].alignment, cfg))
+            frag = fragment_masks[m.fragment]
+            cur = gap_fit(frag, room, m.alignment.transform, cfg)
+            cands = [cur, refine_alignment(frag, room, cur, cfg)]
+            cands += [refine_alignment(frag, room, a, cfg) for a in _sweep_each_side(frag, room, cfg)]
             best = max(cands, key=lambda a: a.score)
             out[j] = GapMatch(m.fragment, m.gap, best)
     return out
+
+
+def _place_leftovers(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], matches: list[GapMatch],
+                     left: list[int], cfg: AlignConfig) -> tuple[list[GapMatch], list[int]]:
+    """Unassigned fragments placed (no minimum score) in what the placed ones leave of the gaps."""
+    if not left or not gaps:
+        return matches, left
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    rooms, src = [], []
+    for g, gap in enumerate(gaps):
+        placed = [_warp(fragment_masks[m.fragment], m.alignment.transform, gap.shape) for m in matches if m.gap == g]
+        room = gap & ~np.logical_or.reduce(placed) if placed else gap
+        room = cv2.morphologyEx(room.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
+        if np.count_nonzero(room) >= 50:
+            rooms.append(room)
+            src.append(g)
+    if not rooms:
+        return matches, left
+    extra, rest = fill_gaps([fragment_masks[i] for i in left], rooms, min_score=0.0, config=cfg)
+    out = list(matches) + [GapMatch(left[m.fragment], src[m.gap], m.alignment) for m in extra]
+    return out, [left[i] for i in rest]
 
 
 def _best_fill(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], min_score: float,
@@ -361,7 +399,8 @@ def _best_fill(fragment_masks: list[np.ndarray], gaps: list[np.ndarray], min_sco
 
 def reassemble_partial(body_mask: np.ndarray, fragment_masks: list[np.ndarray], expected_outline: np.ndarray,
                        config: AlignConfig | None = None, widen: bool = True, refine: bool = True,
-                       gap_config: GapConfig | None = None, min_score: float = 0.3) -> PartialResult:
+                       gap_config: GapConfig | None = None, min_score: float = 0.3,
+                       place_all: bool = False) -> PartialResult:
     """Gaps from the body and its expected outline, pieces filled in, gaps widened by the overhang band, re-filled.
 
     1. ``find_gaps`` against the expected outline, ``fill_gaps`` (sequential, best pair first).
@@ -369,19 +408,28 @@ def reassemble_partial(body_mask: np.ndarray, fragment_masks: list[np.ndarray], 
        (``widen_gap``: the slanted break's overhang band), then filled again from scratch.
     3. ``refine``: every piece re-fitted against its gap less the others (``_joint_refine``), at full
        resolution (``refine_alignment``).
+
+    ``place_all``: every fragment is known to come out of this body (exp4's protocol), so a piece no
+    gap takes at ``min_score`` is still placed in the largest room left (``_place_leftovers``): in a
+    shared gap the first piece sits centred and leaves its neighbour two slivers it fits badly, and
+    only with the neighbour placed does the re-fit move the first one over.
     """
     cfg = config or AlignConfig(chamfer_scale=3.0)
     body = np.asarray(body_mask, dtype=bool)
     body_gaps = find_gaps(body, gap_config or GapConfig(), expected_outline=expected_outline)
     matches, left = _best_fill(fragment_masks, body_gaps, min_score, cfg)
+    if place_all:
+        matches, left = _place_leftovers(fragment_masks, body_gaps, matches, left, cfg)
     gaps = body_gaps
     if widen and matches:
         areas = [float(sum(np.count_nonzero(fragment_masks[m.fragment]) for m in matches if m.gap == g))
                  for g in range(len(body_gaps))]
         gaps = [widen_gap(g, body, a) if a > 0 else g for g, a in zip(body_gaps, areas, strict=True)]
         matches, left = _best_fill(fragment_masks, gaps, min_score, cfg)
+        if place_all:
+            matches, left = _place_leftovers(fragment_masks, gaps, matches, left, cfg)
     if refine and matches:
-        matches = _joint_refine(fragment_masks, gaps, matches, cfg)
+        matches = _joint_refine(fragment_masks, gaps, matches, cfg, rounds=3 if place_all else 2)
     matches.sort(key=lambda m: -m.alignment.score)
     return PartialResult(gaps, body_gaps, matches, left)
 

@@ -135,3 +135,26 @@ def test_refit_rectangle_keeps_a_clean_rectangle() -> None:
     body[50:90, 40:90] = False  # a corner gone
     out = refit_primitive(body, "rectangle", cv2.minAreaRect(cv2.convexHull(mask_to_contour(body).astype(np.float32))))
     assert iou(out, rect) > 0.98
+
+
+def test_leftover_piece_placed_in_the_room_left_by_the_others() -> None:
+    from reassembly.partial import GapMatch, _place_leftovers
+    from reassembly.shape_align import AlignConfig
+
+    plate, body, pieces = _two_piece_plate()
+    gap = find_gaps(body, expected_outline=plate)[0]
+    frags, truths = [], []
+    for p, a in zip(pieces, (37.0, -81.0), strict=True):
+        c = mask_to_contour(p).mean(axis=0)
+        frags.append(rasterize(apply_transform(make_transform(np.radians(a)), mask_to_contour(p) - c) + 150.0,
+                               (300, 300)))
+        truths.append(make_transform(0.0, *c) @ make_transform(np.radians(-a)) @ make_transform(0.0, -150.0, -150.0))
+    cfg = AlignConfig(chamfer_scale=3.0)
+    placed = [GapMatch(0, 0, gap_fit(frags[0], gap, truths[0], cfg))]
+    # Negative control: a strict minimum score leaves the small piece out.
+    assert fill_gaps([frags[1]], [gap & ~pieces[0]], min_score=0.99, config=cfg)[1] == [0]
+    out, left = _place_leftovers(frags, [gap], placed, [1], cfg)
+    assert left == [] and len(out) == 2 and out[1].fragment == 1
+    small = cv2.warpAffine(frags[1].astype(np.uint8), out[1].alignment.transform[:2], (300, 240),
+                           flags=cv2.INTER_NEAREST).astype(bool)
+    assert iou(small, pieces[1]) > 0.8
