@@ -193,6 +193,9 @@ def _summary(cases: list[dict]) -> dict:
                                                                             max(r["iou"] for r in rows)],
         "chamfer_px_mean": float(np.mean([r["chamfer_px"] for r in rows])),
         "chamfer_px_range": [min(r["chamfer_px"] for r in rows), max(r["chamfer_px"] for r in rows)],
+        # Medians beside the means: one misplaced piece of 8-10 moves a mean Chamfer by 1 px or more.
+        "iou_median": float(np.median([r["iou"] for r in rows])),
+        "chamfer_px_median": float(np.median([r["chamfer_px"] for r in rows])),
         "rot_err_deg_median": float(np.median([r["rot_err_deg"] for r in rows])),
         "trans_err_mm_median": float(np.median([r["trans_err_mm"] for r in rows])),
         "within_1mm_2deg_share": len(ok) / len(rows),
