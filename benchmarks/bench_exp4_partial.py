@@ -230,11 +230,13 @@ def main(argv: list[str] | None = None) -> int:
             results.append(r)
             # The same scene without the band widening and the re-fit (fill order search and the least-squares
             # outline kept): what those two add.
-            before.append(run_case(i, kind, material, args.seed, mpp, noise, improved=False)[0])
+            if not args.quick:  # --quick stays quick (the CI smoke test runs it)
+                before.append(run_case(i, kind, material, args.seed, mpp, noise, improved=False)[0])
             if pname == "clean":
                 pngs.append(vis)
-        out[pname] = {"noise_px": noise, "summary": _summary(results),
-                      "summary_without_widening_and_refinement": _summary(before), "cases": results}
+        out[pname] = {"noise_px": noise, "summary": _summary(results), "cases": results}
+        if before:
+            out[pname]["summary_without_widening_and_refinement"] = _summary(before)
     RESULTS.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(RESULTS / f"{name}.png"), _tile(pngs))
     figures = {"seed": args.seed, "quick": args.quick, "px_per_mm": args.px_per_mm, "paper": PAPER,
@@ -245,8 +247,10 @@ def main(argv: list[str] | None = None) -> int:
     for pname, o in out.items():
         s = o["summary"]
         print(pname, {k: (np.round(v, 3).tolist() if isinstance(v, (float, list)) else v) for k, v in s.items()})
-        s = o["summary_without_widening_and_refinement"]
-        print("  before:", {k: (np.round(v, 3).tolist() if isinstance(v, (float, list)) else v) for k, v in s.items()})
+        if "summary_without_widening_and_refinement" in o:
+            s = o["summary_without_widening_and_refinement"]
+            print("  before:", {k: (np.round(v, 3).tolist() if isinstance(v, (float, list)) else v)
+                                for k, v in s.items()})
     return 0
 
 

@@ -229,12 +229,17 @@ def refine_alignment(fragment_mask: np.ndarray, gap_mask: np.ndarray, init: Alig
     centre = contour.mean(axis=0)
     g_tree = cKDTree(mask_to_contour(gap))
     g_area = float(gap.sum())
+    f_area = float(frag.sum())  # a rigid move keeps the area: the warp need only cover the gap's box
+    ys, xs = np.nonzero(gap)
+    x0, y0 = int(xs.min()), int(ys.min())
+    box = gap[y0:int(ys.max()) + 1, x0:int(xs.max()) + 1]
+    frag_u8 = frag.astype(np.uint8)
 
     def score(T: np.ndarray) -> float:
-        placed = cv2.warpAffine(frag.astype(np.uint8), T[:2], (gap.shape[1], gap.shape[0]),
-                                flags=cv2.INTER_NEAREST).astype(bool)
-        inter = float(np.count_nonzero(placed & gap))
-        i = inter / max(float(placed.sum()) + g_area - inter, 1.0)
+        Tb = _translation(np.array([-x0, -y0], dtype=float)) @ T
+        placed = cv2.warpAffine(frag_u8, Tb[:2], (box.shape[1], box.shape[0]), flags=cv2.INTER_NEAREST)
+        inter = float(np.count_nonzero(placed.astype(bool) & box))
+        i = inter / max(f_area + g_area - inter, 1.0)
         pts = contour @ T[:2, :2].T + T[:2, 2]
         da = g_tree.query(pts, k=1)[0].mean()
         db = cKDTree(pts).query(g_tree.data, k=1)[0].mean()
