@@ -66,6 +66,12 @@ def test_export_parity_and_metadata(tiny_ckpt: Path, tmp_path: Path, impl: str) 
     m = onnx.load(str(tmp_path / "exp" / "model.onnx"))
     props = {p.key: p.value for p in m.metadata_props}
     assert props["source_checkpoint_sha256"] == side["source_checkpoint_sha256"]
+    # The file carries the full I/O contract, equal to the one training's evaluation uses.
+    from core.contracts import SegmenterContract, decode_metadata
+    from training.infer.predictor import Predictor
+
+    assert props["io_contract"] == "segmenter/1"
+    assert SegmenterContract.from_metadata(decode_metadata(props), "m") == Predictor.from_checkpoint(tiny_ckpt).contract
     dim0 = m.graph.input[0].type.tensor_type.shape.dim[0]
     assert dim0.dim_param and not dim0.dim_value  # symbolic batch
     ops = {n.op_type for n in m.graph.node}
