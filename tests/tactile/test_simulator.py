@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import trimesh
@@ -90,14 +88,16 @@ def test_markers_move_with_indentation(rng: np.random.Generator) -> None:
     assert shift[near].max() > 0.05 and shift[far].max() < 0.02
 
 
-def test_speed_per_frame(rng: np.random.Generator) -> None:
+def test_same_seed_same_frame() -> None:
+    """A press is a pure function of its seed (the per-frame time is benchmarks/bench_tactile.py's job:
+    tests assert behaviour, not wall-clock time)."""
     sphere = trimesh.creation.icosphere(subdivisions=5, radius=0.004)
     contact = Contact(point=np.array([0, 0, 0.004]), direction=np.array([0, 0, -1.0]), depth_mm=0.8)
-    simulate_press(sphere, contact, rng)
-    t = time.perf_counter()
-    for _ in range(3):
-        simulate_press(sphere, contact, rng)
-    assert (time.perf_counter() - t) / 3 < 0.5  # ~0.1 s here; loose for slow CI
+    a = simulate_press(sphere, contact, np.random.default_rng(3))
+    b = simulate_press(sphere, contact, np.random.default_rng(3))
+    c = simulate_press(sphere, contact, np.random.default_rng(4))
+    assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.height_mm, b.height_mm)
+    assert not np.array_equal(a.rgb, c.rgb)  # the noise and optics draws do depend on it
 
 
 def test_bad_inputs(rng: np.random.Generator) -> None:
