@@ -55,10 +55,13 @@ class FaceConfig:
     # wrap at the face's top and bottom edges) what is compared is the fine relief; without it, mostly the
     # face's shape across the thickness (docs/reassembly.md, "Touch on the fracture face").
     detrend: bool = True
+    # Two presses whose centres land this close under a transform touched the same spot: if their
+    # faces do not meet there, that counts as an agreement of 0 (``face_score``); 0 turns it off.
+    contradiction_mm: float = 2.0
 
     def __post_init__(self) -> None:
         v.positive(self, "step_mm", "highpass_mm", "min_overlap_mm2", "max_gap_mm")
-        v.non_negative(self, "erode_mm", "search_s_mm", "search_z_mm")
+        v.non_negative(self, "erode_mm", "search_s_mm", "search_z_mm", "contradiction_mm")
         if not (isinstance(self.max_axis_deg, int | float) and 0 < self.max_axis_deg < 90):
             v.fail(self, "max_axis_deg", "must be in (0, 90)", self.max_axis_deg)
 
@@ -284,17 +287,30 @@ def face_score(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T
                config: FaceConfig | None = None) -> FaceScore:
     """Score ``T_ab`` by how the touched faces of A and B interlock where it brings them together."""
     cfg = config or FaceConfig()
+    T = np.asarray(T_ab, dtype=np.float64)
     found: list[tuple[int, int, PatchAgreement]] = []
     for i, pa in enumerate(patches_a):
         for j, pb in enumerate(patches_b):
-            ag = patch_agreement(pa, pb, T_ab, cfg)
+            ag = patch_agreement(pa, pb, T, cfg)
             if ag is not None:
                 found.append((i, j, ag))
+            elif cfg.contradiction_mm > 0 and _colocated(pa, pb, T, cfg.contradiction_mm):
+                # Both touched the same spot of the break, yet the faces do not meet there (turned away,
+                # or too little overlap): a mate's faces always would, so this is evidence against T.
+                w = 0.5 * min(pa.area_mm2(), pb.area_mm2())
+                if w > 0:
+                    found.append((i, j, PatchAgreement(0.0, w, 0.0, 0.0)))
     if not found:
         return FaceScore(float("nan"), 0, 0.0, [])
     w = np.array([ag.overlap_mm2 for _, _, ag in found])
     c = np.array([ag.ncc for _, _, ag in found])
     return FaceScore(float(max(0.0, (w * c).sum() / w.sum())), len(found), float(w.sum()), found)
+
+
+def _colocated(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, within_mm: float) -> bool:
+    """Whether B's press centre lands within ``within_mm`` of A's under ``T_ab`` (top view)."""
+    cb = T_ab[:2, :2] @ pb.centre_mm + T_ab[:2, 2]
+    return bool(np.linalg.norm(cb - pa.centre_mm) <= within_mm)
 
 
 def facing_transform(pa: FacePatch, pb: FacePatch, reflect: bool = False) -> np.ndarray:
