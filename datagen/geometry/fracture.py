@@ -174,7 +174,12 @@ def _polytope(walls: list[Bisector], lo: np.ndarray, hi: np.ndarray, slack: floa
 
 
 def _cell(walls: list[Bisector], hull: manifold3d.Manifold, offset: float) -> manifold3d.Manifold:
-    """Jagged cell within `hull`: the hull cut by every wall's sheet (moved by `offset`)."""
+    """Jagged cell within `hull`: the hull cut by every wall's sheet (moved by `offset`).
+
+    Each sheet's grid is laid over the footprint of the cell cut so far, so the wall order and
+    every intermediate cell fix the geometry; seeded datasets depend on it
+    (tests/geometry/test_geometry_fracture_pinned.py).
+    """
     cell = hull
     verts = None  # the cell's vertices, fetched again only after a cut changed it
     for wall in walls:
