@@ -234,6 +234,7 @@ def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog, contact
     With the press's sensor pose (``sample["sensor_poses"]``) each profile also gives its side-press
     touch points in table mm (``reassembly.side_press``, key ``touch``), which ``plan`` fuses.
     """
+    from hardware.drivers.gelsight_mini import tactile_calibration
     from reassembly.side_press import side_press_points
     from reassembly.tactile import TactileInputError, reconstruct
 
@@ -241,7 +242,9 @@ def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog, contact
     for s in SIDES:
         frame, ref = log_.load_image(sample["frames"][s]), log_.load_image(sample["references"][s])
         try:
-            prof = reconstruct(frame, ref, None, contact_mask=None if contact is None else contact(frame, ref))
+            # The sensor's own calibration: gelsight_mini_real on a real Mini, the simulator's on the sim rig.
+            prof = reconstruct(frame, ref, tactile_calibration(rig.tactile[s]),
+                               contact_mask=None if contact is None else contact(frame, ref))
         except TactileInputError as e:
             out[s] = {"ok": False, "reason": str(e)}
             continue

@@ -65,3 +65,25 @@ def test_sim_rig_sensor_keeps_the_simulator_calibration() -> None:
     assert not hasattr(SimGelSight, "calibration")
     sim = SimGelSight.__new__(SimGelSight)  # no world needed: only the calibration choice is under test
     assert tactile_calibration(sim).to_dict() == default_calibration().to_dict()
+
+
+def test_rig_reconstructs_each_side_with_its_sensors_calibration() -> None:
+    """hardware.runtime.reconstruct_profiles: the real reader's frames go through gelsight_mini_real."""
+    from types import SimpleNamespace
+
+    from datagen.tactile_sim import SimConfig, shapes, simulate_from_penetration
+    from hardware.runtime import reconstruct_profiles
+    from hardware.sim.world import SimGelSight
+    from reassembly.tactile import reconstruct
+
+    s = simulate_from_penetration(shapes.sphere_cap(3.0, 0.6), np.random.default_rng(4), SimConfig())
+    images = {"f.png": s.rgb, "b.png": s.background}
+    log = SimpleNamespace(load_image=lambda name: images[name], save_image=lambda name, arr: name)
+    rig = SimpleNamespace(tactile={"left": _mini(), "right": SimGelSight.__new__(SimGelSight)})
+    sample = {"frames": {"left": "f.png", "right": "f.png"}, "references": {"left": "b.png", "right": "b.png"}}
+    out = reconstruct_profiles(rig, sample, log)
+    real = reconstruct(s.rgb, s.background, shipped_calibration("gelsight_mini_real"))
+    sim = reconstruct(s.rgb, s.background, default_calibration())
+    assert out["left"]["height_max_mm"] == pytest.approx(float(np.nanmax(real.height_mm)))
+    assert out["right"]["height_max_mm"] == pytest.approx(float(np.nanmax(sim.height_mm)))
+    assert out["left"]["height_max_mm"] != pytest.approx(out["right"]["height_max_mm"], rel=0.05)
