@@ -1,6 +1,6 @@
 """Real GelSight Mini touch (issue 13): calibrate on half of Taxim's ball presses, score the other half.
 
-    python benchmarks/bench_tactile_real.py [--ship]
+    python benchmarks/bench_tactile_real.py [--ship] [--no-unet] [--unet-sims 500 --unet-steps 450 --finetune-steps 150]
 
 The 24 presses of the MIT-licensed taxim 1.4.1 wheel (fetched and cached by
 ``reassembly.tactile.taxim_data``, never committed) are resized to 320x240 as the reader delivers them.
@@ -10,7 +10,10 @@ calibration half written to a temp folder, with the annotated circles given.  Sc
 against the annotated circles: contact IoU, peak depth / spherical-cap depth (ball radius 2 mm, Taxim's
 "~4 mm" sphere), and whether the height maximum lies inside the annotated contact.  Also scored: the
 old linear calibration and the shipped simulator default, and an annotation-consistency ceiling (near
-identical frames whose annotated circles disagree).  ``--ship`` also writes
+identical frames whose annotated circles disagree).  The contact U-Net (about 15 min of CPU; ``--no-unet`` skips it) is trained on simulated ball presses only
+(``datagen.tactile_sim.ball_press``, optics fitted on the calibration half), scored on the test half, then
+fine-tuned on the calibration half and scored again, beside a U-Net trained on the calibration half
+alone and the threshold masks of the same run.  ``--ship`` also writes
 reassembly/tactile/gelsight_mini_real.json.  Writes benchmarks/results/tactile_real.json and
 tactile_real.png (real frame | contact vs annotation | height, for several test presses).
 """
