@@ -10,12 +10,13 @@ calibration half written to a temp folder, with the annotated circles given.  Sc
 against the annotated circles: contact IoU, peak depth / spherical-cap depth (ball radius 2 mm, Taxim's
 "~4 mm" sphere), and whether the height maximum lies inside the annotated contact.  Also scored: the
 old linear calibration and the shipped simulator default, and an annotation-consistency ceiling (near
-identical frames whose annotated circles disagree).  The contact U-Net (about 15 min of CPU; ``--no-unet`` skips it) is trained on simulated ball presses only
-(``datagen.tactile_sim.ball_press``, optics fitted on the calibration half), scored on the test half, then
-fine-tuned on the calibration half and scored again, beside a U-Net trained on the calibration half
-alone and the threshold masks of the same run.  ``--ship`` also writes
-reassembly/tactile/gelsight_mini_real.json.  Writes benchmarks/results/tactile_real.json and
-tactile_real.png (real frame | contact vs annotation | height, for several test presses).
+identical frames whose annotated circles disagree).  The contact U-Net (about 15 min of CPU;
+``--no-unet`` skips it) is trained on simulated ball presses only (``datagen.tactile_sim.ball_press``,
+optics fitted on the calibration half), scored on the test half, then fine-tuned on the calibration half
+and scored again, beside a U-Net trained on the calibration half alone and the threshold masks of the
+same run.  ``--ship`` also writes reassembly/tactile/gelsight_mini_real.json.  Writes
+benchmarks/results/tactile_real.json and tactile_real.png (real frame | contact vs annotation | height |
+U-Net contact, for several test presses).
 """
 from __future__ import annotations
 
