@@ -56,8 +56,10 @@ class FaceConfig:
     # face's shape across the thickness (docs/reassembly.md, "Touch on the fracture face").
     detrend: bool = True
     # Two presses whose centres land this close under a transform touched the same spot: if their
-    # faces do not meet there, that counts as an agreement of 0 (``face_score``); 0 turns it off.
-    contradiction_mm: float = 2.0
+    # faces do not meet there, that counts as an agreement of 0 (``face_score``). Off (0) by default:
+    # on exp5's tuning dishes (seed 5) it lowered the AUC of S(T) from 0.86 to 0.79, because mates whose
+    # shared wall is a few mm long (triple points) have co-located presses whose faces do not meet.
+    contradiction_mm: float = 0.0
 
     def __post_init__(self) -> None:
         v.positive(self, "step_mm", "highpass_mm", "min_overlap_mm2", "max_gap_mm")
