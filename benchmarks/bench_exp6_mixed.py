@@ -8,13 +8,17 @@ stable pose, possibly upside down, new yaw), one of them a plastic fragment that
 database. Each is identified by visual retrieval with the paper's fallback; the fallback's
 tactile material classifier is an oracle that is right with probability --classifier-accuracy
 (no trained classifier runs here). Identified fragments are then reassembled per parent object
-from their database contours (assembly planning) and compared with the ground truth.
+from their database contours (assembly planning) and compared with the ground truth. At indexing every
+database fragment also gets side presses on its fracture faces (reassembly.sim_faces), stored with
+reassembly.face_store in the database file; the visual-tactile assembly runs again with the stored face
+patches (visual_tactile_faces). Retrieval never reads them.
 
 A second, 100-fragment scene measures scale: time per query against a 100-fragment database and
 time per pair (vision-only and visual-tactile contours).
 
-Usage: python benchmarks/bench_exp6_mixed.py [--quick] [--seed S]
-Writes benchmarks/results/exp6_mixed.json and exp6_mixed.png (``_quick`` with --quick).
+Usage: python benchmarks/bench_exp6_mixed.py [--quick] [--seed S] [--no-faces]
+Writes benchmarks/results/exp6_mixed.json and exp6_mixed.png (``_quick`` with --quick, ``_seedS`` for
+another seed than 6).
 """
 from __future__ import annotations
 
