@@ -67,6 +67,11 @@ class MatchConfig:
     face_weight: float = 0.5  # S = (1 - face_weight) S_paper + face_weight S_face where faces were touched
     face_refine: bool = True  # the winner takes the slide along the faces that lines their reliefs up
     face_propose: bool = True  # the faces propose candidate poses too (FaceEvidence.hypotheses)
+    # > 0: the faces choose among candidates (those within this of the best face score, if that is at
+    # least face_choose_min) and the outline terms pick the pose among them (pairwise._pick); 0: one
+    # mixed score decides.
+    face_choose_margin: float = 0.0
+    face_choose_min: float = 0.5
 
     def __post_init__(self) -> None:
         v.weights_sum_to_one(self, "w_edge", "w_grad", "w_height")
@@ -76,7 +81,7 @@ class MatchConfig:
                    "rim_radius_tol", "rim_max_rms_mm", "rim_slide_sigma_mm", "rim_centre_tol_mm", "rim_centre_weight",
                    "band_mm", "line_angle_deg", "line_offset_mm", "line_gap_mm")
         v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage", "min_band_coverage",
-                        "face_weight")
+                        "face_weight", "face_choose_margin", "face_choose_min")
         v.non_negative(self, "min_contact_mm")
         v.positive_int(self, "n_bins", "extrema_k", "window_points", "max_hypotheses", "refine_top", "icp_max_iter",
                        "line_top")

@@ -153,6 +153,33 @@ def _face_refined(A: EdgeSet, B: EdgeSet, T: np.ndarray, sb: ScoreBreakdown, fac
     return T2, replace(sb2, coverage=sb.coverage)
 
 
+@dataclass
+class _Candidate:
+    key: float  # S(T) with the face term, times coverage: what the matcher maximises by default
+    outline_key: float  # the same without the face term
+    face: float | None
+    payload: tuple
+
+
+def _pick(cands: list[_Candidate], cfg: MatchConfig) -> _Candidate:
+    """The winning candidate.
+
+    By default the one with the largest mixed key. With ``cfg.face_choose_margin`` > 0 and a
+    candidate whose faces interlock (face >= ``face_choose_min``), the faces choose *where* (the
+    candidates within the margin of the best face score) and the outline terms the pose among them:
+    the face score is nearly flat over a few mm and degrees around the right pose (its search
+    absorbs the slide), so mixed into one score it picked near-right poses over right ones
+    (exp6's panes, exp5's right-pair share).
+    """
+    faced = [c for c in cands if c.face is not None]
+    if cfg.face_choose_margin > 0 and faced:
+        top = max(c.face for c in faced)
+        if top >= cfg.face_choose_min:
+            near = [c for c in faced if c.face >= top - cfg.face_choose_margin]
+            return max(near, key=lambda c: c.outline_key)
+    return max(cands, key=lambda c: c.key)
+
+
 def _face_hypotheses(faces: FaceEvidence | None, cfg: MatchConfig) -> list[np.ndarray]:
     """Poses the touched faces propose on their own (``FaceEvidence.hypotheses``), if enabled."""
     return faces.hypotheses() if faces and cfg.face_propose else []
@@ -169,7 +196,7 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
     the ICP's rotation about the rim centres instead (``rim_icp_rotation``, ``rim.rim_centred``).
     Ranked by S(T) x band coverage.
     """
-    best: tuple[float, np.ndarray, ScoreBreakdown, list[tuple[int, int]]] | None = None
+    cands: list[_Candidate] = []
     shared_rim = _circles_compatible(A, B, cfg)
     lines = cfg.use_lines and not shared_rim
     H = (junction_hypotheses(A, B) + (rim_sweep_hypotheses(A, B, cfg) if cfg.rim_sweep else [])
@@ -199,15 +226,14 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
         bc = band_coverage(A, B, T, cfg.band_mm)
         if bc < cfg.min_band_coverage:
             continue
+        outline_key = sb.total * bc
         sb = _with_face(sb, T, faces, cfg)
-        key = sb.total * bc
-        if best is None or key > best[0]:
-            # Coverage reports the band share here: the contact share of slanted silhouettes is not
-            # a measure of how much edge the match explains.
-            best = (key, T, replace(sb, coverage=bc), jp)
-    if best is None:
+        # Coverage reports the band share here: the contact share of slanted silhouettes is not
+        # a measure of how much edge the match explains.
+        cands.append(_Candidate(sb.total * bc, outline_key, sb.face, (T, replace(sb, coverage=bc), jp)))
+    if not cands:
         return None
-    _, T, sb, jp = best
+    T, sb, jp = _pick(cands, cfg).payload
     T, sb = _face_refined(A, B, T, sb, faces, cfg)
     reasons = [] if sb.n_contact > 0 else ["no contact"]
     return PairMatch(T, sb, not reasons, "; ".join(reasons), len(H), "junctions", jp)
@@ -233,7 +259,7 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
     if len(H) == 0 and not H_face:
         return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 0.0, 0), False,
                          "no segment correspondence hypotheses", 0)
-    best: tuple[float, np.ndarray, ScoreBreakdown] | None = None
+    cands: list[_Candidate] = []
     rejected_overlap = 0
     for T0 in list(H[: cfg.refine_top]) + H_face:
         res = icp_2d(B.points, A.points, init=T0, max_iter=cfg.icp_max_iter, max_dist=cfg.icp_max_dist_mm,
@@ -243,14 +269,13 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
         if sb.overlap > cfg.max_overlap:
             rejected_overlap += 1
             continue
+        outline_key = sb.total * sb.coverage
         sb = _with_face(sb, T, faces, cfg)
-        key = sb.total * sb.coverage
-        if best is None or key > best[0]:
-            best = (key, T, sb)
-    if best is None:
+        cands.append(_Candidate(sb.total * sb.coverage, outline_key, sb.face, (T, sb)))
+    if not cands:
         return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 1.0, 0), False,
                          f"all {rejected_overlap} refined hypotheses interpenetrate", len(H) + len(H_face))
-    _, T, sb = best
+    T, sb = _pick(cands, cfg).payload
     # Final polish with a tight correspondence gate: only the points really in contact steer it.
     res = icp_2d(B.points, A.points, init=T, max_iter=cfg.icp_max_iter, max_dist=0.5 * cfg.contact_tol_mm,
                  target_tree=tree)
