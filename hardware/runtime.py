@@ -660,7 +660,8 @@ class StoredDataPlanner:
     broken-outline labels and face patches (``reassembly.face_store``; the face term is on when
     ``use_faces``). Each placement maps back to the table through the alignments:
     P_d = L_anchor^-1 G_r L_d, where G_r is record r's placement in the anchor record's frame and L_d
-    takes detection d's footprint (after any turn-over) into its record's frame.
+    takes detection d's footprint (after any turn-over) into its record's frame; L_anchor is the anchor as
+    it lies, which is never turned: a piece lying the other face up from it is turned over instead.
 
     Detections that were not identified, or whose record has no stored edge profile, are left unplaced
     with the reason; two detections identified as one record keep the better-scored one."""
@@ -704,9 +705,9 @@ class StoredDataPlanner:
 
     def align(self, seen_mm: np.ndarray, ident: dict[str, Any], pose: np.ndarray,
               record_mm: np.ndarray) -> dict[str, Any]:
-        """Where the piece lies, from its record: ``L`` (footprint after the sampling grasp and any
-        turn-over -> record mm), ``turned``, ``icp_rms_mm``, ``shift`` (the grasp's centring, mm) and
-        ``lying`` (the record's outline where the piece lies after that grasp, table mm).
+        """Where the piece lies, from its record: ``A`` (record mm -> table mm as the piece lies after the
+        sampling grasp; a reflection when it lies face down relative to its index pose, ``mirrored``),
+        ``icp_rms_mm``, ``shift`` (the grasp's centring, mm) and ``lying`` (the record's outline there).
 
         The camera's outline (``seen_mm``, before the grasp) is fitted onto the record by ICP from the
         retrieval's transform; the centring shift is then computed on the record's outline placed there
@@ -717,7 +718,7 @@ class StoredDataPlanner:
         c = next(c for c in ident["candidates"] if c["id"] == ident["id"])
         o = ident["query_origin_mm"]
         M0 = np.asarray(c["transform"], dtype=float) @ np.array([[1.0, 0.0, -o[0]], [0.0, 1.0, -o[1]], [0.0, 0.0, 1.0]])
-        turned = bool(np.linalg.det(M0[:2, :2]) < 0)  # ICP keeps the parity of its start
+        mirrored = bool(np.linalg.det(M0[:2, :2]) < 0)  # ICP keeps the parity of its start
         res = icp_2d(np.asarray(seen_mm, dtype=float), record_mm, init=M0, max_dist=self.icp_max_dist_mm,
                      trim_fraction=0.05)
         seen_from_record = invert_transform(np.asarray(res.transform))  # record mm -> table mm, before the grasp
@@ -725,8 +726,7 @@ class StoredDataPlanner:
         lying = np.eye(3)
         lying[:2, 2] = shift
         lying = lying @ seen_from_record  # record -> table, as the piece lies after the grasp
-        A = reflection_about_grasp(pose) @ lying if turned else lying  # ... and after its turn-over
-        return {"L": invert_transform(A), "turned": turned, "icp_rms_mm": float(res.rmse), "shift": shift,
+        return {"A": lying, "mirrored": mirrored, "icp_rms_mm": float(res.rmse), "shift": shift,
                 "lying": apply_transform(lying, record_mm)}
 
     @staticmethod
@@ -782,14 +782,19 @@ class StoredDataPlanner:
             if len(contours) > 1 else {}
         rec_plan = plan_assembly(contours, pairs, None, None, use) if len(contours) > 1 else None
         det_of = {r: did for r, (did, _) in by_record.items()}
-        assemblies, turn = [], {did: a["turned"] for did, a in align.items()}
+        assemblies, turn = [], dict.fromkeys(align, False)
         for asm in (rec_plan.assemblies if rec_plan is not None else []):
+            # The anchor stays as it lies; a piece lying the other face up from it (relative to their
+            # records) is turned over about its grasp line first, so every move is a proper rigid one.
             da = det_of[asm.anchor]
-            La_inv = invert_transform(align[da]["L"])
+            A_a = align[da]["A"]
             placements = []
             for p in asm.placements:
                 dr = det_of[p.id]
-                P = np.eye(3) if p.order == 0 else La_inv @ p.transform @ align[dr]["L"]
+                turn[dr] = align[dr]["mirrored"] != align[da]["mirrored"]
+                A_d = reflection_about_grasp(np.asarray(grasps[dr]["pose"])) @ align[dr]["A"] if turn[dr] \
+                    else align[dr]["A"]
+                P = np.eye(3) if p.order == 0 else A_a @ p.transform @ invert_transform(A_d)
                 placements.append({"id": dr, "order": p.order, "attached_to": det_of.get(p.attached_to),
                                    "score": float(p.score), "verified": bool(p.verified), "record": p.id,
                                    "transform": np.round(P, 6).tolist()})
@@ -802,9 +807,9 @@ class StoredDataPlanner:
                 "footprints_mm": {i: np.round(c, 3).tolist() for i, c in lying.items()},
                 "note": self.note, "planner": self.kind,
                 "identified": how,
-                "alignment": {did: {"record": a["record"], "turned_over": a["turned"],
+                "alignment": {did: {"record": a["record"], "mirrored_vs_record": a["mirrored"],
                                     "icp_rms_mm": round(a["icp_rms_mm"], 4),
-                                    "transform": np.round(a["L"], 6).tolist()} for did, a in align.items()},
+                                    "record_to_table": np.round(a["A"], 6).tolist()} for did, a in align.items()},
                 "record_plan": rec_plan.to_json() if rec_plan is not None else None,
                 "pairs": {f"{a}|{b}": {"accepted": bool(m.accepted), "total": float(m.scores.total),
                                        "face": None if m.scores.face is None else float(m.scores.face),
