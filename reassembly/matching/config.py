@@ -69,8 +69,9 @@ class MatchConfig:
     face_propose: bool = True  # the faces propose candidate poses too (FaceEvidence.hypotheses)
     # > 0: the faces choose among candidates (those within this of the best face score, if that is at
     # least face_choose_min) and the outline terms pick the pose among them (pairwise._pick); 0: one
-    # mixed score decides.
-    face_choose_margin: float = 0.0
+    # mixed score decides. 0.1 set on the seed-5 tuning objects: panes' right pairs 0.54 -> 0.57, AUC
+    # 0.81 -> 0.83, placed 18 of 25 either way; dishes unchanged.
+    face_choose_margin: float = 0.1
     face_choose_min: float = 0.5
 
     def __post_init__(self) -> None:

@@ -16,8 +16,8 @@ def _cands() -> list[_Candidate]:
     return [wrong, near, right, untouched]
 
 
-def test_default_is_the_mixed_score() -> None:
-    assert _pick(_cands(), MatchConfig()).payload == ("near",)
+def test_mixed_score_alone_prefers_the_near_right_pose() -> None:
+    assert _pick(_cands(), MatchConfig(face_choose_margin=0.0)).payload == ("near",)
 
 
 def test_faces_choose_where_and_the_outline_the_pose() -> None:
@@ -25,7 +25,7 @@ def test_faces_choose_where_and_the_outline_the_pose() -> None:
     assert _pick(_cands(), cfg).payload == ("right",)
     # Faces that do not interlock anywhere (best face below face_choose_min) do not choose.
     weak = [_Candidate(c.key, c.outline_key, None if c.face is None else 0.3 * c.face, c.payload) for c in _cands()]
-    assert _pick(weak, cfg).payload == _pick(weak, MatchConfig()).payload
+    assert _pick(weak, cfg).payload == _pick(weak, MatchConfig(face_choose_margin=0.0)).payload
 
 
 def test_bad_margin_is_one_line() -> None:
