@@ -248,7 +248,17 @@ def _scene_source(cfg: Mapping[str, Any], lib: AssetLibrary, todo: list[int]):
 
         yield generate()
     finally:
+        # The worker handles, taken before shutdown clears them (private, but the executor offers no
+        # other): shutdown(wait=False) only asks the manager thread to send the workers their stop
+        # sentinel. Inside a loky worker that is exiting, the sentinel was seen to never arrive; the
+        # interpreter's exit then joined the idle prefetch worker for ever (a hung CI run).
+        procs = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.join(timeout=10.0)  # the running scene (1-2 s) is allowed to finish
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout=5.0)
 
 
 def _render_all(cfg: Mapping[str, Any], root: Path, todo: list[int], scenes, blender_render,
