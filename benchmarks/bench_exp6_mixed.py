@@ -36,6 +36,7 @@ from common import RESULTS, verification_summary, write_result  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
 from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo  # noqa: E402
+from reassembly.face_match import touched_outline  # noqa: E402
 from reassembly.face_store import EdgeProfile, FaceStore  # noqa: E402
 from reassembly.geometry import invert_transform  # noqa: E402
 from reassembly.matching import match_pair  # noqa: E402
@@ -92,18 +93,6 @@ def insert(db: FragmentDB, frags: list[SimFragment], fused: dict | None = None) 
                                  fused=None if fused is None else fused.get(f.id)))
 
 
-def _touched(contour_mm: np.ndarray, patches: list, tol_mm: float = 0.5) -> np.ndarray:
-    """Outline points within ``tol_mm`` of a column some press actually touched (the edge profile's flags)."""
-    from scipy.spatial import cKDTree
-
-    pts = [p.touched_points_mm() for p in patches]
-    pts = [q for q in pts if len(q)]
-    if not pts:
-        return np.zeros(len(contour_mm), dtype=bool)
-    d, _ = cKDTree(np.vstack(pts)).query(contour_mm, k=1)
-    return d < tol_mm
-
-
 def index_faces(db_path: Path, frags: dict[str, SimFragment], seed: int,
                 cfg: FacePressConfig | None = None) -> dict[str, dict]:
     """Indexing stage (b): side presses on every database fragment's fracture faces, stored in the DB file.
@@ -124,7 +113,7 @@ def index_faces(db_path: Path, frags: dict[str, SimFragment], seed: int,
             patches = sample_face_presses(f, np.random.default_rng([seed, 4, k]), cfg, contour_mm=contour,
                                           broken=broken, report=rep)
             rep["press_seconds"] = time.perf_counter() - t0
-            fs.put(fid, patches, EdgeProfile(contour, broken, _touched(contour, patches), rep))
+            fs.put(fid, patches, EdgeProfile(contour, broken, touched_outline(contour, patches), rep))
             reports[fid] = rep
     return reports
 

@@ -309,6 +309,18 @@ def face_score(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T
     return FaceScore(float(max(0.0, (w * c).sum() / w.sum())), len(found), float(w.sum()), found)
 
 
+def touched_outline(contour_mm: np.ndarray, patches: Sequence[FacePatch], tol_mm: float = 0.5) -> np.ndarray:
+    """Flags of the outline points within ``tol_mm`` of a column some press actually touched."""
+    from scipy.spatial import cKDTree
+
+    pts = [p.touched_points_mm() for p in patches]
+    pts = [q for q in pts if len(q)]
+    if not pts:
+        return np.zeros(len(contour_mm), dtype=bool)
+    d, _ = cKDTree(np.vstack(pts)).query(np.asarray(contour_mm, dtype=np.float64), k=1)
+    return d < tol_mm
+
+
 def _colocated(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, within_mm: float) -> bool:
     """Whether B's press centre lands within ``within_mm`` of A's under ``T_ab`` (top view)."""
     cb = T_ab[:2, :2] @ pb.centre_mm + T_ab[:2, 2]

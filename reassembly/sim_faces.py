@@ -20,7 +20,7 @@ from datagen.tactile_sim import Contact, SimConfig, sensor_axes, simulate_from_p
 from datagen.tactile_sim.depth import mesh_to_sensor_mm, rasterize_depth
 from reassembly import _validate as v
 from reassembly.edge_sampling import EdgeSamplingConfig, plan_edge_sampling
-from reassembly.face_match import FaceConfig, FacePatch, face_patch
+from reassembly.face_match import FaceConfig, FacePatch, face_patch, touched_outline
 from reassembly.geometry import vertex_lengths
 from reassembly.sim_scenes import SimFragment
 from reassembly.tactile import default_calibration, reconstruct
@@ -159,7 +159,7 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
                 out.append(patch)
 
     press_plan(plan, cfg)
-    first = _touched(contour, out)
+    first = touched_outline(contour, out)
     touched, n_retouch = first, 0
     for _ in range(cfg.retouch_passes):
         gaps = flags & ~touched
@@ -168,7 +168,7 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
         again = plan_edge_sampling(contour, gaps, cfg.plan)
         n_retouch += len(again.indices)
         press_plan(again, replace(cfg, depth_mm=cfg.retouch_depth_mm))
-        touched = _touched(contour, out)
+        touched = touched_outline(contour, out)
     if report is not None:
         report.update(plan.to_json())
         def share(m: np.ndarray) -> float:
@@ -180,13 +180,3 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
     return out
 
 
-def _touched(contour: np.ndarray, patches: list[FacePatch], tol_mm: float = 0.5) -> np.ndarray:
-    """Contour points within ``tol_mm`` of a touched column of some patch."""
-    from scipy.spatial import cKDTree
-
-    pts = [p.touched_points_mm() for p in patches]
-    pts = [p for p in pts if len(p)]
-    if not pts:
-        return np.zeros(len(contour), dtype=bool)
-    d, _ = cKDTree(np.vstack(pts)).query(contour, k=1)
-    return d < tol_mm

@@ -105,18 +105,6 @@ def index_pose_fragment(scene: SimScene, fid: str, rng: np.random.Generator, cfg
                        cfg.mm_per_px, offset, gt, flipped, placed["tilt_deg"], 0.0, meta)
 
 
-def touched_flags(contour_mm: np.ndarray, patches: list[Any], tol_mm: float = 0.5) -> np.ndarray:
-    """Outline points within ``tol_mm`` of a touched column of some patch (what the presses met)."""
-    from scipy.spatial import cKDTree
-
-    pts = [p.touched_points_mm() for p in patches]
-    pts = [p for p in pts if len(p)]
-    if not pts:
-        return np.zeros(len(contour_mm), dtype=bool)
-    d, _ = cKDTree(np.vstack(pts)).query(contour_mm, k=1)
-    return d < tol_mm
-
-
 def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
                 cfg: IndexConfig | None = None) -> list[IndexedFragment]:
     """Stage 1 over every fragment of ``scene``; records go into the FragmentDB at ``db_path``.
@@ -124,6 +112,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
     Each fragment's rows are written only once its presses are done (FragmentDB.insert and
     FaceStore.put are one transaction each), so a stopped run leaves no half-indexed fragment."""
     from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo
+    from reassembly.face_match import touched_outline
     from reassembly.face_store import EdgeProfile, FaceStore
     from reassembly.sim_faces import FacePressConfig, sample_face_presses
 
@@ -145,7 +134,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         broken = frag.fracture_flags(contour, tol)
         rep: dict[str, Any] = {}
         patches = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=broken, report=rep)
-        touched = touched_flags(contour, patches)
+        touched = touched_outline(contour, patches)
         lo, hi = frag.mesh_table.bounds[:, 2]
         rep.update({"fragment": fid, "patches": len(patches), "seconds": round(time.perf_counter() - t, 2),
                     "thickness_mm": round(float(hi - lo) * 1000.0, 3),  # measured at the station (its depth camera)
