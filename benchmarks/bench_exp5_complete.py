@@ -30,6 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, bootstrap_auc, verification_summary, write_result  # noqa: E402
 
+from core.materials import MATERIALS  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
 from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
@@ -46,7 +47,6 @@ from reassembly.sim_scenes import (  # noqa: E402
     true_neighbours,
     vision_contour,
 )
-from reassembly.types import MATERIALS  # noqa: E402
 
 PAPER = {"total_range": [0.852, 0.892],
          "rows": {"glass_pair1": [0.857, 0.814, 0.913, 0.859], "glass_pair2": [0.887, 0.908, 0.891, 0.892],

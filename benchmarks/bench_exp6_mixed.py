@@ -33,6 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, verification_summary, write_result  # noqa: E402
 
+from core.materials import MATERIALS  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
 from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo  # noqa: E402
@@ -56,7 +57,6 @@ from reassembly.sim_scenes import (  # noqa: E402
     true_neighbours,
     vision_contour,
 )
-from reassembly.types import MATERIALS  # noqa: E402
 
 PAPER = {"similar_look_case": {"top1": 0.5, "top3": 1.0, "mean_iou": 0.79, "fallback": "yes"},
          "unknown_fragment": {"top1": 0.0, "fallback": "yes"},

@@ -37,10 +37,10 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import RESULTS, bootstrap_auc, write_result  # noqa: E402
+from core.materials import MATERIALS  # noqa: E402
 from reassembly.face_match import best_free_agreement, face_score  # noqa: E402
 from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
 from reassembly.sim_scenes import break_object, gt_pair_transform, true_neighbours  # noqa: E402
-from reassembly.types import MATERIALS  # noqa: E402
 
 KINDS = ("dish", "pane", "bowl", "lid", "cup", "beaker", "wine_glass")
 

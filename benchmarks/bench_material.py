@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import RESULTS, write_result  # noqa: E402
 
-from reassembly.types import MATERIALS  # noqa: E402
+from core.materials import MATERIALS  # noqa: E402
 from training.checkpoint_io import model_from_checkpoint  # noqa: E402
 from training.datamodules.material import (  # noqa: E402
     FragmentRecord,

@@ -41,6 +41,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, machine  # noqa: E402
 
+from core.materials import MATERIALS  # noqa: E402
 from reassembly.database import SCHEMA_VERSION, TEMPLATE_POINTS, FragmentDB, FragmentRecord  # noqa: E402
 from reassembly.geometry import make_transform  # noqa: E402
 from reassembly.matching import match_pair  # noqa: E402
@@ -48,7 +49,6 @@ from reassembly.retrieval import RetrievalConfig, RetrievalResult, Retriever  # 
 from reassembly.retrieval_index import RetrievalIndex, index_for  # noqa: E402
 from reassembly.shape_align import ShapeTemplate  # noqa: E402
 from reassembly.synth import cut_disc, polygon_mask, random_polygon  # noqa: E402
-from reassembly.types import MATERIALS  # noqa: E402
 
 MPP = 0.25
 GENERATOR = "g1"  # bump when the synthetic fragments change: the cached databases are then rebuilt

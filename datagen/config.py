@@ -11,8 +11,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from core.materials import MATERIALS
 from datagen.ranges import ConfigError, as_range, check_weights, get_path
-from reassembly.types import MATERIALS
 
 LIGHT_TYPES = ("POINT", "AREA")
 CAMERA_MODES = ("overhead", "oblique")

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from core.materials import MATERIALS
 from datagen.ranges import uniform
-from reassembly.types import MATERIALS
 
 
 def _tint(rng: np.random.Generator, strength: float, hue: float | None = None) -> list[float]:

@@ -13,7 +13,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
-from reassembly.types import MATERIALS
+from core.materials import MATERIALS
 from training.runner import (
     best_checkpoint,
     build_trainer,

@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import trimesh
 
+from core.tactile import TactileProfile, edge_mask
 from datagen.tactile_sim.contact import Contact
 from datagen.tactile_sim.depth import penetration_from_mesh
 from datagen.tactile_sim.gel import (
@@ -22,8 +23,6 @@ from datagen.tactile_sim.markers import MarkerSpec, displaced_markers, marker_at
 from datagen.tactile_sim.material import MaterialTactile, apply_material, material_params
 from datagen.tactile_sim.optics import LambertianOptics, Optics, sample_lambertian_params
 from datagen.tactile_sim.sensor import MINI, SensorSpec
-from reassembly.tactile.masks import edge_mask
-from reassembly.types import TactileProfile
 
 
 @dataclass(frozen=True)

@@ -33,9 +33,9 @@ def find_taxim_calibration(name: str = "gelsight_mini") -> Path | None:
             return folder
     if name == "gelsight_mini":
         # The fetch-and-cache copy of the same files (reassembly.tactile.taxim_data; never downloads here).
-        from reassembly.tactile.taxim_data import cache_dir
+        from core.tactile import taxim_cache_dir
 
-        folder = cache_dir()
+        folder = taxim_cache_dir()
         if (folder / "polycalib.npz").is_file() and (folder / "dataPack.npz").is_file():
             return folder
     return None

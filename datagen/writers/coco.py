@@ -11,12 +11,12 @@ from typing import Any
 import numpy as np
 from pycocotools import mask as mask_utils
 
+from core.materials import MATERIALS
 from datagen.writers.atomic import atomic_write_json
 from datagen.writers.layout import COCO_JSON, DATASET_JSON, IMAGES_DIR, DatasetFileError
 from datagen.writers.meta import MetaError, instance_stats, validate_meta
 from datagen.writers.readers import read_json
 from datagen.writers.sample import list_complete_stems, read_instances, read_meta
-from reassembly.types import MATERIALS
 
 CATEGORY_IDS: dict[str, int] = {name: i + 1 for i, name in enumerate(MATERIALS)}
 SUPERCATEGORY = "transparent_fragment"

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from core.materials import MATERIALS
 from datagen.writers.layout import check_stem
-from reassembly.types import MATERIALS
 
 CAMERA_MODES: tuple[str, ...] = ("overhead", "oblique")
 SHAPE_CLASSES: tuple[str, ...] = ("planar", "curved", "irregular")  # paper section III-A

@@ -50,7 +50,7 @@ def constant_classifier(path: str | Path, label_index: int = 0, n_classes: int =
     import onnx
     from onnx import TensorProto, helper
 
-    from reassembly.types import MATERIALS
+    from core.materials import MATERIALS
 
     x = helper.make_tensor_value_info("visual", TensorProto.FLOAT, ["batch", 3, 64, 64])
     y = helper.make_tensor_value_info("logits", TensorProto.FLOAT, ["batch", n_classes])

@@ -6,14 +6,11 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from core.tactile import edge_mask  # the simulator's ground truth uses the same rule
+
+__all__ = ["edge_mask", "level_edge_mask", "threshold_contact"]
+
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
-
-
-def edge_mask(contact: np.ndarray) -> np.ndarray:
-    """Contact pixels with a 4-neighbour outside the contact: the one-pixel contact boundary."""
-    contact = np.asarray(contact, dtype=bool)
-    # border_value=0: contact touching the frame edge counts as boundary there too.
-    return contact & ~ndimage.binary_erosion(contact, structure=_CROSS, border_value=0)
 
 
 def level_edge_mask(height_mm: np.ndarray, contact: np.ndarray, level: float = 0.5,

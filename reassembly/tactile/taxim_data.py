@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -28,6 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from core.tactile import taxim_cache_dir
 from reassembly.tactile.errors import TactileInputError
 
 TAXIM_VERSION = "1.4.1"
@@ -55,8 +55,8 @@ class TaximDataUnavailable(RuntimeError):
 
 
 def cache_dir() -> Path:
-    root = os.environ.get("TRANSFRAG_CACHE")
-    return (Path(root) if root else Path.home() / ".cache" / "transfrag") / "taxim"
+    """``$TRANSFRAG_CACHE/taxim`` or ``~/.cache/transfrag/taxim`` (core's, which datagen's optics reads too)."""
+    return taxim_cache_dir()
 
 
 def _cached(folder: Path) -> bool:

@@ -30,11 +30,11 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 from torchvision.transforms import v2
 
+from core.materials import MATERIALS
 from datagen.tactile_io import frame_paths, list_tactile_frames, resolve_tactile_root
 from datagen.writers.layout import DatasetFileError
 from datagen.writers.readers import read_gray_png, read_json, read_png
 from datagen.writers.sample import list_complete_stems, sample_paths
-from reassembly.types import MATERIALS
 from training.datamodules.transforms import IMAGENET_MEAN, IMAGENET_STD
 from training.errors import TransFragInputError
 from training.infer.material_onnx import TACTILE_MEAN, TACTILE_STD, center_square, crop_fragment, resize_square

@@ -28,8 +28,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from core.materials import MATERIALS
 from reassembly.tactile.learned_mask import INPUT_SCALE, default_mean_std, resize_pair, stack_channels
-from reassembly.types import MATERIALS
 from training.errors import TransFragInputError
 
 _CONTACT_SUFFIX = re.compile(r"_c[0-9]{3,}$")

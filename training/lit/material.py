@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from reassembly.types import MATERIALS
+from core.materials import MATERIALS
 from training.models import build_model
 
 
