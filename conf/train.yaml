@@ -7,6 +7,8 @@ defaults:
   - trainer: default
   - callbacks: default
   - logger: many
+  - paths: default               # paths.output_dir (conf/paths/)
+  - hydra: default               # run/sweep folders (conf/hydra/)
   - experiment: paper  # paper settings (table I) are the default experiment
   - hparams_search: null
 
@@ -46,15 +48,3 @@ postprocess:
   min_speck_area: 32
   min_fragment_area: 200
   max_fragments: 0
-
-paths:
-  output_dir: ${hydra:runtime.output_dir}
-
-hydra:
-  run:
-    dir: outputs/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: multirun/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}   # each sweep job writes its own output dir
-  job:
-    chdir: false

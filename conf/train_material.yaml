@@ -7,6 +7,8 @@ defaults:
   - trainer: default
   - callbacks: default
   - logger: many
+  - paths: default              # paths.output_dir (conf/paths/)
+  - hydra: default              # run/sweep folders (conf/hydra/); the sweep subdir is overridden below
   - _self_                    # below the shared groups so the checkpoint monitor below wins
   - experiment: material_paper
 
@@ -42,14 +44,6 @@ callbacks:
     monitor: val/acc
     mode: max
 
-paths:
-  output_dir: ${hydra:runtime.output_dir}
-
 hydra:
-  run:
-    dir: outputs/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: multirun/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}_${model.variant}
-  job:
-    chdir: false
+    subdir: ${hydra.job.num}_${model.variant}   # the ablation's jobs are named by their variant

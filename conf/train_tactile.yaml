@@ -7,6 +7,8 @@ defaults:
   - trainer: default
   - callbacks: default
   - logger: many
+  - paths: default               # paths.output_dir (conf/paths/)
+  - hydra: default               # run/sweep folders (conf/hydra/)
   - experiment: tactile_paper   # paper-ish settings; tactile_smoke = a tiny CPU run
   - hparams_search: null
 
@@ -41,15 +43,3 @@ export:
     seed: 0
     atol: 1.0e-3
     max_mask_disagreement: 0.001
-
-paths:
-  output_dir: ${hydra:runtime.output_dir}
-
-hydra:
-  run:
-    dir: outputs/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: multirun/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false
