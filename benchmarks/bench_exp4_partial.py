@@ -35,7 +35,7 @@ from common import RESULTS, write_result  # noqa: E402
 
 from reassembly.geometry import apply_transform, iou, mask_to_contour  # noqa: E402
 from reassembly.partial import gap_fit, reassemble_partial, refit_primitive  # noqa: E402
-from reassembly.sim_scenes import (  # noqa: E402
+from simworld.scenes import (  # noqa: E402
     SimFragment,
     break_object,
     degrade_mask,
@@ -112,7 +112,7 @@ def run_case(idx: int, kind: str, material: str, seed: int, mpp: float, noise_px
         mask, off = render_silhouette(v, placed["table"].faces, mpp)
         # ground truth px -> body px: new view mm -> old view mm -> object mm -> body mm, in px units
         old = np.asarray(local.vertices)[:, :2] * 1000.0 - p.offset_mm
-        from reassembly.sim_scenes import _fit_rigid_2d
+        from simworld.scenes import _fit_rigid_2d
         flip = bool(placed["pose"][2, 2] < 0)
         to_old, _ = _fit_rigid_2d(v[:, :2] - off, old, allow_reflection=flip)
         S, Si = np.diag([mpp, mpp, 1.0]), np.diag([1 / mpp, 1 / mpp, 1.0])

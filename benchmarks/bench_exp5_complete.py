@@ -33,8 +33,8 @@ from common import RESULTS, bootstrap_auc, verification_summary, write_result  #
 from core.materials import MATERIALS  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
-from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
-from reassembly.sim_scenes import (  # noqa: E402
+from simworld.face_presses import FacePressConfig, sample_face_presses  # noqa: E402
+from simworld.scenes import (  # noqa: E402
     MATERIAL_MODELS,
     SimObject,
     TactileSampling,

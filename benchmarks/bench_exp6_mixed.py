@@ -9,7 +9,7 @@ database. Each is identified by visual retrieval with the paper's fallback; the 
 tactile material classifier is an oracle that is right with probability --classifier-accuracy
 (no trained classifier runs here). Identified fragments are then reassembled per parent object
 from their database contours (assembly planning) and compared with the ground truth. At indexing every
-database fragment also gets side presses on its fracture faces (reassembly.sim_faces), stored with
+database fragment also gets side presses on its fracture faces (simworld.face_presses), stored with
 reassembly.face_store in the database file; the visual-tactile assembly runs again with the stored face
 patches (visual_tactile_faces). Retrieval never reads them.
 
@@ -43,8 +43,8 @@ from reassembly.geometry import invert_transform  # noqa: E402
 from reassembly.matching import match_pair  # noqa: E402
 from reassembly.retrieval import RetrievalConfig, Retriever  # noqa: E402
 from reassembly.shape_align import AlignConfig  # noqa: E402
-from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
-from reassembly.sim_scenes import (  # noqa: E402
+from simworld.face_presses import FacePressConfig, sample_face_presses  # noqa: E402
+from simworld.scenes import (  # noqa: E402
     SimFragment,
     SimObject,
     TactileSampling,

@@ -2,7 +2,7 @@
 
 Diagnosis before building (issue 12, item 2): every fragment of ``--objects`` broken objects (six kinds,
 five materials) is side-pressed along its broken outline with the simulated GelSight Mini
-(``reassembly.sim_faces``: the gel vertical against the fracture face, the frame rendered and then
+(``simworld.face_presses``: the gel vertical against the fracture face, the frame rendered and then
 reconstructed as a real one would be, the robot's pose error 0.3 mm / 1 deg). Each press becomes a
 face patch (high-passed relief, ``reassembly.face_match``). Then:
 
@@ -39,8 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.common import RESULTS, bootstrap_auc, write_result  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
 from reassembly.face_match import best_free_agreement, face_score  # noqa: E402
-from reassembly.sim_faces import FacePressConfig, sample_face_presses  # noqa: E402
-from reassembly.sim_scenes import break_object, gt_pair_transform, true_neighbours  # noqa: E402
+from simworld.face_presses import FacePressConfig, sample_face_presses  # noqa: E402
+from simworld.scenes import break_object, gt_pair_transform, true_neighbours  # noqa: E402
 
 KINDS = ("dish", "pane", "bowl", "lid", "cup", "beaker", "wine_glass")
 

@@ -6,9 +6,9 @@ indexing station: face up as it lay in the intact object (the most stable restin
 it), at a seeded yaw. There
 
 * it is imaged top down at ``mm_per_px`` (the silhouette of the true mesh; ``mask_noise_mm`` > 0
-  degrades it with exp5's smooth boundary noise, ``reassembly.sim_scenes.degrade_mask``);
+  degrades it with exp5's smooth boundary noise, ``simworld.scenes.degrade_mask``);
 * its broken outline is planned with ``reassembly.edge_sampling.plan_edge_sampling`` and pressed with
-  simulated side presses (``reassembly.sim_faces.sample_face_presses``: the GelSight simulator on the
+  simulated side presses (``simworld.face_presses.sample_face_presses``: the GelSight simulator on the
   mesh, the fracture faces carrying the object's relief, frames reconstructed like real ones, the
   robot's press-pose error in the poses it keeps);
 * the mask goes into ``FragmentDB`` and the face patches and the edge profile (outline, broken and
@@ -38,7 +38,7 @@ from hardware.sim.scene import SimScene
 class IndexConfig:
     mm_per_px: float = 0.25  # the indexing image's scale (exp5's)
     mask_noise_mm: float = 0.0  # boundary noise of the indexing image (0: exact silhouette)
-    presses: Any = None  # reassembly.sim_faces.FacePressConfig (None: its defaults)
+    presses: Any = None  # simworld.face_presses.FacePressConfig (None: its defaults)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
@@ -52,7 +52,7 @@ class IndexedFragment:
     """One fragment as stage 1 left it: the benchmark-world fragment (index pose) and what was stored."""
 
     id: str
-    frag: Any  # reassembly.sim_scenes.SimFragment at the indexing station
+    frag: Any  # simworld.scenes.SimFragment at the indexing station
     contour_mm: np.ndarray  # stored outline (mask frame)
     broken: np.ndarray
     touched: np.ndarray
@@ -73,7 +73,7 @@ def _relief(scene: SimScene, object_id: str | None, material: str | None) -> Any
 
 def index_pose_fragment(scene: SimScene, fid: str, rng: np.random.Generator, cfg: IndexConfig,
                         relief: Any) -> Any:
-    """The generator's fragment ``fid`` laid at the indexing station, as a ``reassembly.sim_scenes.SimFragment``.
+    """The generator's fragment ``fid`` laid at the indexing station, as a ``simworld.scenes.SimFragment``.
 
     ``gt_pose`` maps its stored-mask mm to the intact object's mm (a 2D fit of the vertices: exact for a
     piece lying flat as it lay in the object)."""
@@ -81,7 +81,7 @@ def index_pose_fragment(scene: SimScene, fid: str, rng: np.random.Generator, cfg
 
     from datagen.tactile_io import load_fragment_mesh
     from hardware.sim.oracle import rigid_fit_2d
-    from reassembly.sim_scenes import SimFragment, degrade_mask, place_fragment, render_silhouette
+    from simworld.scenes import SimFragment, degrade_mask, place_fragment, render_silhouette
 
     f = scene.fragments[fid]
     mesh, labels = load_fragment_mesh(scene.root / "meshes" / f"{fid}.ply")
@@ -114,7 +114,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
     from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo
     from reassembly.face_match import touched_outline
     from reassembly.face_store import EdgeProfile, FaceStore
-    from reassembly.sim_faces import FacePressConfig, sample_face_presses
+    from simworld.face_presses import FacePressConfig, sample_face_presses
 
     cfg = cfg or IndexConfig()
     presses = cfg.presses or FacePressConfig()
@@ -140,7 +140,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
                     "thickness_mm": round(float(hi - lo) * 1000.0, 3),  # measured at the station (its depth camera)
                     "broken_points": int(broken.sum()), "touched_broken_points": int((touched & broken).sum())})
         profile = EdgeProfile(contour, broken, touched, rep)
-        rep["measured_coverage"] = profile.coverage()  # of the stored outline (sim_faces: the same 0.5 mm rule)
+        rep["measured_coverage"] = profile.coverage()  # of the stored outline (face_presses: the same 0.5 mm rule)
         with FragmentDB(db_path) as db:
             if fid in db:
                 raise ValueError(f"indexing: fragment {fid} is already in {db_path}; index into a fresh database")

@@ -1,7 +1,7 @@
 """The oracle segmenter with segmentation-like mask errors (the demo's ``--mask-noise-mm``).
 
 Each true instance mask's boundary is moved in and out by a smooth random field of standard deviation
-``amplitude_mm`` (``reassembly.sim_scenes.degrade_mask``: exp5's noise model, 12 px correlation
+``amplitude_mm`` (``simworld.scenes.degrade_mask``: exp5's noise model, 12 px correlation
 length), converted to camera pixels at the table; where two degraded masks overlap the later instance
 keeps the pixel. Seeded, so a demo run is reproducible; labelled as what it is in every output.
 """
@@ -21,7 +21,7 @@ NOISY_NOTE = ("ORACLE segmenter with mask noise: ground-truth instance masks deg
 
 def degraded_instances(instances: np.ndarray, amplitude_px: float, rng: np.random.Generator) -> np.ndarray:
     """The instance map with every instance's mask degraded (0 stays background)."""
-    from reassembly.sim_scenes import degrade_mask
+    from simworld.scenes import degrade_mask
 
     if not (np.isfinite(amplitude_px) and amplitude_px >= 0):
         raise ValueError(f"degraded_instances.amplitude_px: must be a finite number >= 0, got {amplitude_px!r}")

@@ -11,8 +11,8 @@ import pytest
 
 from reassembly.database import FragmentDB
 from reassembly.face_store import FaceStore
-from reassembly.sim_faces import FacePressConfig
-from reassembly.sim_scenes import break_object, replace_on_table
+from simworld.face_presses import FacePressConfig
+from simworld.scenes import break_object, replace_on_table
 
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
 

@@ -12,8 +12,8 @@ import pytest
 
 from reassembly.face_match import face_score
 from reassembly.geometry import make_transform
-from reassembly.sim_faces import FacePressConfig, sample_face_presses
-from reassembly.sim_scenes import break_object, gt_pair_transform, true_neighbours
+from simworld.face_presses import FacePressConfig, sample_face_presses
+from simworld.scenes import break_object, gt_pair_transform, true_neighbours
 
 
 @pytest.fixture(scope="module")

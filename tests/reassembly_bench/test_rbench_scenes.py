@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from reassembly.geometry import apply_transform, invert_transform
-from reassembly.sim_scenes import (
+from simworld.scenes import (
     break_object,
     degrade_mask,
     fused_contour,
@@ -77,7 +77,7 @@ def test_degrade_mask_changes_boundary_only() -> None:
 
 def test_tactile_presses_register_on_the_broken_outline(pane) -> None:
     f = max(pane.fragments, key=lambda x: x.mask.sum())
-    from reassembly.sim_scenes import TactileSampling
+    from simworld.scenes import TactileSampling
     profs = sample_edge_profiles(f, np.random.default_rng(5), TactileSampling(spacing_mm=25.0))
     assert profs and all(p.pose is not None for p in profs)
     fused = fused_contour(f, profs)

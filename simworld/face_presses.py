@@ -1,4 +1,4 @@
-"""Simulated side presses on the fracture faces of a ``SimFragment`` (benchmark world, like sim_scenes).
+"""Simulated side presses on the fracture faces of a ``SimFragment`` (see :mod:`simworld.scenes`).
 
 The gripper's gel is held vertical and pressed horizontally against the broken edge, as the rig does
 (``reassembly.side_press``): it images the fracture face across the thickness and along the edge. The
@@ -22,8 +22,8 @@ from reassembly import _validate as v
 from reassembly.edge_sampling import EdgeSamplingConfig, plan_edge_sampling
 from reassembly.face_match import FaceConfig, FacePatch, face_patch, touched_outline
 from reassembly.geometry import vertex_lengths
-from reassembly.sim_scenes import SimFragment
 from reassembly.tactile import default_calibration, reconstruct
+from simworld.scenes import SimFragment
 
 
 @dataclass

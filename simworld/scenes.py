@@ -49,13 +49,16 @@ FLAT_RANGES: dict[str, dict[str, tuple[float, float]]] = {
 
 @dataclass(frozen=True)
 class MaterialModel:
-    """How a material changes the simulated fragment.
+    """How a material changes the simulated fragment's geometry.
 
-    The GelSight simulator models a rigid indenter, so the material does not enter the tactile
-    physics; what differs between glass, acrylic, crystal and plastic in the simulation is the
-    fracture surface (brittle glass and crystal break with fine, sharp waviness, acrylic and
-    plastic with coarser, larger-amplitude tearing) and the object's thickness. These values are a
-    modelling assumption, not measurements.
+    Here: the fracture surface (brittle glass and crystal break with fine, sharp waviness, acrylic
+    and plastic with coarser, larger-amplitude tearing) and the object's thickness; the fracture
+    faces' fine relief is scaled per material too (``datagen.geometry.relief.RELIEF_AMPLITUDE_MM``).
+    The material can also enter the tactile physics: ``SimConfig.material`` makes the GelSight
+    simulator round the edges, add conchoidal ripples and micro-roughness, and let a compliant
+    fragment yield (``datagen.tactile_sim.material``). The presses of :class:`TactileSampling` use
+    ``TactileSampling.sim``, whose default leaves ``material`` at None (the geometry-only
+    simulator). These values are a modelling assumption, not measurements.
     """
 
     jagged_amplitude_m: float
@@ -246,7 +249,7 @@ def _sim_fragment(frag_id: str, parent: str, material: str, kind: str, frag, rng
     obj_mm = trimesh.transform_points(frag.mesh.vertices, frag.to_parent)[:, :2] * 1000.0
     flipped = bool((placed["pose"][:3, :3] @ frag.to_parent[:3, :3].T)[2, 2] < 0)
     gt, rms = _fit_rigid_2d(v_mm[:, :2] - offset, obj_mm, allow_reflection=flipped)
-    # 3D ground truth for the side-press simulation (reassembly.sim_faces): table -> object frame, and
+    # 3D ground truth for the side-press simulation (simworld.face_presses): table -> object frame, and
     # which faces are broken (the relief lives on those).
     table_to_object = frag.to_parent @ np.linalg.inv(placed["pose"])
     meta = {"n_faces": len(table.faces), "table_to_object": table_to_object,
