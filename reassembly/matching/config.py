@@ -1,7 +1,7 @@
 """Configuration of pairwise contour matching (weights, sigmas, search parameters)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from reassembly import _validate as v
 
@@ -17,6 +17,9 @@ class MatchConfig:
     w_edge: float = 0.4
     w_grad: float = 0.3
     w_height: float = 0.3
+    # Registered score terms beyond the paper's three (matching/terms.py: register_term), name -> weight.
+    # All weights together (w_edge + w_grad + w_height + these) sum to 1.
+    extra_terms: dict[str, float] = field(default_factory=dict)
     edge_scale_mm: float = 1.0  # s_edge = exp(-mean NN distance / edge_scale_mm); 1 mm = the paper's form
     sigma_phi: float = 0.5  # rad, dominant-angle term of s_grad
     sigma_h: float = 0.5  # histogram L2 term of s_grad
@@ -74,8 +77,30 @@ class MatchConfig:
     face_choose_margin: float = 0.1
     face_choose_min: float = 0.5
 
+    def term_weights(self) -> tuple[tuple[str, float], ...]:
+        """(term name, weight) of every term S(T) averages: the paper's three, then the extra terms."""
+        return (("edge", self.w_edge), ("grad", self.w_grad), ("height", self.w_height),
+                *((str(n), float(w)) for n, w in self.extra_terms.items()))
+
+    def _check_term_weights(self) -> None:
+        if not self.extra_terms:
+            v.weights_sum_to_one(self, "w_edge", "w_grad", "w_height")
+            return
+        v.unit_interval(self, "w_edge", "w_grad", "w_height")
+        if not isinstance(self.extra_terms, dict):
+            v.fail(self, "extra_terms", "must be a mapping of term name -> weight", self.extra_terms)
+        for name, w in self.extra_terms.items():
+            if name in ("edge", "grad", "height"):
+                v.fail(self, "extra_terms", f"{name!r} is one of the paper's terms: set w_{name} instead", name)
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 <= float(w) <= 1.0:
+                v.fail(self, "extra_terms", f"weight of {name!r} must be a number in [0, 1]", w)
+        total = sum(w for _, w in self.term_weights())
+        if abs(total - 1.0) > 1e-6:
+            v.fail(self, "extra_terms", f"weights w_edge + w_grad + w_height + extra_terms must sum to 1 "
+                   f"(sum is {total:.6g})", self.extra_terms)
+
     def __post_init__(self) -> None:
-        v.weights_sum_to_one(self, "w_edge", "w_grad", "w_height")
+        self._check_term_weights()
         v.positive(self, "edge_scale_mm", "sigma_phi", "sigma_h", "window_mm", "delta", "contact_tol_mm",
                    "window_len_mm", "window_stride_mm", "max_window_rms_mm", "angle_bin_deg", "translation_bin_mm",
                    "icp_max_dist_mm", "overlap_raster_mm", "junction_tol_mm", "junction_angle_deg",

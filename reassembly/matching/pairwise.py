@@ -18,12 +18,9 @@ from reassembly.geometry import apply_transform, outline_overlap, rotation_part
 from reassembly.icp import icp_2d
 from reassembly.matching.candidates import hypotheses
 from reassembly.matching.config import MatchConfig
-from reassembly.matching.edge import edge_score_from_distances
 from reassembly.matching.edgeset import EdgeSet, edge_set_from_contour, edge_set_from_profile
 from reassembly.matching.face import FaceEvidence
 from reassembly.matching.flip import complement_gradients, flip_profile
-from reassembly.matching.gradient import gradient_score
-from reassembly.matching.height import complementary_distance, height_range_ratio, height_score, profile_extrema
 from reassembly.matching.line import line_centred, line_hypotheses
 from reassembly.matching.rim import (
     _circles_compatible,
@@ -35,6 +32,7 @@ from reassembly.matching.rim import (
     rim_refine,
     rim_sweep_hypotheses,
 )
+from reassembly.matching.terms import BUILTIN_TERMS, Contact, evaluate_terms, weighted_total
 from reassembly.types import TactileProfile
 
 
@@ -49,9 +47,13 @@ class ScoreBreakdown:
     overlap: float  # outline overlap area / smaller outline area (0 if outlines are unknown)
     n_contact: int
     face: float | None = None  # fracture-face relief interlock (matching/face.py); None: no facing side presses
+    extra: dict[str, float | None] = field(default_factory=dict)  # registered terms beyond the paper's three
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if not self.extra:  # the paper's terms only: the record keeps the shape it always had
+            d.pop("extra")
+        return d
 
 
 @dataclass
@@ -70,20 +72,6 @@ class PairMatch:
         return self.scores.total * self.scores.coverage
 
 
-def _run_extrema(es: EdgeSet, sel: np.ndarray, cfg: MatchConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Extrema of the height profile along each run, restricted to the selected (contact) points."""
-    mx, mn = [], []
-    for run in es.runs:
-        r = run[sel[run]]
-        if len(r) < 3:
-            continue
-        imax, imin = profile_extrema(es.height[r], cfg.extrema_k, cfg.extrema_prominence)
-        mx.append(r[imax])
-        mn.append(r[imin])
-    empty = np.zeros(0, int)
-    return (np.concatenate(mx) if mx else empty), (np.concatenate(mn) if mn else empty)
-
-
 def _overlap(A: EdgeSet, B: EdgeSet, T: np.ndarray, raster_mm: float) -> float:
     if A.outline is None or B.outline is None:
         return 0.0
@@ -91,7 +79,10 @@ def _overlap(A: EdgeSet, B: EdgeSet, T: np.ndarray, raster_mm: float) -> float:
 
 
 def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> ScoreBreakdown:
-    """The paper's S(T) for edge set B moved by T onto edge set A, over the points in contact."""
+    """The paper's S(T) for edge set B moved by T onto edge set A, over the points in contact.
+
+    S(T) is the weighted mean of the registered terms (``matching/terms.py``) that ``cfg`` weights.
+    """
     Bp = apply_transform(T, B.points)
     Bg = B.gradient @ rotation_part(T).T
     d, j = cKDTree(Bp).query(A.points, k=1)
@@ -100,26 +91,8 @@ def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> 
     overlap = _overlap(A, B, T, cfg.overlap_raster_mm)
     if n_contact == 0:
         return ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, overlap, 0)
-    edge = edge_score_from_distances(d[contact], cfg.edge_scale_mm)
-    pairs = np.column_stack([np.nonzero(contact)[0], j[contact]])
-    grad = gradient_score(A.points, A.gradient, Bp, Bg, pairs, cfg.window_mm, cfg.sigma_phi, cfg.sigma_h,
-                          cfg.n_bins, cfg.gradient_one_sided_as_mismatch)
-    # Height: extrema along A's contact part and along B's matched part.
-    height = None
-    b_sel = np.zeros(len(B.points), dtype=bool)
-    b_sel[j[contact]] = True
-    hA, hB = A.height[contact], B.height[b_sel]
-    if np.isfinite(hA).sum() >= 3 and np.isfinite(hB).sum() >= 3:
-        amax, amin = _run_extrema(A, contact, cfg)
-        bmax, bmin = _run_extrema(B, b_sel, cfg)
-        if cfg.complementary:
-            dist = complementary_distance(A.points[amax], A.points[amin], Bp[bmax], Bp[bmin])
-        else:  # like-for-like surfaces: peaks meet peaks
-            dist = complementary_distance(A.points[amax], A.points[amin], Bp[bmin], Bp[bmax])
-        height = height_score(dist, height_range_ratio(hA, hB), cfg.alpha, cfg.delta)
-    terms = [(cfg.w_edge, edge), (cfg.w_grad, grad), (cfg.w_height, height)]
-    wsum = sum(w for w, s in terms if s is not None)
-    total = sum(w * s for w, s in terms if s is not None) / wsum if wsum > 0 else edge
+    values = evaluate_terms(Contact(A, B, T, Bp, Bg, d, j, contact, cfg))
+    total = weighted_total(values, cfg.term_weights())
     # Contact length: arc length of A's contact points, run by run.
     contact_mm = 0.0
     for run in A.runs:
@@ -128,7 +101,9 @@ def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> 
             seg = np.linalg.norm(np.diff(A.points[r], axis=0), axis=1)
             contact_mm += float(seg[seg < 3 * cfg.contact_tol_mm].sum())
     coverage = n_contact / min(len(A.points), len(B.points))
-    return ScoreBreakdown(edge, grad, height, float(total), float(min(coverage, 1.0)), contact_mm, overlap, n_contact)
+    extra = {n: values[n] for n in values if n not in BUILTIN_TERMS}
+    return ScoreBreakdown(values["edge"], values["grad"], values["height"], float(total), float(min(coverage, 1.0)),
+                          contact_mm, overlap, n_contact, extra=extra)
 
 
 def _with_face(sb: ScoreBreakdown, T: np.ndarray, faces: FaceEvidence | None, cfg: MatchConfig) -> ScoreBreakdown:
