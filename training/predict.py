@@ -13,7 +13,8 @@ import cv2
 import numpy as np
 
 from training import fileio
-from training.datamodules.datasets import IMAGE_EXTS, read_image
+from training.datamodules.datasets import read_image
+from training.datamodules.discovery import image_files
 from training.errors import TransFragInputError, check_device, check_threshold
 
 
@@ -21,7 +22,7 @@ def list_images(path: Path) -> list[Path]:
     if path.is_file():
         return [path]
     if path.is_dir():
-        imgs = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTS)
+        imgs = image_files(path)
         if imgs:
             return imgs
         raise TransFragInputError(f"--input {path}: no .png/.jpg images in this directory")

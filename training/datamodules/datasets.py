@@ -15,9 +15,16 @@ from typing import Any
 import cv2
 import numpy as np
 
+from training.datamodules.discovery import (
+    SPLITS,
+    check_fractions,
+    cut_permuted,
+    discover_layout,
+    image_files,
+    read_split_file,
+    val_test_counts,
+)
 from training.errors import TransFragInputError
-
-IMAGE_EXTS = (".png", ".jpg", ".jpeg")
 
 
 @dataclass(frozen=True)
@@ -43,20 +50,8 @@ def detect_layout(root: Path) -> str:
 
 def discover(root: str | Path, layout: str = "auto") -> list[Sample]:
     """All complete samples under ``root``, sorted by stem for a reproducible order."""
-    root = Path(root).expanduser()
-    if not root.is_dir():
-        raise TransFragInputError(f"data.root={root}: directory does not exist")
-    if layout == "auto":
-        layout = detect_layout(root)
-    if layout == "ours":
-        samples = _discover_ours(root)
-    elif layout == "transfrag27k":
-        samples = _discover_27k(root)
-    else:
-        raise TransFragInputError(f"data.layout={layout!r} must be auto, ours or transfrag27k")
-    if not samples:
-        raise TransFragInputError(f"data.root={root}: no complete samples found (layout {layout})")
-    return samples
+    return discover_layout(root, layout, detect_layout, {"ours": _discover_ours, "transfrag27k": _discover_27k},
+                           "samples")
 
 
 def _discover_ours(root: Path) -> list[Sample]:
@@ -82,7 +77,7 @@ def _discover_27k(root: Path) -> list[Sample]:
         ann = rgb.parent / "anno_mask"
         if not ann.is_dir():
             raise TransFragInputError(f"{rgb}: sibling anno_mask/ directory is missing")
-        for img in sorted(p for p in rgb.iterdir() if p.suffix.lower() in IMAGE_EXTS):
+        for img in image_files(rgb):
             msk = ann / f"{img.stem}.npy"
             if msk.is_file():
                 out.append(Sample(img, msk, {"source": str(rgb.parent.relative_to(root))}))
@@ -138,26 +133,10 @@ def split_samples(
     """Train/val/test split, either from a JSON split file ``{"train": [stems], ...}`` or a seeded
     permutation of the sorted stems (so the same seed gives the same split on every machine)."""
     if split_file:
-        p = Path(split_file)
-        if not p.is_file():
-            raise TransFragInputError(f"data.split_file={p}: no such file")
-        spec = json.loads(p.read_text())
+        ids = read_split_file(split_file, {s.stem for s in samples}, "stem")
         by_stem = {s.stem: s for s in samples}
-        out = {}
-        for name in ("train", "val", "test"):
-            missing = [st for st in spec.get(name, []) if st not in by_stem]
-            if missing:
-                raise TransFragInputError(f"{p}: {name} lists unknown stem {missing[0]!r}")
-            out[name] = [by_stem[st] for st in spec.get(name, [])]
-        return out
-    if abs(sum(fractions) - 1.0) > 1e-6:
-        raise TransFragInputError(f"data.split={list(fractions)} must sum to 1")
-    order = np.random.default_rng(seed).permutation(len(samples))
-    n_val = int(round(fractions[1] * len(samples)))
-    n_test = int(round(fractions[2] * len(samples)))
-    if len(samples) >= 3:  # tiny datasets still get at least one val sample
-        n_val = max(n_val, 1)
-    val = [samples[i] for i in order[:n_val]]
-    test = [samples[i] for i in order[n_val : n_val + n_test]]
-    train = [samples[i] for i in order[n_val + n_test :]]
-    return {"train": train, "val": val, "test": test}
+        return {name: [by_stem[st] for st in ids[name]] for name in SPLITS}
+    check_fractions(fractions)
+    n_val, n_test = val_test_counts(len(samples), fractions, test_at_least_one=False)
+    parts = cut_permuted(samples, np.random.default_rng(seed), {"val": n_val, "test": n_test}, rest="train")
+    return {name: parts[name] for name in SPLITS}

@@ -15,7 +15,6 @@ three ablation variants see exactly the same train/val/test fragments.
 """
 from __future__ import annotations
 
-import json
 import logging
 from collections import Counter, defaultdict
 from collections.abc import Sequence
@@ -35,14 +34,20 @@ from datagen.tactile_io import frame_paths, list_tactile_frames, resolve_tactile
 from datagen.writers.layout import DatasetFileError
 from datagen.writers.readers import read_gray_png, read_json, read_png
 from datagen.writers.sample import list_complete_stems, sample_paths
+from training.datamodules.discovery import (
+    SPLITS,
+    check_fractions,
+    cut_permuted,
+    discover_layout,
+    image_files,
+    read_split_file,
+)
 from training.datamodules.transforms import IMAGENET_MEAN, IMAGENET_STD
 from training.errors import TransFragInputError
 from training.infer.material_onnx import TACTILE_MEAN, TACTILE_STD, center_square, crop_fragment, resize_square
 
 log = logging.getLogger(__name__)
 
-IMAGE_EXTS = (".png", ".jpg", ".jpeg")
-SPLITS = ("train", "val", "test")
 
 
 @dataclass(frozen=True)
@@ -53,7 +58,11 @@ class VisualRef:
 
 
 @dataclass
-class FragmentRecord:
+class MaterialSample:
+    """One fragment's labelled samples: its visual crops and tactile frames (either list may be empty).
+
+    Not ``reassembly.database.FragmentRecord``, which is a fragment's entry in the reassembly database."""
+
     fragment_id: str
     object_id: str
     material: str
@@ -65,6 +74,10 @@ class FragmentRecord:
         return MATERIALS.index(self.material)
 
 
+# The old name, kept only until benchmarks/bench_material.py and tests/contracts import MaterialSample.
+FragmentRecord = MaterialSample
+
+
 # --------------------------------------------------------------------------- discovery
 
 
@@ -74,14 +87,14 @@ def _check_material(material: Any, where: str) -> str:
     return str(material)
 
 
-def discover_generated(root: Path, tactile_root: Path | None, min_pixels: int = 64) -> list[FragmentRecord]:
-    records: dict[str, FragmentRecord] = {}
+def discover_generated(root: Path, tactile_root: Path | None, min_pixels: int = 64) -> list[MaterialSample]:
+    records: dict[str, MaterialSample] = {}
     for stem in list_complete_stems(root):
         meta = read_json(sample_paths(root, stem).meta)
         paths = sample_paths(root, stem)
         for frag in meta.get("fragments", []):
             fid = str(frag["fragment_id"])
-            rec = records.setdefault(fid, FragmentRecord(
+            rec = records.setdefault(fid, MaterialSample(
                 fid, str(frag.get("object_id", fid)), _check_material(frag.get("material"), f"meta/{stem}.json {fid}")))
             # Fragments hidden (or nearly) in the image give no visual sample but may still be touched.
             if int(frag.get("pixel_count", min_pixels)) >= min_pixels:
@@ -108,20 +121,14 @@ def discover_generated(root: Path, tactile_root: Path | None, min_pixels: int = 
     return list(records.values())
 
 
-def _images(folder: Path) -> list[Path]:
-    if not folder.is_dir():
-        return []
-    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTS and not p.name.startswith("."))
-
-
-def discover_folders(root: Path) -> list[FragmentRecord]:
+def discover_folders(root: Path) -> list[MaterialSample]:
     records = []
     for mdir in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
         material = _check_material(mdir.name, f"data.root={root}: folder {mdir.name}/")
         for fdir in sorted(p for p in mdir.iterdir() if p.is_dir() and not p.name.startswith(".")):
             fid = f"{material}/{fdir.name}"
-            rec = FragmentRecord(fid, fid, material, [VisualRef(p) for p in _images(fdir / "visual")],
-                                 _images(fdir / "tactile"))
+            visual = [VisualRef(p) for p in image_files(fdir / "visual", skip_hidden=True)]
+            rec = MaterialSample(fid, fid, material, visual, image_files(fdir / "tactile", skip_hidden=True))
             if rec.visual or rec.tactile:
                 records.append(rec)
     if not records:
@@ -138,19 +145,13 @@ def detect_layout(root: Path) -> str:
 
 
 def discover_pairs(root: str | Path, layout: str = "auto", tactile_root: str | Path | None = None,
-                   min_pixels: int = 64) -> list[FragmentRecord]:
+                   min_pixels: int = 64) -> list[MaterialSample]:
     """All fragments with at least one visual or tactile sample, sorted by fragment id."""
-    root = Path(root).expanduser()
-    if not root.is_dir():
-        raise TransFragInputError(f"data.root={root}: directory does not exist")
-    layout = detect_layout(root) if layout == "auto" else layout
+    finders = {"generated": lambda path: discover_generated(
+                   path, Path(tactile_root).expanduser() if tactile_root else None, min_pixels),
+               "folders": discover_folders}
     try:
-        if layout == "generated":
-            recs = discover_generated(root, Path(tactile_root).expanduser() if tactile_root else None, min_pixels)
-        elif layout == "folders":
-            recs = discover_folders(root)
-        else:
-            raise TransFragInputError(f"data.layout={layout!r} must be auto, generated or folders")
+        recs = discover_layout(root, layout, detect_layout, finders)
     except DatasetFileError as e:
         raise TransFragInputError(str(e)) from None
     recs = [r for r in recs if r.visual or r.tactile]
@@ -178,36 +179,19 @@ def _split_counts(n: int, fractions: Sequence[float]) -> tuple[int, int, int]:
     return n - n_val - n_test, n_val, n_test
 
 
-def split_fragments(records: Sequence[FragmentRecord], fractions: Sequence[float] = (0.7, 0.15, 0.15),
+def split_fragments(records: Sequence[MaterialSample], fractions: Sequence[float] = (0.7, 0.15, 0.15),
                     seed: int = 0, group_by: str = "fragment", split_file: str | Path | None = None,
-                    ) -> dict[str, list[FragmentRecord]]:
+                    ) -> dict[str, list[MaterialSample]]:
     """Fragment-disjoint train/val/test, stratified by material; ``group_by=object`` keeps all fragments of
     one intact object (same scene, same material parameters) in one split, which is stricter."""
     by_id = {r.fragment_id: r for r in records}
     if split_file:
-        path = Path(split_file).expanduser()
-        try:
-            spec = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise TransFragInputError(f"data.split_file={path}: cannot read JSON ({e})") from None
-        seen: set[str] = set()
-        out: dict[str, list[FragmentRecord]] = {}
-        for name in SPLITS:
-            ids = [str(i) for i in spec.get(name, [])]
-            bad = [i for i in ids if i not in by_id]
-            if bad:
-                raise TransFragInputError(f"data.split_file={path}: unknown fragment ids in {name}: {bad[:3]}")
-            dup = seen.intersection(ids)
-            if dup:
-                raise TransFragInputError(f"data.split_file={path}: fragments in two splits: {sorted(dup)[:3]}")
-            seen.update(ids)
-            out[name] = [by_id[i] for i in ids]
-        return out
-    if len(fractions) != 3 or min(fractions) < 0 or abs(sum(fractions) - 1.0) > 1e-6:
-        raise TransFragInputError(f"data.split={list(fractions)} must be three non-negative fractions summing to 1")
+        ids = read_split_file(split_file, by_id, "fragment")
+        return {name: [by_id[i] for i in ids[name]] for name in SPLITS}
+    check_fractions(fractions)
     if group_by not in ("fragment", "object"):
         raise TransFragInputError(f"data.group_by={group_by!r} must be fragment or object")
-    groups: dict[str, list[FragmentRecord]] = defaultdict(list)
+    groups: dict[str, list[MaterialSample]] = defaultdict(list)
     for r in records:
         groups[r.fragment_id if group_by == "fragment" else r.object_id].append(r)
     per_class: dict[str, list[str]] = defaultdict(list)
@@ -220,16 +204,14 @@ def split_fragments(records: Sequence[FragmentRecord], fractions: Sequence[float
     out = {name: [] for name in SPLITS}
     for material in MATERIALS:  # fixed class order: the permutation only depends on (ids, seed)
         keys = per_class.get(material, [])
-        keys = [keys[i] for i in rng.permutation(len(keys))]
         n_train, n_val, _ = _split_counts(len(keys), fractions)
-        for name, part in zip(SPLITS, (keys[:n_train], keys[n_train:n_train + n_val], keys[n_train + n_val:]),
-                              strict=True):
+        for name, part in cut_permuted(keys, rng, {"train": n_train, "val": n_val}, rest="test").items():
             out[name].extend(r for k in part for r in groups[k])
     return {k: sorted(v, key=lambda r: r.fragment_id) for k, v in out.items()}
 
 
-def limit_tactile(records: Sequence[FragmentRecord], keep_fraction: float | None, max_frames: int | None,
-                  seed: int) -> list[FragmentRecord]:
+def limit_tactile(records: Sequence[MaterialSample], keep_fraction: float | None, max_frames: int | None,
+                  seed: int) -> list[MaterialSample]:
     """Copies with tactile frames kept for a seeded ``keep_fraction`` of fragments (the paper's imbalance)
     and at most ``max_frames`` frames each; ``None`` keeps everything."""
     rng = np.random.default_rng([seed, 1])
@@ -240,11 +222,11 @@ def limit_tactile(records: Sequence[FragmentRecord], keep_fraction: float | None
             frames = []
         if max_frames is not None and len(frames) > max_frames:
             frames = [frames[i] for i in sorted(rng.choice(len(frames), int(max_frames), replace=False))]
-        out.append(FragmentRecord(r.fragment_id, r.object_id, r.material, list(r.visual), frames))
+        out.append(MaterialSample(r.fragment_id, r.object_id, r.material, list(r.visual), frames))
     return out
 
 
-def summarize(splits: dict[str, list[FragmentRecord]]) -> dict[str, Any]:
+def summarize(splits: dict[str, list[MaterialSample]]) -> dict[str, Any]:
     """Counts for run metadata: fragments, visual and tactile samples, per material."""
     out: dict[str, Any] = {}
     for name, recs in splits.items():
@@ -332,7 +314,7 @@ class MaterialPairDataset(Dataset):
     """Items by variant: ``visual``/``fused`` one per visual crop (fused adds one of the fragment's frames,
     or a zero frame with has_tactile=0); ``tactile`` one per tactile frame."""
 
-    def __init__(self, records: Sequence[FragmentRecord], variant: str, train: bool, visual_size: int = 224,
+    def __init__(self, records: Sequence[MaterialSample], variant: str, train: bool, visual_size: int = 224,
                  tactile_size: int = 128, crop_margin: float = 0.1, mask_background: bool = False,
                  tactile_dropout: float = 0.0, augment: dict[str, Any] | None = None,
                  cache_visual: int = 4096) -> None:
@@ -374,7 +356,7 @@ class MaterialPairDataset(Dataset):
                 self._tcache[path] = frame
         return frame
 
-    def _pick_frame(self, rec: FragmentRecord, vi: int) -> Path | None:
+    def _pick_frame(self, rec: MaterialSample, vi: int) -> Path | None:
         if self.variant != "fused" or not rec.tactile:
             return None
         if self.train:
@@ -440,7 +422,7 @@ class MaterialDataModule(L.LightningDataModule):
                 setattr(self, f"{key}_mean", tuple(node["mean"]))
             if "std" in node:
                 setattr(self, f"{key}_std", tuple(node["std"]))
-        self.splits: dict[str, list[FragmentRecord]] = {}
+        self.splits: dict[str, list[MaterialSample]] = {}
         self.datasets: dict[str, MaterialPairDataset] = {}
 
     def setup(self, stage: str | None = None) -> None:

@@ -30,10 +30,18 @@ from torch.utils.data import DataLoader, Dataset
 
 from core.materials import MATERIALS
 from reassembly.tactile.learned_mask import INPUT_SCALE, default_mean_std, resize_pair, stack_channels
+from training.datamodules.discovery import (
+    SPLITS,
+    check_fractions,
+    cut_permuted,
+    discover_layout,
+    image_files,
+    read_split_file,
+    val_test_counts,
+)
 from training.errors import TransFragInputError
 
 _CONTACT_SUFFIX = re.compile(r"_c[0-9]{3,}$")
-IMAGE_EXTS = (".png", ".jpg", ".jpeg")
 
 
 @dataclass(frozen=True)
@@ -67,20 +75,8 @@ def _fragment_of(stem: str) -> str:
 
 def discover_tactile(root: str | Path, layout: str = "auto") -> list[TactileItem]:
     """All complete frames under ``root``, sorted by frame id."""
-    root = Path(root).expanduser()
-    if not root.is_dir():
-        raise TransFragInputError(f"data.root={root}: directory does not exist")
-    if layout == "auto":
-        layout = detect_tactile_layout(root)
-    if layout == "sim":
-        items = _discover_sim(root)
-    elif layout == "folder":
-        items = _discover_folder(root)
-    else:
-        raise TransFragInputError(f"data.layout={layout!r} must be auto, sim or folder")
-    if not items:
-        raise TransFragInputError(f"data.root={root}: no complete tactile frames found (layout {layout})")
-    return items
+    return discover_layout(root, layout, detect_tactile_layout, {"sim": _discover_sim, "folder": _discover_folder},
+                           "tactile frames")
 
 
 def _discover_sim(root: Path) -> list[TactileItem]:
@@ -108,7 +104,7 @@ def _discover_folder(root: Path) -> list[TactileItem]:
     if not (root / "background.png").is_file() and not (root / "backgrounds").is_dir():
         raise TransFragInputError(f"data.root={root}: background.png (or backgrounds/<stem>.png) is missing")
     items = []
-    for img in sorted(p for p in (root / "frames").iterdir() if p.suffix.lower() in IMAGE_EXTS):
+    for img in image_files(root / "frames"):
         if not (root / "masks" / f"{img.stem}.png").is_file():
             raise TransFragInputError(f"{root / 'masks' / (img.stem + '.png')}: mask of frame {img.name} is missing")
         items.append(TactileItem(root, img.name, _fragment_of(img.stem), "real", "folder"))
@@ -175,33 +171,13 @@ def split_by_fragment(
     for it in items:
         by_frag.setdefault(it.fragment, []).append(it)
     if split_file:
-        p = Path(split_file)
-        if not p.is_file():
-            raise TransFragInputError(f"data.split_file={p}: no such file")
-        spec = json.loads(p.read_text())
-        out = {}
-        for name in ("train", "val", "test"):
-            unknown = [f for f in spec.get(name, []) if f not in by_frag]
-            if unknown:
-                raise TransFragInputError(f"{p}: {name} lists unknown fragment {unknown[0]!r}")
-            out[name] = [it for f in spec.get(name, []) for it in by_frag[f]]
-        return out
-    if len(fractions) != 3 or abs(sum(fractions) - 1.0) > 1e-6:
-        raise TransFragInputError(f"data.split={list(fractions)} must be three fractions summing to 1")
-    frags = sorted(by_frag)
-    order = np.random.default_rng(seed).permutation(len(frags))
-    n = len(frags)
-    n_val, n_test = int(round(fractions[1] * n)), int(round(fractions[2] * n))
-    if n >= 3:  # tiny datasets still get a fragment to validate (and test, if asked) on
-        n_val = max(n_val, 1)
-        n_test = max(n_test, 1) if fractions[2] > 0 else 0
-    names = ["val"] * n_val + ["test"] * n_test + ["train"] * (n - n_val - n_test)
-    out = {"train": [], "val": [], "test": []}
-    for name, k in zip(names, order, strict=True):
-        out[name].extend(by_frag[frags[k]])
-    for name in out:
-        out[name].sort(key=lambda it: it.frame_id)
-    return out
+        ids = read_split_file(split_file, by_frag, "fragment")
+        return {name: [it for f in ids[name] for it in by_frag[f]] for name in SPLITS}
+    check_fractions(fractions)
+    n_val, n_test = val_test_counts(len(by_frag), fractions, test_at_least_one=True)
+    parts = cut_permuted(sorted(by_frag), np.random.default_rng(seed), {"val": n_val, "test": n_test}, rest="train")
+    return {name: sorted((it for f in parts[name] for it in by_frag[f]), key=lambda it: it.frame_id)
+            for name in SPLITS}
 
 
 # --------------------------------------------------------------------------- augmentation
