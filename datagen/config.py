@@ -6,11 +6,12 @@ fails in the first second instead of after an hour of rendering.
 from __future__ import annotations
 
 import math
-import os
+import os  # noqa: F401  (tests patch datagen.config.os.access to see a read-only folder as root)
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from core import validate
 from core.materials import MATERIALS
 from datagen.ranges import ConfigError, as_range, check_weights, get_path
 
@@ -48,23 +49,15 @@ _RANGES: dict[str, tuple[bool, float | None, float | None]] = {
 
 
 def _positive(cfg: Mapping[str, Any], path: str, integer: bool = False, allow_zero: bool = False) -> None:
-    v = get_path(cfg, path)
-    ok_type = isinstance(v, int) if integer else isinstance(v, int | float)
-    # not isfinite: NaN fails no comparison and inf would reach JSON writers that refuse it.
-    if isinstance(v, bool) or not ok_type or not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        kind = "an integer" if integer else "a number"
-        raise ConfigError(f"{path}: expected {kind} {'>=' if allow_zero else '>'} 0, got {v!r}")
+    validate.number(path, get_path(cfg, path), low=0, low_open=not allow_zero, integer=integer, error=ConfigError)
 
 
 def _probability(cfg: Mapping[str, Any], path: str) -> None:
-    p = get_path(cfg, path)
-    if isinstance(p, bool) or not isinstance(p, int | float) or not 0 <= p <= 1:  # NaN fails 0 <= p
-        raise ConfigError(f"{path}: expected a probability in [0, 1], got {p!r}")
+    validate.unit_interval(path, get_path(cfg, path), error=ConfigError)
 
 
 def _bool(cfg: Mapping[str, Any], path: str) -> None:
-    if not isinstance(get_path(cfg, path), bool):
-        raise ConfigError(f"{path}: expected true or false, got {get_path(cfg, path)!r}")
+    validate.boolean(path, get_path(cfg, path), error=ConfigError)
 
 
 def check_output_dir(value: Any, field: str = "output_dir") -> Path:
@@ -73,19 +66,7 @@ def check_output_dir(value: Any, field: str = "output_dir") -> Path:
     Checked before anything is created, so a path through a regular file or into a read-only directory
     fails in the first second with one line instead of a traceback after Hydra made its log folder.
     """
-    if not isinstance(value, str | os.PathLike) or not str(value).strip():
-        raise ConfigError(f"{field}: expected a directory path, got {value!r}")
-    path = Path(value).absolute()
-    for existing in [path, *path.parents]:
-        if existing.exists():
-            break
-        if existing.is_symlink():
-            raise ConfigError(f"{field}: {existing} is a dangling symbolic link")
-    if not existing.is_dir():
-        raise ConfigError(f"{field}: {existing} is not a directory" + ("" if existing == path else f" (in {value})"))
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError(f"{field}: directory {existing} is not writable")
-    return path
+    return validate.writable_dir(field, value, error=ConfigError)
 
 
 def validate_config(cfg: Mapping[str, Any]) -> None:
@@ -111,8 +92,8 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
 
     _positive(cfg, "render.samples", integer=True)
     device = get_path(cfg, "render.device")
-    if not isinstance(device, str) or device.upper() not in DEVICES:
-        raise ConfigError(f"render.device: expected one of {', '.join(DEVICES)}, got {device!r}")
+    if not isinstance(device, str) or device.upper() not in DEVICES:  # any case: cpu, Gpu, ...
+        validate.reject("render.device", f"expected one of {', '.join(DEVICES)}", device, error=ConfigError)
     _positive(cfg, "render.adaptive_threshold", allow_zero=True)
     _positive(cfg, "render.threads", integer=True, allow_zero=True)
     _positive(cfg, "render.diffuse_bounces", integer=True, allow_zero=True)
@@ -120,9 +101,7 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     _bool(cfg, "render.caustics")
     _bool(cfg, "finalize")
     _positive(cfg, "prefetch", integer=True, allow_zero=True)
-    if get_path(cfg, "render.denoiser") not in DENOISERS:
-        raise ConfigError(f"render.denoiser: expected one of {', '.join(DENOISERS)}, "
-                          f"got {get_path(cfg, 'render.denoiser')!r}")
+    validate.one_of("render.denoiser", get_path(cfg, "render.denoiser"), DENOISERS, error=ConfigError)
     for key in ("max_bounces", "transmission_bounces", "glossy_bounces", "transparent_max_bounces"):
         _positive(cfg, f"render.{key}", integer=True)
     if get_path(cfg, "render.transmission_bounces") < 8:
