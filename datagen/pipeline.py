@@ -7,9 +7,7 @@ the images that are missing and nothing else.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import itertools
-import json
 import logging
 import multiprocessing
 import os
@@ -29,7 +27,9 @@ from tqdm import tqdm
 
 from datagen.assets import AssetLibrary, load_assets
 from datagen.config import validate_config
-from datagen.ranges import ConfigError, image_seed
+from datagen.ranges import image_seed
+from datagen.resume import check_resumable
+from datagen.resume import content_hash as _hash
 from datagen.scene import SceneSpec, sample_scene
 from datagen.writers.atomic import atomic_write_bytes, atomic_write_json, cleanup_partial
 from datagen.writers.coco import write_coco
@@ -59,19 +59,11 @@ def shard_indices(num_images: int, index: int, count: int) -> range:
 
 def content_hash(cfg: Mapping[str, Any]) -> str:
     """Hash of every setting that changes image content (render settings change pixels, not labels)."""
-    content = {k: v for k, v in cfg.items() if k not in _RUN_ONLY_KEYS}
-    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
+    return _hash({k: v for k, v in cfg.items() if k not in _RUN_ONLY_KEYS})
 
 
 def _check_existing(root: Path, cfg: Mapping[str, Any]) -> None:
-    info_path = root / "dataset.json"
-    if not info_path.is_file():
-        return
-    previous = json.loads(info_path.read_text())
-    if previous.get("content_hash") != content_hash(cfg):
-        raise ConfigError(f"output_dir: {root} holds a dataset made with a different config "
-                          f"(content hash {previous.get('content_hash')} != {content_hash(cfg)}); "
-                          "use another output_dir or delete it")
+    check_resumable(root, content_hash(cfg), "a dataset made with a different config")
 
 
 def _image_meta(spec: SceneSpec, index: int, seed: int, global_seed: int, attempt: int,
