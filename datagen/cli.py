@@ -10,6 +10,8 @@ import sys
 import warnings
 from pathlib import Path
 
+from core.cli import ArgumentParser, report
+
 
 def _verify(args: argparse.Namespace) -> int:
     from datagen.writers.layout import DatasetFileError
@@ -64,8 +66,7 @@ def _merge(args: argparse.Namespace) -> int:
 
     shards = args.shards or sorted((args.out / "shards").glob("shard_*"))
     if not shards:
-        print(f"error: no shards given and none under {args.out / 'shards'}", file=sys.stderr)
-        return 2
+        return report(f"no shards given and none under {args.out / 'shards'}")
     # merge_shards verifies the shards and writes COCO, preview and manifest inside its staging dir.
     print(merge_shards([Path(s) for s in shards], args.out))
     return 0
@@ -79,27 +80,9 @@ def _finalize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _one_line(exc: BaseException) -> str:
-    """The message of ``exc`` on one line; OSErrors name their file."""
-    if isinstance(exc, OSError) and exc.strerror:
-        where = exc.filename if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}"
-        text = f"{where}: {exc.strerror}" if where is not None else exc.strerror
-    else:
-        text = str(exc) or type(exc).__name__
-    return " ".join(text.split())
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage mistake is one ``error:`` line (exit code 2) like every other bad input."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"error: {self.prog}: {' '.join(message.split())} (see {self.prog} --help)", file=sys.stderr)
-        sys.exit(2)
-
-
 def main(argv: list[str] | None = None) -> int:
-    parser = _Parser(prog="datagen", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = ArgumentParser(prog="datagen", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
     p = sub.add_parser("verify", help="check files, checksums, masks and COCO of a dataset")
     p.add_argument("dir", type=Path)
     p.set_defaults(func=_verify)
@@ -125,8 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except (OSError, ValueError) as exc:  # DatasetFileError, MetaError and ConfigError are ValueErrors
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return 2
+        return report(exc)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from core.cli import fail
 from datagen.assets import AssetError
 from datagen.ranges import ConfigError
 
@@ -46,11 +47,6 @@ def _validate(cfg: dict[str, Any]) -> None:
                           ) from None
 
 
-def _error(message: str) -> None:
-    print(f"error: {message}", file=sys.stderr)
-    sys.exit(2)
-
-
 @hydra.main(version_base="1.3", config_path="../conf", config_name="dataset")
 def _app(cfg: DictConfig) -> None:
     from datagen.pipeline import run
@@ -60,10 +56,10 @@ def _app(cfg: DictConfig) -> None:
         summary = run(plain)
     except (ConfigError, AssetError) as exc:
         logging.getLogger("datagen").error("%s", exc)
-        _error(" ".join(str(exc).split()))
+        fail(exc)
     except OSError as exc:  # disk full, permissions changed mid-run: name the file, no traceback
         logging.getLogger("datagen").error("%s", exc)
-        _error(f"{exc.filename}: {exc.strerror}" if exc.filename and exc.strerror else " ".join(str(exc).split()))
+        fail(f"{exc.filename}: {exc.strerror}" if exc.filename and exc.strerror else str(exc))
     n = max(summary["rendered"], 1)
     print(f"{summary['root']}: {summary['rendered']} rendered, {summary['skipped']} already done; "
           f"{summary['wall_seconds'] / n:.1f} s/img wall, {summary['render_seconds'] / n:.1f} s/img Cycles")
@@ -76,7 +72,7 @@ def main(argv: list[str] | None = None) -> None:
     args = sys.argv[1:] if argv is None else list(argv)
     message = preflight("dataset", args, _validate)
     if message is not None:
-        _error(message)
+        fail(message)
     if argv is not None:
         sys.argv = [sys.argv[0], *args]
     _app()

@@ -10,24 +10,19 @@ the output is written atomically, so a bad option never costs a fit and never le
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import sys
 from pathlib import Path
 
+from core import validate
+from core.cli import ArgumentParser, report
 from reassembly.tactile.calibration import MODELS, calibrate_from_ball_presses
 from reassembly.tactile.errors import TactileInputError
 from reassembly.tactile.imageio import read_rgb
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
-
-
-def _positive(name: str, value: float) -> float:
-    if not math.isfinite(value) or value <= 0:
-        raise TactileInputError(f"{name}: must be a finite number > 0, got {value}")
-    return value
 
 
 def _check_out(path: Path) -> None:
@@ -61,7 +56,7 @@ def _read_circles(path: Path, names: list[str]) -> list[tuple[float, float, floa
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m reassembly.tactile.calibrate", description=__doc__)
+    ap = ArgumentParser(prog="python -m reassembly.tactile.calibrate", description=__doc__)
     ap.add_argument("--frames", type=Path, required=True, help="folder of ball-press frames")
     ap.add_argument("--background", type=Path, required=True)
     ap.add_argument("--radius-mm", type=float, required=True, help="ball radius")
@@ -79,14 +74,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     try:
-        _positive("--radius-mm", args.radius_mm)
-        _positive("--mm-per-px", args.mm_per_px)
-        if not 0 < args.inner_fraction <= 1:
-            raise TactileInputError(f"--inner-fraction: must be in (0, 1], got {args.inner_fraction}")
-        if not 1 <= args.degree <= 5:
-            raise TactileInputError(f"--degree: must be in [1, 5], got {args.degree}")
-        if not 0 <= args.position_degree <= 3:
-            raise TactileInputError(f"--position-degree: must be in [0, 3], got {args.position_degree}")
+        validate.finite_positive("--radius-mm", args.radius_mm, error=TactileInputError)
+        validate.finite_positive("--mm-per-px", args.mm_per_px, error=TactileInputError)
+        validate.number("--inner-fraction", args.inner_fraction, low=0, high=1, low_open=True,
+                        reason="must be in (0, 1]", error=TactileInputError)
+        validate.number("--degree", args.degree, low=1, high=5, integer=True, reason="must be in [1, 5]",
+                        error=TactileInputError)
+        validate.number("--position-degree", args.position_degree, low=0, high=3, integer=True,
+                        reason="must be in [0, 3]", error=TactileInputError)
         if args.fit_gain and args.model == "poly":
             raise TactileInputError("--fit-gain: only with --model linear")
         _check_out(args.out)
@@ -111,11 +106,9 @@ def main(argv: list[str] | None = None) -> int:
         cal.meta["frame_files"] = [p.name for p in paths]
         cal.save(args.out)
     except TactileInputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return report(exc)
     except OSError as exc:
-        print(f"error: --out {args.out}: could not write ({exc.strerror or exc})", file=sys.stderr)
-        return 2
+        return report(f"--out {args.out}: could not write ({exc.strerror or exc})")
     level = f", contact level {cal.contact_level:g}" if cal.contact_level is not None else ""
     print(
         f"{args.out}: {cal.model} model, {len(frames)} frames, {cal.meta['pixels']} pixels, "

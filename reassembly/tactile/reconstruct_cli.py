@@ -5,12 +5,12 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from core.cli import ArgumentParser, report
 from reassembly.tactile.calibration import SHIPPED, resolve_calibration
 from reassembly.tactile.errors import TactileInputError
 from reassembly.tactile.figure import save_profile_npz, write_profile_figure
@@ -36,7 +36,7 @@ def _write(profile, out: Path, stem: str) -> tuple[Path, Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m reassembly.tactile.reconstruct_cli", description=__doc__)
+    ap = ArgumentParser(prog="python -m reassembly.tactile.reconstruct_cli", description=__doc__)
     ap.add_argument("frame", type=Path)
     ap.add_argument("--background", type=Path, required=True)
     ap.add_argument("--calib", default=None,
@@ -62,11 +62,9 @@ def main(argv: list[str] | None = None) -> int:
             raise TactileInputError(f"{args.calib or 'calibration'}: gives non-finite heights")
         png, npz = _write(profile, args.out, args.frame.stem)
     except TactileInputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return report(exc)
     except OSError as exc:
-        print(f"error: --out {args.out}: could not write ({exc.strerror or exc})", file=sys.stderr)
-        return 2
+        return report(f"--out {args.out}: could not write ({exc.strerror or exc})")
     print(
         f"{png}\n{npz}\ncontact {int(profile.contact_mask.sum())} px, "
         f"max height {profile.height_mm.max():.3f} mm"
