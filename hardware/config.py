@@ -14,8 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from core import validate
 from hardware.drivers.gelsight_mini import MiniConfig
 from hardware.errors import RigConfigError
+from hardware.grippers import DEFAULT_DRIVER, gripper_driver
 from hardware.safety import SafetyLimits
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
@@ -31,10 +33,8 @@ class ArmConfig:
 
 @dataclass(frozen=True)
 class GripperConfig:
-    port: str | None
-    unit: int = 1
-    baudrate: int = 115200
-    open_raw: int = 1000
+    driver: str  # a registered gripper driver (hardware.grippers): ag95 on rig=real, sim on rig=sim by default
+    options: Mapping[str, Any] = field(default_factory=dict)  # the driver's keys of rig.gripper, as it checked them
 
 
 @dataclass(frozen=True)
@@ -88,6 +88,15 @@ class ModelsConfig:
 
 
 @dataclass(frozen=True)
+class RegistrationConfig:
+    """The database step (``runtime.register``): how the query outline is aligned to the stored ones."""
+
+    # Contour points of the retrieval's shape alignment (reassembly.shape_align.AlignConfig.n_points); the
+    # reassembly default of 160 rejects true matches on the rig's outlines (docs/reassembly.md, exp. 6).
+    align_points: int = 480
+
+
+@dataclass(frozen=True)
 class RigConfig:
     kind: str
     arm: ArmConfig
@@ -102,10 +111,12 @@ class RigConfig:
     run: RunConfig = field(default_factory=RunConfig)
     models: ModelsConfig = field(default_factory=ModelsConfig)
     database: str = "outputs/rig_run/fragments.sqlite"
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
 
 
-class _Reader:
-    """Typed access into a plain dict that names the dotted field in every error."""
+class Section:
+    """Typed access into one section of the config (a plain dict) that names the dotted field in every
+    error; gripper drivers read their own keys through it (hardware.grippers)."""
 
     def __init__(self, data: Mapping[str, Any], prefix: str, kind: str) -> None:
         self.data, self.prefix, self.kind = data, prefix, kind
@@ -113,7 +124,7 @@ class _Reader:
     def name(self, key: str) -> str:
         return f"{self.prefix}.{key}" if self.prefix else key
 
-    def sub(self, key: str, required: bool = True) -> _Reader | None:
+    def sub(self, key: str, required: bool = True) -> Section | None:
         v = self.data.get(key)
         if v is None or v == _MISSING:
             if required:
@@ -121,7 +132,7 @@ class _Reader:
             return None
         if not isinstance(v, Mapping):
             raise RigConfigError(f"{self.name(key)}: expected a mapping, got {type(v).__name__}")
-        return _Reader(v, self.name(key), self.kind)
+        return Section(v, self.name(key), self.kind)
 
     def get(self, key: str, typ: type | tuple[type, ...], default: Any = _MISSING, required: bool = False) -> Any:
         v = self.data.get(key, default)
@@ -131,12 +142,7 @@ class _Reader:
             return default
         if v is None:
             return None
-        if typ is float and isinstance(v, int) and not isinstance(v, bool):
-            v = float(v)
-        if not isinstance(v, typ) or (isinstance(v, bool) and typ in (int, float)):
-            tname = typ.__name__ if isinstance(typ, type) else "/".join(t.__name__ for t in typ)
-            raise RigConfigError(f"{self.name(key)}: expected {tname}, got {v!r}")
-        return v
+        return validate.of_type(self.name(key), v, typ, error=RigConfigError)
 
     def serial(self, key: str, required: bool) -> str | None:
         """Serial numbers: YAML reads all-digit ones (RealSense serials) as int; keep them as text."""
@@ -147,23 +153,17 @@ class _Reader:
         v = self.get(key, (list, tuple), default, required)
         if v is None:
             return None
-        try:
-            arr = np.asarray(v, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError) as e:
-            raise RigConfigError(f"{self.name(key)}: expected {n} numbers, got {v!r}") from e
-        if arr.size != n or not np.isfinite(arr).all():
-            raise RigConfigError(f"{self.name(key)}: expected {n} finite numbers, got {list(v)!r}")
-        return tuple(float(x) for x in arr)
+        return validate.vector(self.name(key), v, n, error=RigConfigError)
 
 
-def _no_unknown(r: _Reader, known: Mapping[str, Any]) -> None:
+def _no_unknown(r: Section, known: Mapping[str, Any]) -> None:
     """A misspelt limit (``max_linear_sped``) would silently keep the default: refuse it."""
     for k in r.data:
         if k not in known:
             raise RigConfigError(f"{r.name(str(k))}: unknown key (known: {', '.join(known)})")
 
 
-def _fields(r: _Reader, cls: type, spec: Mapping[str, tuple[type, ...] | type]) -> dict[str, Any]:
+def _fields(r: Section, cls: type, spec: Mapping[str, tuple[type, ...] | type]) -> dict[str, Any]:
     defaults = cls()
     return {k: r.get(k, t, getattr(defaults, k)) for k, t in spec.items()}
 
@@ -177,7 +177,7 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
             cfg = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=False)
     except ImportError:  # plain dicts work without omegaconf
         pass
-    top = _Reader(cfg, "", "?")
+    top = Section(cfg, "", "?")
     rig = top.sub("rig")
     kind = rig.get("kind", str, required=True)
     if kind not in ("sim", "real"):
@@ -189,12 +189,8 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
     arm = ArmConfig(host=a.get("host", str, None, required=real), tcp_offset=a.vec("tcp_offset", 6),
                     observe_joints=a.vec("observe_joints", 6, None, required=real))
     g = rig.sub("gripper")
-    gripper = GripperConfig(port=g.get("port", str, None, required=real), unit=g.get("unit", int, 1),
-                            baudrate=g.get("baudrate", int, 115200), open_raw=g.get("open_raw", int, 1000))
-    if not 1 <= gripper.unit <= 247:
-        raise RigConfigError(f"rig.gripper.unit: Modbus id must be 1..247, got {gripper.unit}")
-    if gripper.open_raw not in (0, 1000):
-        raise RigConfigError(f"rig.gripper.open_raw: must be 0 or 1000, got {gripper.open_raw}")
+    driver = gripper_driver(g.get("driver", str, DEFAULT_DRIVER[kind]), kind)
+    gripper = GripperConfig(driver.name, driver.check(g) if driver.check else {})
 
     t = rig.sub("tactile")
     tactile: dict[str, MiniConfig] = {}
@@ -216,20 +212,17 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
         raise RigConfigError(f"rig.tactile.right.serial: same as left ({tactile['left'].serial!r}); "
                              "the two Minis must be told apart")
 
-    if gripper.baudrate <= 0:
-        raise RigConfigError(f"rig.gripper.baudrate: must be > 0, got {gripper.baudrate}")
     for side in ("left", "right"):
-        for k in ("warmup_frames", "reference_frames"):
-            if getattr(tactile[side], k) < (0 if k == "warmup_frames" else 1):
-                raise RigConfigError(f"rig.tactile.{side}.{k}: must be >= {0 if k == 'warmup_frames' else 1}, "
-                                     f"got {getattr(tactile[side], k)}")
+        for k, low in (("warmup_frames", 0), ("reference_frames", 1)):
+            validate.number(f"rig.tactile.{side}.{k}", getattr(tactile[side], k), low=low, integer=True,
+                            reason=f"must be >= {low}", error=RigConfigError)
 
     c = rig.sub("camera")
     camera = CameraConfig(serial=c.serial("serial", real), width=c.get("width", int, 640),
                           height=c.get("height", int, 480), fps=c.get("fps", int, 30))
     for k in ("width", "height", "fps"):
-        if getattr(camera, k) <= 0:
-            raise RigConfigError(f"rig.camera.{k}: must be > 0, got {getattr(camera, k)}")
+        validate.number(f"rig.camera.{k}", getattr(camera, k), low=0, low_open=True, integer=True,
+                        reason="must be > 0", error=RigConfigError)
     calibration = rig.get("calibration", str, None, required=real)
 
     sim = None
@@ -271,8 +264,7 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
     motion = MotionConfig(**_fields(m, MotionConfig, dict.fromkeys(MotionConfig.__dataclass_fields__, float))) \
         if m else MotionConfig()
     for k, v in vars(motion).items():
-        if not (np.isfinite(v) and v > 0):
-            raise RigConfigError(f"motion.{k}: must be finite and > 0, got {v}")
+        validate.number(f"motion.{k}", v, low=0, low_open=True, reason="must be finite and > 0", error=RigConfigError)
     for k, hi in (("approach_height", 0.3), ("place_clearance", 0.05)):
         if getattr(motion, k) > hi:
             raise RigConfigError(f"motion.{k}: {getattr(motion, k)} m is more than {hi} m")
@@ -291,26 +283,32 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
         if gg else GripperGeometry()
     if abs(float(np.linalg.norm(geometry.closing_axis)) - 1.0) > 1e-3:
         raise RigConfigError(f"gripper_geometry.closing_axis: must be a unit vector, got {list(geometry.closing_axis)}")
-    if not (np.isfinite(geometry.stroke_m) and 0.0 < geometry.stroke_m <= 0.3):
-        raise RigConfigError(f"gripper_geometry.stroke_m: must be finite, 0 < stroke <= 0.3 m, got {geometry.stroke_m}")
-    if not (np.isfinite(geometry.pad_centre_height_m) and 0.0 <= geometry.pad_centre_height_m <= 0.05):
-        raise RigConfigError("gripper_geometry.pad_centre_height_m: must be finite, 0..0.05 m, got "
-                             f"{geometry.pad_centre_height_m}")
+    validate.number("gripper_geometry.stroke_m", geometry.stroke_m, low=0.0, low_open=True, high=0.3,
+                    reason="must be finite, 0 < stroke <= 0.3 m", error=RigConfigError)
+    validate.number("gripper_geometry.pad_centre_height_m", geometry.pad_centre_height_m, low=0.0, high=0.05,
+                    reason="must be finite, 0..0.05 m", error=RigConfigError)
     ru = top.sub("run", required=False)
     run = RunConfig(**_fields(ru, RunConfig, {"out_dir": str, "seed": int, "dry_run": bool, "resume": bool,
                                               "max_fragments": int})) if ru else RunConfig()
-    if run.seed < 0:  # numpy's generators take no negative seed
-        raise RigConfigError(f"run.seed: must be >= 0, got {run.seed}")
-    if run.max_fragments < 1:
-        raise RigConfigError(f"run.max_fragments: must be >= 1, got {run.max_fragments}")
+    # numpy's generators take no negative seed
+    validate.number("run.seed", run.seed, low=0, integer=True, reason="must be >= 0", error=RigConfigError)
+    validate.number("run.max_fragments", run.max_fragments, low=1, integer=True, reason="must be >= 1",
+                    error=RigConfigError)
     if not run.out_dir.strip():
         raise RigConfigError("run.out_dir: empty path")
     mo = top.sub("models", required=False)
     models = ModelsConfig(**{k: mo.get(k, str, None) for k in ("segmenter", "classifier", "contact_unet")}) \
         if mo else ModelsConfig()
     database = top.get("database", str, f"{run.out_dir}/fragments.sqlite")
+    rg = top.sub("registration", required=False)
+    if rg:
+        _no_unknown(rg, RegistrationConfig.__dataclass_fields__)
+    registration = RegistrationConfig(**_fields(rg, RegistrationConfig, {"align_points": int})) if rg \
+        else RegistrationConfig()
+    validate.number("registration.align_points", registration.align_points, low=1, integer=True,
+                    reason="must be >= 1", error=RigConfigError)
     return RigConfig(kind, arm, gripper, tactile, camera, calibration, sim, safety, motion, geometry, run, models,
-                     database)
+                     database, registration)
 
 
 def compose_rig_config(overrides: Sequence[str] = (), config_dir: str | Path | None = None) -> Any:

@@ -252,7 +252,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         planner = OraclePlanner(rig.world.scene, inst)
         log.warning("4/5 %s", planner.note)
     elif a.plan == "stored":
-        from hardware.runtime import StoredDataPlanner
+        from hardware.planners import StoredDataPlanner
 
         planner = StoredDataPlanner(str(cfg.database), use_faces=not a.no_faces)
         log.info("4/5 %s", planner.note)
@@ -449,7 +449,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         "(default), fused as posed, fused and the vision outline shifted onto the touches, "
                         "or vision only")
     p.add_argument("--match-points", choices=("outline", "touch"), default=None,
-                   help="points the matcher uses (default: runtime.MATCH_SELECTION)")
+                   help="points the matcher uses (default: hardware.planners.MATCH_SELECTION)")
     p.add_argument("--resolution", type=int, nargs=2, default=[640, 480], metavar=("W", "H"))
     p.add_argument("--samples", type=int, default=16, help="Cycles samples of the scene render")
     p.add_argument("--fragments", type=int, nargs=2, default=[4, 6], metavar=("MIN", "MAX"))

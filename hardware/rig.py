@@ -17,6 +17,7 @@ import numpy as np
 from hardware.calibration.store import RigCalibration, TactileMount, load_calibration
 from hardware.config import RigConfig
 from hardware.geometry import SIDES
+from hardware.grippers import create_gripper
 from hardware.interfaces import Arm, Gripper, RGBDCamera, TactileSensor
 from hardware.safety import CommandLog, SafeArm, SafeGripper
 from hardware.sim import kinematics as kin
@@ -96,7 +97,6 @@ def build_rig(cfg: RigConfig, rng: np.random.Generator | None = None) -> Rig:
 
 
 def _build_real(cfg: RigConfig) -> tuple[Any, ...]:
-    from hardware.drivers.ag95 import AG95Gripper
     from hardware.drivers.gelsight_mini import GelSightMini
     from hardware.drivers.realsense import RealSenseCamera
     from hardware.drivers.ur5 import UR5Arm
@@ -106,8 +106,7 @@ def _build_real(cfg: RigConfig) -> tuple[Any, ...]:
     try:  # a failure half way must not leave the arm connected
         arm = UR5Arm(cfg.arm.host, cfg.arm.tcp_offset)
         opened.append(arm)
-        gripper = AG95Gripper.connect(cfg.gripper.port, cfg.gripper.unit, cfg.gripper.baudrate,
-                                      open_raw=cfg.gripper.open_raw)
+        gripper = create_gripper(cfg.gripper)  # rig.gripper.driver (hardware.grippers)
         opened.append(gripper)
         tactile = {}
         for side in SIDES:
@@ -125,7 +124,7 @@ def _build_real(cfg: RigConfig) -> tuple[Any, ...]:
 def _build_sim(cfg: RigConfig, tcp_offset: np.ndarray, rng: np.random.Generator) -> tuple[Any, ...]:
     from hardware.errors import RigConfigError
     from hardware.sim.scene import SimScene
-    from hardware.sim.world import SimArm, SimCamera, SimGelSight, SimGripper, SimWorld, default_cam_in_flange
+    from hardware.sim.world import SimArm, SimCamera, SimGelSight, SimWorld, default_cam_in_flange
 
     scene = SimScene.from_dataset(cfg.sim.dataset, cfg.sim.stem, vector_to_pose(cfg.sim.world_in_base))
     world = SimWorld(scene, tcp_offset, cfg.geometry.stroke_m, cfg.geometry.closing_axis)
@@ -152,7 +151,7 @@ def _build_sim(cfg: RigConfig, tcp_offset: np.ndarray, rng: np.random.Generator)
                                  "straight line); move the scene closer")
     world.set_joints(observe)
     arm = SimArm(world, lo, hi)
-    gripper = SimGripper(world)
+    gripper = create_gripper(cfg.gripper, world)
     tactile = {s: SimGelSight(world, s, rng, cfg.sim.tactile_noise, calibration.tactile[s].sensor_to_finger)
                for s in SIDES}
     camera = SimCamera(world, calibration.cam_in_flange)

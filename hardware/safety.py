@@ -83,7 +83,7 @@ class SafetyLimits:
             for i in range(n):
                 if lo[i] >= hi[i]:
                     raise ValueError(f"safety.{lo_name}[{i}]: {lo[i]} >= safety.{hi_name}[{i}] {hi[i]}")
-        for name in ("workspace_min", "arm_min"):  # the table top is z = 0 (hardware.runtime.TABLE_Z)
+        for name in ("workspace_min", "arm_min"):  # the table top is z = 0 (hardware.table.TABLE_Z)
             if getattr(self, name)[2] < 0.0:
                 raise ValueError(f"safety.{name}[2]: {getattr(self, name)[2]} is below the table top (z = 0)")
         for name, (lo_, hi_, lo_ok, unit) in _RANGES.items():

@@ -5,6 +5,7 @@ arm:
   tcp_offset: [0.0, 0.0, 0.20, 0.0, 0.0, 0.0]   # flange -> TCP between the AG-95 fingertips (measure)
   observe_joints: ???             # joints of the viewing pose over the table (6 rad)
 gripper:
+  driver: ag95                    # hardware/grippers.py; the keys below are the AG-95 driver's
   port: ???                       # /dev/ttyUSB0 (RS-485 adapter) or tcp://<robot-ip>:54321 (tool RS-485 URCap)
   unit: 1                         # Modbus id (DH default 1)
   baudrate: 115200                # DH default

@@ -6,8 +6,7 @@ arm:
   tcp_offset: [0.0, 0.0, 0.20, 0.0, 0.0, 0.0]   # flange -> TCP (UR pose vector)
   observe_joints: null            # null: solved so the in-hand camera sits where the image was rendered
 gripper:
-  port: null
-  unit: 1
+  driver: sim                     # hardware/grippers.py: the simulated AG-95 (hardware/sim/world.py)
 tactile:
   left: {serial: SIM-LEFT}
   right: {serial: SIM-RIGHT}

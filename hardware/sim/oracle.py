@@ -117,7 +117,7 @@ class OraclePlanner:
 
     def __call__(self, detections: list[Any], K: np.ndarray, cam_in_base: np.ndarray,
                  grasps: dict[str, dict[str, Any]]) -> dict[str, Any]:
-        from hardware.runtime import reflect_about_grasp
+        from hardware.table import reflect_about_grasp
         from hardware.transforms import invert
 
         gt = {d.id: self.truth_of(d.mask) for d in detections}
@@ -133,7 +133,7 @@ class OraclePlanner:
             v = np.asarray(f.mesh.vertices)
             G = A.pose @ invert(A.to_parent) @ f.to_parent
             cur = (v @ f.pose[:3, :3].T + f.pose[:3, 3])[:, :2] * 1000.0
-            # The footprint as it lies now (its 2D hull), for runtime.placement_order's clearance check.
+            # The footprint as it lies now (its 2D hull), for placement_order's clearance check.
             hull = cv2.convexHull(cur.astype(np.float32)).reshape(-1, 2).astype(float)
             lying[d.id] = np.round(hull, 3).tolist()
             if faces[d.id]:

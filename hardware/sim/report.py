@@ -178,10 +178,10 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
     """How faithfully the rig carried out the plan, separately from whether the plan was right.
 
     Each fragment's true vertices where they lay before the run are moved the way the plan models
-    it (``runtime.plan``: the sampling grasp's centring shift, the turn-over reflection about the
+    it (``planners.plan``: the sampling grasp's centring shift, the turn-over reflection about the
     grasp line, then the table-mm placement transform); the RMS (x, y) distance to the same vertices
     after execution is the execution error."""
-    from hardware.runtime import reflect_about_grasp
+    from hardware.table import reflect_about_grasp
 
     plan = steps.get("plan", {}).get("result", {})
     shifts, faces = plan.get("centring_shift_mm", {}), plan.get("turn_over", {})

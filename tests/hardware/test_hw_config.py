@@ -23,7 +23,8 @@ def test_sim_and_real_compose():
     cfg = load_rig_config(["rig.sim.dataset=/data/x"])
     assert cfg.kind == "sim" and cfg.sim.dataset == "/data/x" and cfg.safety.max_gripper_force == 30.0
     real = load_rig_config(REAL_OK)
-    assert real.kind == "real" and real.gripper.port == "/dev/ttyUSB0" and real.tactile["right"].serial == "28J3CWXU"
+    assert real.kind == "real" and real.tactile["right"].serial == "28J3CWXU"
+    assert real.gripper.driver == "ag95" and real.gripper.options["port"] == "/dev/ttyUSB0"
     assert real.calibration.endswith("rig_calibration.yaml")
 
 

@@ -98,7 +98,7 @@ def test_execution_follows_the_plan(toy_dataset: Path, tmp_path: Path, turn: boo
 
 def test_turn_over_reflects_the_footprint_about_the_grasp_line(toy_dataset: Path, tmp_path: Path) -> None:
     """The sim's kinematic turn-over leaves the footprint the runtime predicts (reflect_about_grasp)."""
-    from hardware.runtime import reflect_about_grasp
+    from hardware.table import reflect_about_grasp
 
     rig, frame, cam, d, pose, width, gid = _toy_rig_with_detection(toy_dataset, tmp_path)
     frag = rig.world.scene.fragments[gid]
@@ -126,7 +126,7 @@ def test_table_contour_is_metric_and_not_mirrored(toy_dataset: Path, tmp_path: P
     and its orientation in (x, y) is that of the true mesh's (the camera image is mirrored)."""
     import cv2
 
-    from hardware.runtime import mm_per_px_on_table, pixel_to_table, table_contour_mm
+    from hardware.table import mm_per_px_on_table, pixel_to_table, table_contour_mm
     from reassembly.geometry import mask_to_contour, signed_area
 
     rig, frame, cam, d, pose, width, gid = _toy_rig_with_detection(toy_dataset, tmp_path)

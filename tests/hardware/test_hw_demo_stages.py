@@ -55,7 +55,8 @@ def test_demo_four_stages_on_the_toy_scene(asym_toy: Path, tmp_path: Path, capsy
 def test_identities_are_assigned_one_to_one() -> None:
     """Two pieces whose best candidate is the same record do not both take it: the decisive match keeps
     it and the ambiguous piece takes its best free candidate; a piece with no candidate stays out."""
-    from hardware.runtime import Detection, StoredDataPlanner
+    from hardware.detection import Detection
+    from hardware.planners import StoredDataPlanner
 
     dets = [Detection(i, np.zeros((2, 2), bool), np.zeros((2, 2)), (0.0, 0.0), 1) for i in ("d0", "d1", "d2")]
     ids = {"d0": {"status": "match", "id": "r1", "score": 0.9, "candidates": [{"id": "r1", "score": 0.9}]},

@@ -7,7 +7,10 @@ import logging
 import numpy as np
 import pytest
 
-from hardware.runtime import Detection, plan, table_contour_mm, touches_from_log
+from hardware.detection import Detection
+from hardware.planners import plan
+from hardware.runtime import touches_from_log
+from hardware.table import table_contour_mm
 from reassembly.side_press import SidePress
 
 
@@ -47,7 +50,7 @@ def test_plan_fuses_touch_points_and_keeps_vision_without_touch(two_pieces, capl
     vision_a = table_contour_mm(dets[0].mask, K, cam)
     edge_x = float(vision_a[:, 0].max())  # piece a's +x edge (table mm)
     touch = _touch_on_edge(edge_x + 0.3, -15.0, 5.0)  # the true edge 0.3 mm outside the silhouette
-    with caplog.at_level(logging.INFO, logger="hardware.runtime"):
+    with caplog.at_level(logging.INFO, logger="hardware.planners"):
         out = plan(dets, K, cam, {}, 9.3, touches={"a": [touch], "b": []}, register=False)
     json.dumps(out)  # the plan step must stay JSON
     ca, cb = out["contours"]["a"], out["contours"]["b"]

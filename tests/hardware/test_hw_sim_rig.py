@@ -8,7 +8,7 @@ from hardware.config import load_rig_config
 from hardware.errors import SafetyViolation, SensorLost
 from hardware.interfaces import Arm, Gripper, GripState, RGBDCamera, TactileSensor
 from hardware.rig import build_rig
-from hardware.runtime import pixel_to_table, sampling_pose
+from hardware.table import pixel_to_table, sampling_pose
 
 
 @pytest.fixture
@@ -68,7 +68,8 @@ def test_force_cap_applies_in_sim(rig):
 
 def test_pixel_table_round_trip(rig):
     frame = rig.camera.capture()
-    from hardware.runtime import camera_in_base, table_to_pixel
+    from hardware.runtime import camera_in_base
+    from hardware.table import table_to_pixel
 
     cam = camera_in_base(rig)
     p = pixel_to_table(np.array([100.0, 200.0]), frame.K, cam)
