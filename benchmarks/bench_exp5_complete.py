@@ -30,6 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, bootstrap_auc, verification_summary, write_result  # noqa: E402
 
+from core.cli import ArgumentParser, report  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
@@ -187,7 +188,7 @@ def _run_summary(rows: list[dict]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="2 materials, 4 pieces (< 1 min)")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--mm-per-px", type=float, default=0.25)
@@ -204,8 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     wanted = [r.strip() for r in args.runs.split(",") if r.strip()]
     bad = sorted(set(wanted) - set(ALL_RUNS))
     if bad or not wanted:
-        print(f"error: --runs: unknown run(s) {bad} (choose from {', '.join(ALL_RUNS)})", file=sys.stderr)
-        return 2
+        return report(f"--runs: unknown run(s) {bad} (choose from {', '.join(ALL_RUNS)})")
     if args.no_faces:
         wanted = [r for r in wanted if r != "visual_tactile_faces"]
     n_obj = 2 if args.quick else args.objects

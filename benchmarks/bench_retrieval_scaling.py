@@ -26,7 +26,6 @@ Writes benchmarks/results/retrieval_scaling.json.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -41,6 +40,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, machine  # noqa: E402
 
+from core.cli import ArgumentParser, report  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
 from reassembly.database import SCHEMA_VERSION, TEMPLATE_POINTS, FragmentDB, FragmentRecord  # noqa: E402
 from reassembly.geometry import make_transform  # noqa: E402
@@ -240,7 +240,7 @@ def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repe
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--large", action="store_true", help="also measure 10000 fragments")
     ap.add_argument("--huge", action="store_true", help="also measure 100000 fragments (first build: ~15 min)")
     ap.add_argument("--sizes", type=int, nargs="+", help="exactly these sizes (overrides the defaults)")
@@ -253,12 +253,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     for name in ("queries", "repeats"):
         if getattr(args, name) < 1:
-            print(f"error: --{name} must be at least 1, got {getattr(args, name)}", file=sys.stderr)
-            return 2
+            return report(f"--{name} must be at least 1, got {getattr(args, name)}")
     sizes = args.sizes or [10, 100, 1000] + ([10000] if args.large else []) + ([100000] if args.huge else [])
     if min(sizes) < 1:
-        print(f"error: --sizes must be positive, got {sizes}", file=sys.stderr)
-        return 2
+        return report(f"--sizes must be positive, got {sizes}")
     rows = []
     for n in sorted(set(sizes)):
         path, insert_ms = cached_database(args.cache_dir, args.seed, n)

@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import RESULTS, write_result  # noqa: E402
 
+from core.cli import ArgumentParser, report  # noqa: E402
 from reassembly.tactile import Calibration, default_calibration, reconstruct  # noqa: E402
 from reassembly.tactile.calibrate import main as calibrate_main  # noqa: E402
 from reassembly.tactile.figure import height_image  # noqa: E402
@@ -448,7 +449,7 @@ def panel(presses, cal: Calibration, idx, path: Path, unet: dict[int, np.ndarray
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ship", action="store_true", help=f"also write {SHIP.name} (the shipped real calibration)")
     ap.add_argument("--unet-sims", type=int, default=500, help="simulated presses per sim training set")
     ap.add_argument("--unet-steps", type=int, default=450, help="sim training steps (batch 16)")
@@ -458,13 +459,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     for name in ("unet_sims", "unet_steps", "finetune_steps"):
         if getattr(args, name) < 1:
-            print(f"error: --{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}", file=sys.stderr)
-            return 2
+            return report(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
     try:
         presses = load_mini_presses()
     except TaximDataUnavailable as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return report(exc)
     with tempfile.TemporaryDirectory() as tmp:
         poly = calibrate(presses, POLY_ARGS, Path(tmp) / "poly.json")
         # The old model as main ran it (issue 13's "before"): linear, circles detected.
