@@ -17,6 +17,10 @@ Design choices, and why:
   candidates in one indexed SELECT instead of decoding and resampling 300 npz contours. Fragments
   written by v1 have no row there; readers fall back to the contour;
 * tables this module does not know (e.g. ``reassembly.face_store``'s) are left alone.
+
+Why one module of ~500 lines: the record type, its BLOB codecs, the DDL with its migrations and the
+queries describe one on-disk format, and a change to any of them (a column, a codec) must change the
+others in the same commit; ``verify`` checks them against each other.
 """
 from __future__ import annotations
 

@@ -16,17 +16,21 @@ Gap finders (``find_gaps``):
   give ``find_gaps`` any ``GapSegmenter``, e.g. one built by your own ``SamFactory`` from a
   checkpoint path.
 
-``reassemble_partial`` is the whole exp4 pipeline (session 5). What limited it, measured on the
-benchmark's tuning seed: (1) a slanted break puts an overhang band of the piece over the body's
-silhouette (11 % of a pane piece), so the body mask's gap is smaller than the piece and even the
-true placement reached IoU 0.88 against it: ``widen_gap`` grows the gap into the body to the pieces'
-area; (2) two neighbouring pieces leave one gap, and the piece placed first sat centred in it:
-``_best_fill`` tries each piece first, ``_place_leftovers`` places what no gap took, and
-``_joint_refine`` re-fits each piece against its gap less the others, both mirror states
-(``_sweep_each_side``) at full resolution (``refine_alignment``); (3) on noisy masks the hull's
-primitive rides on the noise's bulges: ``refit_primitive`` re-fits it by least squares.
+``reassemble_partial`` is the whole exp4 pipeline, in steps that each answer one failure of the
+plain sweep (measured in docs/reassembly.md, "exp. 4, session 5"):
+* a slanted break lays an overhang band of the piece over the body's silhouette, so the body
+  mask's gap is smaller than the piece: ``widen_gap`` grows the gap into the body to the pieces' area;
+* two neighbouring pieces leave one gap: ``_best_fill`` tries each piece first, ``_place_leftovers``
+  places what no gap took, and ``_joint_refine`` re-fits each piece against its gap less the others,
+  both mirror states (``_sweep_each_side``) at full resolution (``refine_alignment``);
+* on noisy masks the hull's primitive rides on the noise's bulges: ``refit_primitive`` re-fits it by
+  least squares.
 ``gap_fit`` scores any placement exactly as the sweep does, so the IoU / Chamfer of a refined
 placement is the same figure the paper's table reports.
+
+Why one module of ~500 lines: gap finding, assignment, refinement and the pipeline share the gap
+masks, ``GapMatch`` and the scoring (``gap_fit``) and are only ever used together by exp4 and the
+partial-fracture tests; split, each part would import the private helpers of the others.
 """
 from __future__ import annotations
 
