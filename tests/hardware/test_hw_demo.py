@@ -159,43 +159,28 @@ def test_turn_over_refused_without_the_capability(spy_gripper) -> None:
     assert spy.calls == []
 
 
-def _square_mm(x0: float, y0: float, side: float = 20.0) -> list[list[float]]:
-    s = np.linspace(0.0, side, 21)[:-1]
-    pts = np.concatenate([np.column_stack([s, 0 * s]), np.column_stack([0 * s + side, s]),
-                          np.column_stack([side - s, 0 * s + side]), np.column_stack([0 * s, side - s])])
-    return (pts + [x0, y0]).tolist()
-
-
-def test_placement_order_never_lands_on_a_piece_still_lying_there() -> None:
-    """Plan order a, b: a's target is where b lies now. b must move first; a blocked-both-ways plan is
-    still executed, with a warning."""
+def test_placement_order_moves_a_parked_piece_s_tcp_pose() -> None:
+    """The rig's grasps through reassembly.planning.placement_order (tests/reassembly/test_reasm_planning.py):
+    a parked piece is picked again at its TCP pose moved by the park, width kept; the others keep theirs."""
     from hardware.runtime import placement_order
+    from hardware.table import placement_target
+
+    def sq(x0: float) -> list[list[float]]:
+        return (np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0], [0.0, 20.0]]) + [x0, 0.0]).tolist()
 
     def move(dx: float) -> list[list[float]]:
         return [[1.0, 0.0, dx], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
 
-    contours = {"anchor": {"fused_mm": _square_mm(0, 0)}, "a": {"fused_mm": _square_mm(100, 0)},
-                "b": {"fused_mm": _square_mm(50, 0)}}
     plan = {"assemblies": [{"placements": [{"id": "anchor", "order": 0, "transform": move(0)},
                                            {"id": "a", "order": 1, "transform": move(-50.0)},  # onto b
-                                           {"id": "b", "order": 2, "transform": move(-30.0)}]}],
-            "turn_over": {}, "contours": contours}
-    order, warnings, _ = placement_order(plan, {})
-    assert [p["id"] for p in order] == ["b", "a"] and warnings == []
-    # a onto b and b onto a: without room to park, the plan order is kept and the block reported.
-    plan["assemblies"][0]["placements"][2]["transform"] = move(50.0)
-    order, warnings, _ = placement_order(plan, {})
-    assert [p["id"] for p in order] == ["a", "b"] and len(warnings) == 1 and warnings[0].startswith("a:")
-    # With room: a is parked first, b moves onto a's old spot, then a goes from the parking spot to b's
-    # old spot (its transform composed with the park's inverse, its grasp moved along).
+                                           {"id": "b", "order": 2, "transform": move(50.0)}]}],  # onto a
+            "turn_over": {}, "footprints_mm": {"anchor": sq(0), "a": sq(100), "b": sq(50)}}
     pose = np.eye(4)
     pose[:3, 3] = [0.11, 0.01, 0.05]
     grasps = {"a": {"pose": pose, "width": 0.02}, "b": {"pose": pose, "width": 0.02}}
     order, warnings, after = placement_order(plan, grasps, area_mm=(np.array([-400.0, -400.0]),
                                                                    np.array([400.0, 400.0])))
     assert [(p["id"], bool(p.get("park"))) for p in order] == [("a", True), ("b", False), ("a", False)]
-    assert warnings == []
-    park, final = np.asarray(order[0]["transform"]), np.asarray(order[2]["transform"])
-    assert np.allclose(final @ park, move(-50.0))  # the same end pose as the plan's
-    assert not np.allclose(after["a"]["pose"], pose) and np.allclose(after["b"]["pose"], pose)
-    assert np.allclose(plan["assemblies"][0]["placements"][1]["transform"], move(-50.0))  # plan untouched
+    assert warnings == [] and order[0]["grasp"] is grasps["a"] and order[2]["grasp"] is after["a"]
+    np.testing.assert_allclose(after["a"]["pose"], placement_target(pose, np.asarray(order[0]["transform"])))
+    assert after["a"]["width"] == 0.02 and after["b"] is grasps["b"]
