@@ -1,8 +1,10 @@
-"""The three training configs compose to exactly what they composed to before ``conf/paths/`` and
-``conf/hydra/`` became shared groups (issue 16).
+"""The three training configs compose the same ``paths`` and ``hydra`` nodes (and the same top-level keys)
+as before ``conf/paths/`` and ``conf/hydra/`` became shared groups (issue 16).
 
 ``data/composed_train_configs.json`` was written from the configs as they were (each with its own
 ``paths:`` and ``hydra:`` blocks), unresolved, the Hydra node without its per-process ``runtime`` part.
+When the groups were introduced the whole composed configs were compared and were identical; only what
+the shared groups own is pinned here, so a later change to a model or data group does not trip it.
 """
 from __future__ import annotations
 
@@ -32,6 +34,6 @@ def test_composed_config_unchanged(case: str) -> None:
     config, _, overrides = case.partition(":")
     got = composed(config, [o for o in overrides.split(",") if o])
     want = EXPECTED[case]
-    assert sorted(got) == sorted(want)
-    for key in want:
-        assert got[key] == want[key], key
+    assert sorted(got) == want["keys"]
+    assert got["paths"] == want["paths"]
+    assert got["hydra"] == want["hydra"]
