@@ -19,11 +19,12 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import cv2
 import numpy as np
 
+from core.cli import ArgumentParser, report
 from hardware.calibration.handeye import Board, board_pose, calibrate_hand_eye, check_hand_eye, detect_chessboard
 from hardware.calibration.store import RigCalibration, load_calibration
 from hardware.errors import RigConfigError, RigError
@@ -290,13 +291,6 @@ def cmd_run(a: argparse.Namespace) -> int:
     return 0
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line on stderr (exit code 2) like every other error."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
-
-
 def _number(lo: float, hi: float, kind: type = float) -> Any:
     def parse(text: str) -> Any:
         try:
@@ -314,7 +308,7 @@ def _number(lo: float, hi: float, kind: type = float) -> Any:
 def main(argv: Sequence[str] | None = None) -> int:
     from hardware.calibration.handeye import METHODS
 
-    p = _Parser(prog="python -m hardware.cli", description=__doc__,
+    p = ArgumentParser(prog="python -m hardware.cli", description=__doc__,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
@@ -348,8 +342,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return a.fn(a)
     except (RigError, RigConfigError, OSError) as e:  # OSError: missing, unreadable or unwritable files
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return report(e)
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from core import cli
 from hardware.errors import RigConfigError, RigError
 
 log = logging.getLogger("hardware.demo")
@@ -423,7 +424,7 @@ def format_summary(r: dict[str, Any]) -> str:
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m hardware.demo", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m hardware.demo", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("overrides", nargs="*", help="conf/rig.yaml overrides, e.g. rig=real rig.arm.host=...")
     p.add_argument("--out", help="run directory (default outputs/demo/<time>)")
@@ -472,8 +473,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         report = run_demo(a)
     except (RigError, RigConfigError, FileNotFoundError, FileExistsError, RuntimeError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return cli.report(e)
     print(format_summary(report))
     return 0
 
