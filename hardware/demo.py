@@ -17,6 +17,10 @@
    ground truth (hardware.sim.report), and a one-screen summary.
 
 Subprocesses (generator, training, export) are started with the interpreter running this module.
+
+The module is ~480 lines because it is the demo's script, read top to bottom: option parsing, the stages
+above in order, and the summary. Their machinery lives elsewhere (hardware.sim.indexing, hardware.runtime,
+hardware.sim.report).
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ def observe(rig: Rig) -> tuple[RGBDFrame, np.ndarray]:
 
 
 def detect(segmenter: Any, rgb: np.ndarray, max_fragments: int) -> list[Detection]:
-    """Fragments and their interaction points (training.postprocess through the exported model)."""
+    """Fragments and their interaction points (core.postprocess through the exported model)."""
     _, frags = segmenter(rgb)
     frags = sorted(frags, key=lambda f: -f.area)[:max_fragments]
     return [Detection(f"frag_{i:02d}", f.mask.astype(bool), np.asarray(f.points, dtype=np.float64),

@@ -3,6 +3,9 @@
 Glass in a gripper next to people: a refused command raises SafetyViolation and is never sent;
 dry-run logs commands without moving; ``SafetyLimits`` come from conf/rig.yaml (``safety:``).
 The emergency stop path (hardware.rig.Rig.__exit__) calls ``stop`` on the raw drivers.
+
+One module (~450 lines) on purpose: the limits, the arm's checks along every path, the gripper's caps
+and the command log are the whole envelope, and a safety review should read it in one file.
 """
 
 from __future__ import annotations
