@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import math
 import os  # noqa: F401  (tests patch datagen.config.os.access to see a read-only folder as root)
-from collections.abc import Mapping
+import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from core import validate
+from core.cli import fail
 from core.materials import MATERIALS
 from datagen.ranges import ConfigError, as_range, check_weights, get_path
 
@@ -288,3 +290,15 @@ def preflight(config_name: str, argv: list[str], validate: Any) -> str | None:
         except ValueError as exc:  # ConfigError, AssetError: one line naming the field or file
             return " ".join(str(exc).split())
     return None
+
+
+def preflight_then_run(config_name: str, argv: list[str] | None, validate: Any, app: Callable[[], Any]) -> None:
+    """The main() of a Hydra job: :func:`preflight` the command line, then start ``app`` (the
+    ``@hydra.main`` function) on it; a bad config is one ``error:`` line and exit code 2."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    message = preflight(config_name, args, validate)
+    if message is not None:
+        fail(message)
+    if argv is not None:  # @hydra.main reads sys.argv
+        sys.argv = [sys.argv[0], *args]
+    app()

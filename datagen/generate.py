@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import logging
-import sys
 from typing import Any
 
 import hydra
@@ -67,15 +66,9 @@ def _app(cfg: DictConfig) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Check the composed config (every sweep combination) first, then hand over to Hydra."""
-    from datagen.config import preflight
+    from datagen.config import preflight_then_run
 
-    args = sys.argv[1:] if argv is None else list(argv)
-    message = preflight("dataset", args, _validate)
-    if message is not None:
-        fail(message)
-    if argv is not None:
-        sys.argv = [sys.argv[0], *args]
-    _app()
+    preflight_then_run("dataset", argv, _validate, _app)
 
 
 if __name__ == "__main__":

@@ -57,9 +57,8 @@ def main(argv: list[str] | None = None) -> None:
         for line in summary["failed_frames"]:
             print(f"warning: frame not simulated: {line}", file=sys.stderr)
 
-    from datagen.config import preflight
+    from datagen.config import preflight_then_run
 
-    args = sys.argv[1:] if argv is None else list(argv)
     # Before @hydra.main: it would print a multi-line error for an unknown key and make its run dir first.
     discovered: set[Path] = set()
 
@@ -69,12 +68,7 @@ def main(argv: list[str] | None = None) -> None:
             discover_fragments(settings.dataset_dir)
             discovered.add(settings.dataset_dir)
 
-    message = preflight("tactile_dataset", args, validate)
-    if message is not None:
-        fail(message)
-    if argv is not None:
-        sys.argv = [sys.argv[0], *args]
-    _app()
+    preflight_then_run("tactile_dataset", argv, validate, _app)
 
 
 if __name__ == "__main__":
