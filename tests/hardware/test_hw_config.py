@@ -65,3 +65,25 @@ def test_safety_limits_checked_without_the_config_too():
                {"arm_max": (1.0, 1.0, float("inf"))}):
         with pytest.raises(ValueError, match=f"safety.{next(iter(kw))}"):
             SafetyLimits(**kw)
+
+
+def test_registration_alignment_points_are_a_config_field():
+    """The database step's contour resampling: 480 unless the optional ``registration:`` section says
+    otherwise; checked like every other field."""
+    assert load_rig_config(["rig.sim.dataset=/x"]).registration.align_points == 480
+    assert load_rig_config(["rig.sim.dataset=/x", "+registration.align_points=160"]).registration.align_points == 160
+    assert _err(["rig.sim.dataset=/x", "+registration.align_points=0"]) == (
+        "registration.align_points: must be >= 1, got 0")
+    assert _err(["rig.sim.dataset=/x", "+registration.n_points=160"]).startswith("registration.n_points: unknown key")
+
+
+def test_value_messages_unchanged_by_core_validate():
+    """hardware/config.py checks through core.validate; the one-line messages read as before."""
+    assert _err(["rig.sim.dataset=/x", "run.seed=-1"]) == "run.seed: must be >= 0, got -1"
+    assert _err(["rig.sim.dataset=/x", "+rig.camera.fps=0"]) == "rig.camera.fps: must be > 0, got 0"
+    assert _err(["rig.sim.dataset=/x", "run.max_fragments=true"]) == "run.max_fragments: expected int, got True"
+    assert _err(["rig.sim.dataset=/x", "rig.sim.world_in_base=[0,0,nan,0,0,0]"]) == (
+        "rig.sim.world_in_base: expected 6 finite numbers, got [0, 0, nan, 0, 0, 0]")
+    assert _err(["rig.sim.dataset=/x", "gripper_geometry.stroke_m=0.5"]) == (
+        "gripper_geometry.stroke_m: must be finite, 0 < stroke <= 0.3 m, got 0.5")
+    assert _err([*REAL_OK, "rig.gripper.open_raw=5"]) == "rig.gripper.open_raw: must be 0 or 1000, got 5"
