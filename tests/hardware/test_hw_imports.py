@@ -4,7 +4,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-MODULES = ["hardware", "hardware.runtime", "hardware.rig", "hardware.config", "hardware.safety",
+MODULES = ["hardware", "hardware.runtime", "hardware.rig", "hardware.config", "hardware.safety", "hardware.table",
+           "hardware.planners", "hardware.grippers", "hardware.detection", "reassembly.planning",
            "hardware.drivers.ag95", "hardware.drivers.ur5", "hardware.drivers.gelsight_mini",
            "hardware.drivers.realsense", "hardware.calibration.handeye", "hardware.calibration.store",
            "hardware.sim.world", "hardware.sim.kinematics", "hardware.perception.onnx_models", "hardware.cli",
