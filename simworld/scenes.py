@@ -28,6 +28,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from core.materials import MATERIALS
+from core.tactile import TactileProfile
 from datagen.geometry.fracture import FractureConfig, fracture_object
 from datagen.geometry.objects import make_object
 from datagen.geometry.relief import RELIEF_AMPLITUDE_MM, FaceRelief
@@ -36,7 +38,6 @@ from datagen.tactile_sim import Contact, SimConfig, simulate_press
 from reassembly.contour import FusedContour, FusionConfig, fuse_contour, visual_contour_mm
 from reassembly.geometry import apply_transform, make_transform, tangents_and_inward_normals
 from reassembly.tactile import default_calibration, reconstruct
-from reassembly.types import MATERIALS, TactileProfile
 
 # Flat-ish objects: the paper's reassembly handles fragments lying flat on the table. Dishes are
 # made plate-like (low wall, wide base) so most of a fragment's outline is a true 2D contour.
