@@ -1,8 +1,9 @@
 """The plumbing every training entry point shares (train, train_tactile, train_material).
 
-Each entry point only says what is specific to its model: the module, its data meta, what to do
-after fitting. Seeding, output dir, callbacks/loggers/trainer, run metadata, metric collection and
-the one-line CLI error live here once.
+Each entry point only says what is specific to its model, as a :class:`Recipe`: the module, its data
+meta, the test report and the export after fitting. Config checks, seeding, output dir,
+callbacks/loggers/trainer, the fit-test-export skeleton (:func:`fit`), run metadata, metric collection
+and the one-line CLI error live here once.
 """
 from __future__ import annotations
 
@@ -11,11 +12,13 @@ import math
 import os
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from core.cli import fail
 from training.errors import TransFragInputError, check_postprocess, check_threshold
 
 # Optimisers and schedulers each LightningModule's configure_optimizers accepts; checked up front because
@@ -269,6 +272,56 @@ def write_metrics(out_dir: Path, metrics: dict[str, Any]) -> None:
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
 
 
+@dataclass(frozen=True)
+class Recipe:
+    """What one entry point adds to the shared skeleton of :func:`fit`.
+
+    ``data_meta(cfg, datamodule)``: what inference needs to feed the network (stored in the checkpoint and
+    run_meta.json). ``module(cfg, data_meta)``: the LightningModule. ``has_test(datamodule)``: whether the
+    split left a test set. ``after_test(cfg, module, checkpoint, metrics, out_dir, data_meta)``: a report
+    of the test (metrics already hold the test values). ``export(cfg, checkpoint, out_dir)``: the export
+    after fit when the config asks for one, returning metrics to add.
+    """
+
+    data_meta: Callable[[DictConfig, Any], dict[str, Any]]
+    module: Callable[[DictConfig, dict[str, Any]], Any]
+    has_test: Callable[[Any], bool]
+    # The contact U-Net has always tested under fast_dev_run too (on its in-memory weights).
+    test_under_fast_dev_run: bool = False
+    after_test: Callable[[DictConfig, Any, str, dict[str, float], Path, dict[str, Any]], None] | None = None
+    export: Callable[[DictConfig, str, Path], dict[str, float]] | None = None
+
+
+def fit(cfg: DictConfig, recipe: Recipe) -> dict[str, Any]:
+    """Validate, seed, fit, test the best checkpoint and export it; returns the final metrics as floats.
+
+    The data module is set up before the model is built so that a bad data dir fails early with one line;
+    run_meta.json is written before fitting so that a crashed run still says what it was.
+    """
+    out_dir = prepare(cfg)
+    from hydra.utils import instantiate
+
+    datamodule = instantiate(cfg.data)
+    datamodule.setup("fit")
+    data_meta = recipe.data_meta(cfg, datamodule)
+    module = recipe.module(cfg, data_meta)
+    trainer = build_trainer(cfg)
+    write_run_meta(out_dir, cfg, data_meta)
+    trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+
+    metrics = scalar_metrics(trainer)
+    fast = is_fast_dev_run(cfg)
+    best = best_checkpoint(trainer, cfg)
+    if cfg.get("test_after_fit") and recipe.has_test(datamodule) and (recipe.test_under_fast_dev_run or not fast):
+        metrics.update(test_checkpoint(trainer, module, datamodule, best))
+        if recipe.after_test is not None:
+            recipe.after_test(cfg, module, best, metrics, out_dir, data_meta)
+    if recipe.export is not None and best and not fast:  # fast_dev_run saves no checkpoint to export
+        metrics.update(recipe.export(cfg, best, out_dir))
+    write_metrics(out_dir, metrics)
+    return metrics
+
+
 def _one_line(e: BaseException) -> str:
     """The message of a refused run on one line.
 
@@ -307,7 +360,6 @@ def cli(run: Callable[[DictConfig], dict[str, Any]], cfg: DictConfig) -> float |
         metrics = run(cfg)
     except (TransFragInputError, FileNotFoundError, InstantiationException) as e:
         _remove_empty_run_dir(cfg)
-        print(f"error: {_one_line(e)}", file=sys.stderr)
-        sys.exit(2)
+        fail(_one_line(e))
     name = cfg.get("optimized_metric")
     return metrics.get(name) if name else None

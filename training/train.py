@@ -1,6 +1,7 @@
 """Hydra entry point: ``python -m training.train [experiment=...] [data.root=...] [key=value ...]``.
 
 Returns the ``optimized_metric`` so the Optuna sweeper (``-m hparams_search=...``) can maximise it.
+The fit-test skeleton is :func:`training.runner.fit`; this file says what is specific to segmentation.
 """
 from __future__ import annotations
 
@@ -9,30 +10,12 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
-from training.runner import (
-    best_checkpoint,
-    build_trainer,
-    cli,
-    container,
-    is_fast_dev_run,
-    prepare,
-    scalar_metrics,
-    test_checkpoint,
-    write_metrics,
-    write_run_meta,
-)
+from training.runner import Recipe, cli, container, fit
 
 
-def run(cfg: DictConfig) -> dict[str, Any]:
-    """Fit (and test) from a composed config; returns the final metrics as floats."""
-    out_dir = prepare(cfg)
-    from hydra.utils import instantiate
-
-    from training.lit.segmentation import SegmentationModule
-
-    datamodule = instantiate(cfg.data)
-    datamodule.setup("fit")  # fail early, with one line, on a bad data dir
-    data_meta = {
+def data_meta(cfg: DictConfig, datamodule: Any) -> dict[str, Any]:
+    """What inference needs to reproduce the inputs, plus the split counts (stored in the checkpoint)."""
+    return {
         "img_size": int(cfg.img_size),
         "mean": list(datamodule.mean),
         "std": list(datamodule.std),
@@ -43,24 +26,28 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "n_train": len(datamodule.splits["train"]),
         "n_val": len(datamodule.splits["val"]),
     }
-    module = SegmentationModule(
+
+
+def build_module(cfg: DictConfig, meta: dict[str, Any]) -> Any:
+    from training.lit.segmentation import SegmentationModule
+
+    return SegmentationModule(
         model=container(cfg.model),
         loss=container(cfg.loss),
         optim=container(cfg.optim),
         threshold=float(cfg.threshold),
         postprocess=container(cfg.postprocess),
-        data_meta=data_meta,
+        data_meta=meta,
         seed=int(cfg.seed),
     )
-    trainer = build_trainer(cfg)
-    write_run_meta(out_dir, cfg, data_meta)
-    trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
 
-    metrics = scalar_metrics(trainer)
-    if cfg.get("test_after_fit") and datamodule.splits.get("test") and not is_fast_dev_run(cfg):
-        metrics.update(test_checkpoint(trainer, module, datamodule, best_checkpoint(trainer, cfg)))
-    write_metrics(out_dir, metrics)
-    return metrics
+
+RECIPE = Recipe(data_meta=data_meta, module=build_module, has_test=lambda dm: bool(dm.splits.get("test")))
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Fit (and test) from a composed config; returns the final metrics as floats."""
+    return fit(cfg, RECIPE)
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")

@@ -2,30 +2,21 @@
 ``python -m training.train_material [experiment=material_paper] [data.root=...] [model.variant=fused|visual|tactile]``.
 
 Fits, tests the best checkpoint (accuracy, per-class precision/recall, confusion matrix in
-``test_report.json``) and exports it (``training.export_material``). Returns ``optimized_metric``.
+``test_report.json``) and exports it (``training.export_material``). Returns ``optimized_metric``;
+the skeleton is :func:`training.runner.fit`.
 """
 from __future__ import annotations
 
 import json
 import logging
+from pathlib import Path
 from typing import Any
 
 import hydra
 from omegaconf import DictConfig
 
 from core.materials import MATERIALS
-from training.runner import (
-    best_checkpoint,
-    build_trainer,
-    cli,
-    container,
-    is_fast_dev_run,
-    prepare,
-    scalar_metrics,
-    test_checkpoint,
-    write_metrics,
-    write_run_meta,
-)
+from training.runner import Recipe, cli, container, fit
 
 log = logging.getLogger(__name__)
 
@@ -52,40 +43,39 @@ def build_data_meta(cfg: DictConfig, datamodule: Any) -> dict[str, Any]:
     }
 
 
-def run(cfg: DictConfig) -> dict[str, Any]:
-    """Fit, test and export from a composed config; returns the final metrics as floats."""
-    out_dir = prepare(cfg)
-    from hydra.utils import instantiate
-
+def build_module(cfg: DictConfig, meta: dict[str, Any]) -> Any:
     from training.lit.material import MaterialModule
 
-    datamodule = instantiate(cfg.data)
-    datamodule.setup("fit")  # fail early, with one line, on a bad data dir
-    data_meta = build_data_meta(cfg, datamodule)
-    module = MaterialModule(model=container(cfg.model), optim=container(cfg.optim), class_names=MATERIALS,
-                            label_smoothing=float(cfg.label_smoothing), data_meta=data_meta, seed=int(cfg.seed))
-    trainer = build_trainer(cfg)
-    write_run_meta(out_dir, cfg, data_meta)
+    return MaterialModule(model=container(cfg.model), optim=container(cfg.optim), class_names=MATERIALS,
+                          label_smoothing=float(cfg.label_smoothing), data_meta=meta, seed=int(cfg.seed))
 
-    trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
-    metrics = scalar_metrics(trainer)
-    fast = is_fast_dev_run(cfg)
-    best = best_checkpoint(trainer, cfg)
-    if cfg.get("test_after_fit") and len(datamodule.datasets["test"]) and not fast:
-        metrics.update(test_checkpoint(trainer, module, datamodule, best))
-        report = getattr(module, "test_report", None)
-        if report:
-            (out_dir / "test_report.json").write_text(json.dumps({"seed": int(cfg.seed), **report}, indent=2))
+
+def write_test_report(cfg: DictConfig, module: Any, checkpoint: str, metrics: dict[str, float], out_dir: Path,
+                      meta: dict[str, Any]) -> None:
+    report = getattr(module, "test_report", None)
+    if report:
+        (out_dir / "test_report.json").write_text(json.dumps({"seed": int(cfg.seed), **report}, indent=2))
+
+
+def export_best(cfg: DictConfig, checkpoint: str, out_dir: Path) -> dict[str, float]:
     exp = cfg.get("export") or {}
-    if exp.get("after_fit") and best and not fast:
-        from training.export_material import export_material
+    if not exp.get("after_fit"):
+        return {}
+    from training.export_material import export_material
 
-        meta = export_material(best, out_dir / "export", int(exp.get("opset", 18)),
-                               exporter=str(exp.get("exporter", "dynamo")))
-        metrics["export/parity_passed"] = float(meta["parity"]["passed"])
-        log.info("exported %s to %s", meta["variant"], out_dir / "export")
-    write_metrics(out_dir, metrics)
-    return metrics
+    meta = export_material(checkpoint, out_dir / "export", int(exp.get("opset", 18)),
+                           exporter=str(exp.get("exporter", "dynamo")))
+    log.info("exported %s to %s", meta["variant"], out_dir / "export")
+    return {"export/parity_passed": float(meta["parity"]["passed"])}
+
+
+RECIPE = Recipe(data_meta=build_data_meta, module=build_module, has_test=lambda dm: len(dm.datasets["test"]) > 0,
+                after_test=write_test_report, export=export_best)
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Fit, test and export from a composed config; returns the final metrics as floats."""
+    return fit(cfg, RECIPE)
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train_material")
