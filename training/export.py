@@ -1,6 +1,9 @@
-"""``python -m training.export checkpoint=CKPT``: ONNX (fixed input size, dynamic batch), safetensors
-weights and metadata (ONNX metadata_props + sidecar JSON), followed by a PyTorch-vs-ONNX-Runtime parity
-check. The export fails (exit 1) if parity fails.
+"""``python -m training.export checkpoint=CKPT [key=value ...]`` (conf/export.yaml): ONNX (fixed input
+size, dynamic batch), safetensors weights and metadata (ONNX metadata_props + sidecar JSON), followed by
+a PyTorch-vs-ONNX-Runtime parity check. The export fails (exit 1) if parity fails.
+
+Both export commands are Hydra commands with this one body (:func:`run_export_cli`):
+``training.export_material`` (the material classifier) takes its overrides the same way.
 
 Exporter: torch's dynamo exporter (the default in current torch; needs onnxscript). The legacy
 TorchScript exporter has no symbolic for torchvision::deform_conv2d; the dynamo one maps it to the
@@ -14,7 +17,7 @@ import logging
 import math
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +25,7 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from core.cli import fail, report
 from training import fileio
 from training.errors import TransFragInputError, check_postprocess, check_threshold
 
@@ -93,14 +97,17 @@ def export(
     return meta
 
 
-def check_parity(parity: object, name: str) -> None:
-    """The parity-check options: known keys, batch >= 1, finite atol > 0, disagreement in [0, 1]."""
+PARITY_KEYS = ("batch", "seed", "atol", "max_mask_disagreement")
+
+
+def check_parity(parity: object, name: str, known: Sequence[str] = PARITY_KEYS) -> None:
+    """The parity-check options: ``known`` keys only, batch >= 1, seed >= 0, finite atol > 0,
+    disagreement in [0, 1]. Shared with training.export_material (which has no mask to disagree on)."""
     if parity is None:
         return
     if not isinstance(parity, dict):
         raise TransFragInputError(f"{name}={parity!r}: must be a mapping")
-    known = {"batch", "seed", "atol", "max_mask_disagreement"}
-    unknown = sorted(set(parity) - known)
+    unknown = sorted(set(parity) - set(known))
     if unknown:
         raise TransFragInputError(f"{name}.{unknown[0]}: unknown option (known: {sorted(known)})")
     for key, value in parity.items():
@@ -207,31 +214,49 @@ def parity_check(
             "atol": atol, "passed": bool(ok)}
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="export")
-def main(cfg: DictConfig) -> None:
-    for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):  # per-initializer INFO lines drown the result
+def quiet_exporters() -> None:
+    """Silence the exporters' per-initializer INFO lines, which drown the result."""
+    for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
+
+
+def run_export_cli(cfg: DictConfig, export_fn: Callable[[DictConfig], dict[str, Any]],
+                   describe: Callable[[dict[str, Any]], str]) -> None:
+    """The body of both export commands (``training.export``, ``training.export_material``).
+
+    Bad input is one ``error:`` line and exit 2, and the Hydra run dir is removed if it holds only Hydra's
+    own log; a failed parity check exits 1 after the export (its files are kept, to inspect).
+    """
+    quiet_exporters()
     try:
         if OmegaConf.is_missing(cfg, "checkpoint"):
             raise TransFragInputError("checkpoint: missing; give checkpoint=PATH (a .ckpt or .safetensors)")
-        if cfg.postprocess is not None and not isinstance(cfg.postprocess, DictConfig):
-            raise TransFragInputError(f"postprocess={cfg.postprocess!r}: must be a mapping of overrides or null")
-        meta = export(
-            cfg.checkpoint, cfg.out_dir, cfg.opset, str(cfg.deform_impl), cfg.threshold,
-            OmegaConf.to_container(cfg.postprocess) if cfg.postprocess else None,
-            OmegaConf.to_container(cfg.parity) if isinstance(cfg.parity, DictConfig) else cfg.parity,
-        )
-    except TransFragInputError as e:
+        meta = export_fn(cfg)
+    except (TransFragInputError, FileNotFoundError) as e:
         from hydra.core.hydra_config import HydraConfig
 
         fileio.remove_run_dir_if_bare(HydraConfig.get().runtime.output_dir)  # only Hydra's own log in it
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+        fail(e)
     par = meta["parity"]
-    print(f"exported {meta['files']} (parity max |dp| {par['max_abs_prob_diff']:.2e}, passed={par['passed']})")
+    print(f"exported {describe(meta)} (parity max |dp| {par['max_abs_prob_diff']:.2e}, passed={par['passed']})")
     if not par["passed"]:
-        print("error: ONNX Runtime output differs from PyTorch beyond tolerance", file=sys.stderr)
+        report("ONNX Runtime output differs from PyTorch beyond tolerance")
         sys.exit(1)
+
+
+def _export_from_config(cfg: DictConfig) -> dict[str, Any]:
+    if cfg.postprocess is not None and not isinstance(cfg.postprocess, DictConfig):
+        raise TransFragInputError(f"postprocess={cfg.postprocess!r}: must be a mapping of overrides or null")
+    return export(
+        cfg.checkpoint, cfg.out_dir, cfg.opset, str(cfg.deform_impl), cfg.threshold,
+        OmegaConf.to_container(cfg.postprocess) if cfg.postprocess else None,
+        OmegaConf.to_container(cfg.parity) if isinstance(cfg.parity, DictConfig) else cfg.parity,
+    )
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="export")
+def main(cfg: DictConfig) -> None:
+    run_export_cli(cfg, _export_from_config, lambda meta: str(meta["files"]))
 
 
 if __name__ == "__main__":

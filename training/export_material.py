@@ -1,7 +1,8 @@
-"""``python -m training.export_material --checkpoint CKPT [--out DIR]``: the material classifier as ONNX
-(dynamic batch) + safetensors + metadata (the I/O contract of core.contracts.material: class names in logit
-order, input sizes, normalisation, crop margin; plus provenance), then a PyTorch-vs-ONNX-Runtime parity
-check (exit 1 on failure).
+"""``python -m training.export_material checkpoint=CKPT [out_dir=DIR] [key=value ...]``
+(conf/export_material.yaml; the older ``--checkpoint CKPT [--out DIR] [--opset N] [--atol X] [--exporter NAME]``
+still work): the material classifier as ONNX (dynamic batch) + safetensors + metadata (the I/O contract of
+core.contracts.material: class names in logit order, input sizes, normalisation, crop margin; plus
+provenance), then a PyTorch-vs-ONNX-Runtime parity check (exit 1 on failure).
 
 Graph inputs follow the variant: fused ``visual, tactile, has_tactile`` (has_tactile = 0 zeroes the tactile
 features, so the missing-tactile fallback runs in the same ONNX file); visual ``visual``; tactile
@@ -9,22 +10,23 @@ features, so the missing-tactile fallback runs in the same ONNX file); visual ``
 """
 from __future__ import annotations
 
-import argparse
 import json
-import logging
-import math
 import sys
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import hydra
 import numpy as np
 import torch
+from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
+from core.cli import fail
 from training import fileio
 from training.errors import TransFragInputError
-from training.export import check_opset, set_onnx_metadata
+from training.export import check_opset, check_parity, run_export_cli, set_onnx_metadata
 from training.infer.material_onnx import MATERIAL_FORMAT
 
 INPUTS = {"fused": ("visual", "tactile", "has_tactile"), "visual": ("visual",), "tactile": ("tactile",)}
@@ -91,7 +93,7 @@ def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, o
     if exporter not in ("dynamo", "legacy"):
         raise TransFragInputError(f"exporter={exporter!r} must be dynamo or legacy")
     check_opset(opset, "opset")
-    _check_parity(parity)
+    check_parity(parity, "parity", known=("batch", "seed", "atol"))
     from training.checkpoint_io import model_from_checkpoint
 
     ckpt = Path(checkpoint).expanduser()
@@ -103,23 +105,12 @@ def export_material(checkpoint: str | Path, out_dir: str | Path | None = None, o
     vs, ts = int(dm.get("visual_size", 224)), int(dm.get("tactile_size", 128))
     if len(hp.get("class_names") or []) != int(hp["model"].get("num_classes", 0)):
         raise TransFragInputError(f"checkpoint={ckpt}: class_names do not match the model's output width")
-    out, created = fileio.ensure_dir(Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem, "--out")
+    out, created = fileio.ensure_dir(Path(out_dir) if out_dir else ckpt.parent / "export" / ckpt.stem, "out_dir")
     # Built in a hidden staging folder and moved in only when complete (model.json last).
     with fileio.staging_dir(out, created) as stage:
         meta = _export_into(stage, net, hp, ckpt, variant, vs, ts, opset, exporter, parity)
         fileio.publish(stage, out, ["model.onnx", "model.safetensors", "model.json"])
     return meta
-
-
-def _check_parity(parity: dict[str, Any] | None) -> None:
-    if parity is None:
-        return
-    unknown = sorted(set(parity) - {"batch", "seed", "atol"})
-    if unknown:
-        raise TransFragInputError(f"parity.{unknown[0]}: unknown option")
-    atol = parity.get("atol", 1e-4)
-    if isinstance(atol, bool) or not isinstance(atol, int | float) or not (math.isfinite(atol) and atol > 0):
-        raise TransFragInputError(f"--atol={atol!r}: must be a finite number > 0")
 
 
 def _export_into(out: Path, net: nn.Module, hp: dict[str, Any], ckpt: Path, variant: str, vs: int, ts: int,
@@ -174,27 +165,54 @@ def _export_into(out: Path, net: nn.Module, hp: dict[str, Any], ckpt: Path, vari
     return meta
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", required=True)
-    ap.add_argument("--out", default=None, help="default: <checkpoint dir>/export/<checkpoint stem>")
-    ap.add_argument("--opset", type=int, default=18)
-    ap.add_argument("--atol", type=float, default=1e-4, help="parity tolerance on probabilities")
-    ap.add_argument("--exporter", choices=("dynamo", "legacy"), default="dynamo")
-    args = ap.parse_args(argv)
-    for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):
-        logging.getLogger(noisy).setLevel(logging.WARNING)
+# The flags of the argparse command this was before it became a Hydra command like training.export.
+LEGACY_FLAGS = {"--checkpoint": "checkpoint", "--out": "out_dir", "--opset": "opset", "--atol": "parity.atol",
+                "--exporter": "exporter"}
+_PATH_KEYS = ("checkpoint", "out_dir")
+
+
+def overrides_from_argv(argv: Sequence[str]) -> list[str]:
+    """Hydra overrides from a command line: ``key=value`` as is, the legacy ``--flag VALUE`` (or
+    ``--flag=VALUE``) turned into the override of the same option."""
+    out: list[str] = []
+    args = iter(argv)
+    for arg in args:
+        flag, eq, value = arg.partition("=")
+        if flag not in LEGACY_FLAGS:
+            out.append(arg)
+            continue
+        if not eq:
+            value = next(args, None)
+            if value is None:
+                fail(f"{flag}: expected a value")
+        key = LEGACY_FLAGS[flag]
+        # A path is quoted so that Hydra's override grammar takes any character in it literally.
+        quoted = "'" + value.replace("'", "\\'") + "'"
+        out.append(f"{key}={quoted}" if key in _PATH_KEYS else f"{key}={value}")
+    return out
+
+
+def _export_from_config(cfg: DictConfig) -> dict[str, Any]:
+    parity = OmegaConf.to_container(cfg.parity) if isinstance(cfg.parity, DictConfig) else cfg.parity
+    return export_material(cfg.checkpoint, cfg.out_dir, cfg.opset, parity, str(cfg.exporter))
+
+
+# Absolute: main() is also called in-process (tests), where Hydra would look for a ``conf`` package.
+@hydra.main(version_base="1.3", config_path=str(Path(__file__).resolve().parents[1] / "conf"),
+            config_name="export_material")
+def _hydra_main(cfg: DictConfig) -> None:
+    run_export_cli(cfg, _export_from_config, lambda meta: f"{meta['variant']} {meta['files']}")
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """The command line (``argv`` defaults to ``sys.argv[1:]``), legacy flags translated."""
+    given = sys.argv[1:] if argv is None else list(argv)
+    prog, saved = sys.argv[0], sys.argv
+    sys.argv = [prog, *overrides_from_argv(given)]
     try:
-        meta = export_material(args.checkpoint, args.out, args.opset, {"atol": args.atol}, args.exporter)
-    except (TransFragInputError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
-    par = meta["parity"]
-    print(f"exported {meta['variant']} {meta['files']} (parity max |dp| {par['max_abs_prob_diff']:.2e}, "
-          f"passed={par['passed']})")
-    if not par["passed"]:
-        print("error: ONNX Runtime output differs from PyTorch beyond tolerance", file=sys.stderr)
-        sys.exit(1)
+        _hydra_main()
+    finally:
+        sys.argv = saved
 
 
 if __name__ == "__main__":

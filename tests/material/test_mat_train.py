@@ -133,7 +133,7 @@ def test_bad_run_inputs_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[s
     with pytest.raises(TransFragInputError, match="directory does not exist"):
         run(cfg)
     with pytest.raises(SystemExit) as e:
-        export_main(["--checkpoint", str(tmp_path / "none.ckpt")])
+        export_main(["--checkpoint", str(tmp_path / "none.ckpt"), f"hydra.run.dir={tmp_path / 'hydra_run'}"])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: checkpoint=") and "\n" not in err

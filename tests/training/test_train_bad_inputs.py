@@ -246,8 +246,11 @@ def test_export_bad_input(assets: dict[str, Path], tmp_path: Path, kwargs: dict[
 MATERIAL_EXPORT_CASES: list[tuple[str, list[str], list[str]]] = [
     ("segmentation_checkpoint", [], ["not a material_fusion model"]),
     ("opset_too_old", ["--opset", "3"], ["opset"]),
-    ("atol_negative", ["--atol", "-1"], ["--atol"]),
-    ("atol_nan", ["--atol", "nan"], ["--atol"]),
+    ("atol_negative", ["--atol", "-1"], ["parity.atol"]),
+    ("atol_nan", ["--atol", "nan"], ["parity.atol"]),
+    ("atol_override", ["parity.atol=-1"], ["parity.atol"]),
+    ("exporter_bogus", ["exporter=onnxruntime"], ["exporter"]),
+    ("parity_unknown_key", ["+parity.max_mask_disagreement=0.1"], ["parity.max_mask_disagreement"]),
 ]
 
 
@@ -257,13 +260,15 @@ def test_export_material_bad_input(assets: dict[str, Path], tmp_path: Path, extr
                                    ) -> None:
     from training import export_material
 
-    out = tmp_path / "mexp"
+    out, run_dir = tmp_path / "mexp", tmp_path / "hydra_run"
     err = io.StringIO()
     with redirect_stderr(err), pytest.raises(SystemExit) as ei:
-        export_material.main(["--checkpoint", str(assets["ckpt"]), "--out", str(out), *extra])
+        export_material.main(["--checkpoint", str(assets["ckpt"]), "--out", str(out), *extra,
+                              f"hydra.run.dir={run_dir}"])
     assert ei.value.code == 2
     _error_line(err.getvalue(), *needles)
     _nothing_left(out)
+    assert not run_dir.exists(), sorted(run_dir.rglob("*"))  # Hydra's run dir is removed after a refusal
 
 
 def test_export_material_random_bytes(assets: dict[str, Path], tmp_path: Path) -> None:
@@ -271,7 +276,8 @@ def test_export_material_random_bytes(assets: dict[str, Path], tmp_path: Path) -
 
     err = io.StringIO()
     with redirect_stderr(err), pytest.raises(SystemExit) as ei:
-        export_material.main(["--checkpoint", str(assets["dir"] / "random.ckpt"), "--out", str(tmp_path / "m")])
+        export_material.main([f"checkpoint={assets['dir'] / 'random.ckpt'}", f"out_dir={tmp_path / 'm'}",
+                              f"hydra.run.dir={tmp_path / 'hydra_run'}"])
     assert ei.value.code == 2
     _error_line(err.getvalue(), "random.ckpt")
     _nothing_left(tmp_path / "m")
