@@ -10,6 +10,7 @@ import hashlib
 import json
 import pickle
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +80,31 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         raise TransFragInputError(f"checkpoint={path}: no 'state_dict' entry (not a Lightning checkpoint)")
     ckpt["prefixed"] = True
     return ckpt
+
+
+def load_branch_inits(model_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``model_cfg`` in which the material classifier's ``visual_init`` / ``tactile_init``
+    checkpoint paths (staged fusion) are replaced by the branch weights those checkpoints hold.
+
+    The network's constructor takes weights, not paths, so that the models never read checkpoints (which
+    would make this module and the model registry import each other). A path for a branch the variant
+    lacks is left for the constructor to refuse, as before."""
+    from training.models.material_fusion import VARIANTS, has_branch
+
+    cfg = dict(model_cfg)
+    variant = cfg.get("variant", "fused")
+    if cfg.get("name") != "material_fusion" or variant not in VARIANTS:
+        return cfg
+    for part in ("visual", "tactile"):
+        path = cfg.get(f"{part}_init")
+        if not path or not has_branch(variant, part):
+            continue
+        sd = load_checkpoint(path)["state_dict"]
+        prefix = next((p for p in (f"net.{part}.", f"{part}.") if any(k.startswith(p) for k in sd)), None)
+        if prefix is None:
+            raise ValueError(f"model.{part}_init: {path} holds no {part} branch weights")
+        cfg[f"{part}_init"] = {k[len(prefix):]: v for k, v in sd.items() if k.startswith(prefix)}
+    return cfg
 
 
 def model_from_checkpoint(

@@ -7,6 +7,7 @@ import pytest
 import torch
 from torch import nn
 
+from training.checkpoint_io import load_branch_inits
 from training.models import build_model
 from training.models.material_fusion import MaterialFusionNet, TactileBranch, VisualBranch
 
@@ -104,14 +105,17 @@ def test_staged_fusion_loads_and_freezes_branches(tmp_path: Path) -> None:
     tac = MaterialFusionNet(variant="tactile")
     path = tmp_path / "tactile.ckpt"
     torch.save({"state_dict": {f"net.{k}": v for k, v in tac.state_dict().items()}, "hyper_parameters": {}}, path)
-    fused = MaterialFusionNet(variant="fused", tactile_init=str(path), freeze_init=True)
+    fused = build_model(load_branch_inits({"name": "material_fusion", "variant": "fused", "tactile_init": str(path),
+                                           "freeze_init": True}))
     for k, v in tac.tactile.state_dict().items():
         assert torch.equal(fused.tactile.state_dict()[k], v)
     assert not any(p.requires_grad for p in fused.tactile.parameters())
     assert all(p.requires_grad for p in fused.head.parameters())
     fused.train()
     assert not fused.tactile.training and fused.head.training  # frozen BN statistics stay fixed
-    with pytest.raises(ValueError, match="visual_init"):
-        MaterialFusionNet(variant="tactile", visual_init=str(path))
+    with pytest.raises(ValueError, match="visual_init: the tactile variant has no visual branch"):
+        build_model(load_branch_inits({"name": "material_fusion", "variant": "tactile", "visual_init": str(path)}))
     with pytest.raises(ValueError, match="no visual branch weights"):
-        MaterialFusionNet(variant="fused", visual_init=str(path))
+        load_branch_inits({"name": "material_fusion", "variant": "fused", "visual_init": str(path)})
+    with pytest.raises(TypeError, match="load_branch_inits"):  # the constructor itself reads no file
+        MaterialFusionNet(variant="fused", tactile_init=str(path))

@@ -10,6 +10,7 @@ import torch
 from torch import nn
 
 from core.materials import MATERIALS
+from training.checkpoint_io import load_branch_inits
 from training.models import build_model
 
 
@@ -65,7 +66,7 @@ class MaterialModule(L.LightningModule):
         class_names = list(class_names)
         self.save_hyperparameters()
         self.class_names = tuple(class_names)
-        self.net = build_model(model)
+        self.net = build_model(load_branch_inits(model))  # staged fusion: branch weights from their runs
         self.variant = str(model.get("variant", "fused"))
         self.criterion = nn.CrossEntropyLoss(label_smoothing=float(label_smoothing))
         self.best_val_acc = 0.0
@@ -120,9 +121,9 @@ class MaterialModule(L.LightningModule):
     def param_groups(self, lr: float, lr_scale: dict[str, Any] | None = None) -> list[dict[str, Any]]:
         """One Adam group per part of the network (visual, tactile, head), at ``lr * lr_scale[part]``.
 
-        The paper uses one lr (1e-4) for everything, which suits fine-tuning an ImageNet ResNet-18; the tactile
-        CNN and the head start from random init, and on small data 1e-4 leaves them far from fitting even their
-        training set within the epochs a CPU run affords (docs/training.md). ``lr_scale`` raises them alone."""
+        Separate groups let the parts that start from random init (tactile CNN, head) take a larger lr than
+        a pretrained visual branch; ``lr_scale`` 1 everywhere is the paper's single lr. Why it is offered:
+        docs/training.md, "Material classifier: can it fit?"."""
         scales = {k: float(v) for k, v in dict(lr_scale or {}).items()}
         parts = ("visual", "tactile", "head")
         unknown = sorted(set(scales) - set(parts))
@@ -153,8 +154,8 @@ class MaterialModule(L.LightningModule):
         if sched != "plateau":
             raise ValueError(f"optim.scheduler={sched!r} must be null or plateau")
         monitor = plateau.pop("monitor", "val/loss")
-        # Without a floor, halving on every plateau of a noisy small-val loss drove the lr from 1e-4 to 1e-8
-        # within 70 epochs (training stopped); min_lr_fraction caps the number of halvings per group.
+        # min_lr_fraction floors each group's lr at a fraction of its initial lr, which caps the number of
+        # halvings: on a small, noisy val set the scheduler otherwise halves until nothing trains (docs/training.md).
         fraction = plateau.pop("min_lr_fraction", None)
         if fraction is not None and "min_lr" not in plateau:
             plateau["min_lr"] = [g["lr"] * float(fraction) for g in groups]

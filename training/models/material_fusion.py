@@ -19,7 +19,7 @@ Missing tactile (the paper has ~300 visual vs ~100 tactile samples): the fused m
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import timm
@@ -29,6 +29,11 @@ from torch import nn
 from training.models import register_model
 
 VARIANTS = ("fused", "visual", "tactile")
+
+
+def has_branch(variant: str, part: str) -> bool:
+    """Whether the ``variant`` model has the ``part`` ("visual" or "tactile") branch."""
+    return variant in VARIANTS and variant != ("tactile" if part == "visual" else "visual")
 
 
 class VisualBranch(nn.Module):
@@ -121,42 +126,42 @@ class MaterialFusionNet(nn.Module):
         hidden: Sequence[int] = (256, 128),
         dropout: Sequence[float] = (0.5, 0.3),
         tactile_norm: str = "none",
-        visual_init: str | None = None,
-        tactile_init: str | None = None,
+        visual_init: Mapping[str, torch.Tensor] | None = None,
+        tactile_init: Mapping[str, torch.Tensor] | None = None,
         freeze_init: bool = False,
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
             raise ValueError(f"model.variant={variant!r} must be one of {list(VARIANTS)}")
         self.variant = variant
-        self.visual = VisualBranch(backbone, weights, visual_dim) if variant != "tactile" else None
-        self.tactile = TactileBranch(tactile_channels, tactile_dim, norm=tactile_norm) if variant != "visual" else None
+        self.visual = VisualBranch(backbone, weights, visual_dim) if has_branch(variant, "visual") else None
+        self.tactile = (TactileBranch(tactile_channels, tactile_dim, norm=tactile_norm)
+                        if has_branch(variant, "tactile") else None)
         in_dim = (visual_dim if self.visual else 0) + (tactile_dim if self.tactile else 0)
         self.head = classifier_head(in_dim, hidden, dropout, num_classes)
         self.in_dim = in_dim
         self.frozen: list[str] = []
-        for part, path in (("visual", visual_init), ("tactile", tactile_init)):
-            if path:
-                self._init_branch(part, path, freeze_init)
+        for part, weights in (("visual", visual_init), ("tactile", tactile_init)):
+            if weights:  # None or an empty value: random init, as before
+                self._init_branch(part, weights, freeze_init)
 
-    def _init_branch(self, part: str, path: str, freeze: bool) -> None:
-        """Load one branch from a trained material checkpoint (any variant that has it): staged fusion.
+    def _init_branch(self, part: str, weights: Mapping[str, torch.Tensor], freeze: bool) -> None:
+        """Start one branch from trained weights (staged fusion); ``freeze`` trains the head only.
 
-        Late fusion of two randomly initialised branches lets the branch that learns slower (here the
-        visual one without ImageNet weights) add noise to the head; starting from the single-modality
-        runs and (``freeze``) training only the head makes the fused model a learned combination of
-        them.
+        Late fusion of two randomly initialised branches lets the branch that learns slower (the visual
+        one without ImageNet weights) add noise to the head; starting from the single-modality runs and
+        training only the head makes the fused model a learned combination of them. The weights are the
+        branch's own state dict: :func:`training.checkpoint_io.load_branch_inits` reads them from the
+        checkpoints that ``model.visual_init`` / ``model.tactile_init`` name, so this constructor never
+        reads a file.
         """
-        from training.checkpoint_io import load_checkpoint
-
         branch = getattr(self, part)
         if branch is None:
             raise ValueError(f"model.{part}_init: the {self.variant} variant has no {part} branch")
-        sd = load_checkpoint(path)["state_dict"]
-        prefix = next((p for p in (f"net.{part}.", f"{part}.") if any(k.startswith(p) for k in sd)), None)
-        if prefix is None:
-            raise ValueError(f"model.{part}_init: {path} holds no {part} branch weights")
-        branch.load_state_dict({k[len(prefix):]: v for k, v in sd.items() if k.startswith(prefix)})
+        if not isinstance(weights, Mapping):
+            raise TypeError(f"model.{part}_init: expected the branch's state dict, got {type(weights).__name__} "
+                            "(a checkpoint path is read by training.checkpoint_io.load_branch_inits)")
+        branch.load_state_dict(dict(weights))
         if freeze:
             branch.requires_grad_(False)
             self.frozen.append(part)
