@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from core import cli
 from core.postprocess import PostprocessParams, extract_fragments
 from training import fileio
 from training.datamodules.datasets import discover, load_sample, split_samples
@@ -235,7 +236,7 @@ def finite_json(obj: Any) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", action="append", default=[], help="NAME=CHECKPOINT (repeat)")
     ap.add_argument("--models-from", action="append", default=[],
                     help="a benchmarks/bench_seg_budget.py result JSON: evaluate its checkpoints (repeat)")
@@ -333,8 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     except TransFragInputError as e:
         if out is not None and created:
             fileio.remove_if_empty(out)
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return cli.report(e)
     return 0
 
 

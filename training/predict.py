@@ -12,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from core import cli
 from training import fileio
 from training.datamodules.datasets import read_image
 from training.datamodules.discovery import image_files
@@ -30,7 +31,7 @@ def list_images(path: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True, help=".ckpt (Lightning) or .safetensors from export")
     ap.add_argument("--input", required=True, help="an image or a folder of images")
     ap.add_argument("--out", required=True, help="output folder")
@@ -84,8 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     except TransFragInputError as e:
         if out is not None and created:
             fileio.remove_if_empty(out)
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return cli.report(e)
     return 0
 
 
