@@ -12,6 +12,11 @@ Two layouts:
 A fragment may have no tactile frame (the paper: ~300 visual vs ~100 tactile samples). Splits are made
 over fragments (or whole objects), stratified by material and independent of the model variant, so the
 three ablation variants see exactly the same train/val/test fragments.
+
+Why one file of ~460 lines: it is the whole input side of one task (two layouts, the stratified split,
+the tactile-imbalance knob, crops and augmentation, Dataset and DataModule), each part read with the
+others; what it shares with the other data modules (root, layout, split file, seeded cut) is in
+``training.datamodules.discovery``.
 """
 from __future__ import annotations
 

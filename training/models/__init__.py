@@ -1,4 +1,5 @@
-"""Segmentation architectures, one file each, behind a tiny registry (timm style).
+"""The networks, one file each, behind a tiny registry (timm style): the segmenters (TransFragNet and the
+baselines), the contact U-Net and the material classifier.
 
 `build_model(cfg)` takes a plain mapping (a Hydra node converted to a dict) whose ``name`` picks the
 registered constructor; the remaining keys are its keyword arguments.
