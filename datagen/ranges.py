@@ -1,11 +1,12 @@
 """Parameter ranges written ``[min, max]`` in config, validated once and sampled with an explicit rng."""
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from core import validate
 
 
 class ConfigError(ValueError):
@@ -25,26 +26,7 @@ def get_path(cfg: Mapping[str, Any], path: str) -> Any:
 def as_range(path: str, value: Any, *, integer: bool = False, low: float | None = None,
              high: float | None = None) -> tuple[float, float]:
     """Check that ``value`` is ``[min, max]`` (or a scalar, meaning a fixed value) and return it."""
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        lo = hi = value
-    elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2:
-        lo, hi = value
-    else:
-        raise ConfigError(f"{path}: expected [min, max], got {value!r}")
-    for v in (lo, hi):
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise ConfigError(f"{path}: range bounds must be numbers, got {value!r}")
-        if not math.isfinite(v):  # NaN compares False with every bound, so it would pass them all
-            raise ConfigError(f"{path}: range bounds must be finite numbers, got {value!r}")
-        if integer and float(v) != int(v):
-            raise ConfigError(f"{path}: range bounds must be integers, got {value!r}")
-    if lo > hi:
-        raise ConfigError(f"{path}: min {lo} > max {hi}")
-    if low is not None and lo < low:
-        raise ConfigError(f"{path}: min {lo} is below the allowed {low}")
-    if high is not None and hi > high:
-        raise ConfigError(f"{path}: max {hi} is above the allowed {high}")
-    return (int(lo), int(hi)) if integer else (float(lo), float(hi))
+    return validate.min_max(path, value, integer=integer, low=low, high=high, error=ConfigError)
 
 
 def uniform(rng: np.random.Generator, bounds: Sequence[float]) -> float:
@@ -65,18 +47,7 @@ def weighted_choice(rng: np.random.Generator, weights: Mapping[str, float]) -> s
 
 def check_weights(path: str, weights: Any, known: Sequence[str] | None = None) -> dict[str, float]:
     """Validate a ``{name: weight}`` mapping: non-negative, at least one positive, names known."""
-    if not isinstance(weights, Mapping) or not weights:
-        raise ConfigError(f"{path}: expected a non-empty mapping of name: weight, got {weights!r}")
-    out: dict[str, float] = {}
-    for name, w in weights.items():
-        if known is not None and name not in known:
-            raise ConfigError(f"{path}: unknown name {name!r} (known: {', '.join(known)})")
-        if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w) or w < 0:
-            raise ConfigError(f"{path}.{name}: weight must be a number >= 0, got {w!r}")
-        out[str(name)] = float(w)
-    if sum(out.values()) <= 0:
-        raise ConfigError(f"{path}: at least one weight must be > 0")
-    return out
+    return validate.weights(path, weights, known, error=ConfigError)
 
 
 def image_seed(global_seed: int, index: int, attempt: int = 0) -> int:

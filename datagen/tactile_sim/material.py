@@ -61,7 +61,7 @@ _CRYSTAL = MaterialTactile(
     roughness_corr_mm=(0.03, 0.06),
 )
 
-# Keys are reassembly.types.MATERIALS (kept as literals so the simulator has no reassembly import here).
+# Keys are core.materials.MATERIALS (tests check the two agree).
 MATERIAL_TACTILE: dict[str, MaterialTactile] = {
     "glass": MaterialTactile(
         edge_radius_mm=(0.0, 0.02),
