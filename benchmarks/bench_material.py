@@ -38,7 +38,7 @@ from common import RESULTS, write_result  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
 from training.checkpoint_io import model_from_checkpoint  # noqa: E402
 from training.datamodules.material import (  # noqa: E402
-    FragmentRecord,
+    MaterialSample,
     load_tactile,
     load_visual,
     tactile_transform,
@@ -79,7 +79,7 @@ def compose(args: argparse.Namespace, variant: str, out_dir: Path, extra: list[s
 
 
 @torch.no_grad()
-def fragment_probs(net: torch.nn.Module, variant: str, rec: FragmentRecord, dm: Any) -> np.ndarray | None:
+def fragment_probs(net: torch.nn.Module, variant: str, rec: MaterialSample, dm: Any) -> np.ndarray | None:
     """Class probabilities of one fragment, or None when the variant cannot classify it."""
     vtf, ttf = visual_transform(False, mean=dm.visual_mean, std=dm.visual_std), tactile_transform(
         False, mean=dm.tactile_mean, std=dm.tactile_std)

@@ -21,14 +21,14 @@ pytestmark = pytest.mark.slow  # each exports a tiny model (a few seconds) after
 def _training_item(tmp: Path, frame: np.ndarray, mask: np.ndarray, tactile: np.ndarray, ckpt: Path) -> dict:
     """One evaluation item exactly as training builds it, from files on disk."""
     from training.checkpoint_io import model_from_checkpoint
-    from training.datamodules.material import FragmentRecord, MaterialPairDataset, VisualRef
+    from training.datamodules.material import MaterialPairDataset, MaterialSample, VisualRef
 
     _, hp = model_from_checkpoint(ckpt)
     dm = hp["data_meta"]
     cv2.imwrite(str(tmp / "rgb.png"), cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(tmp / "inst.png"), (mask * 3).astype(np.uint16))
     cv2.imwrite(str(tmp / "gel.png"), cv2.cvtColor(tactile, cv2.COLOR_RGB2BGR))
-    rec = FragmentRecord("f0", "o0", "glass", [VisualRef(tmp / "rgb.png", tmp / "inst.png", 3)], [tmp / "gel.png"])
+    rec = MaterialSample("f0", "o0", "glass", [VisualRef(tmp / "rgb.png", tmp / "inst.png", 3)], [tmp / "gel.png"])
     aug = {"visual": {"mean": dm["visual_mean"], "std": dm["visual_std"]},
            "tactile": {"mean": dm["tactile_mean"], "std": dm["tactile_std"]}}
     ds = MaterialPairDataset([rec], "fused", train=False, visual_size=dm["visual_size"],

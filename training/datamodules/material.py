@@ -79,10 +79,6 @@ class MaterialSample:
         return MATERIALS.index(self.material)
 
 
-# The old name, kept only until benchmarks/bench_material.py and tests/contracts import MaterialSample.
-FragmentRecord = MaterialSample
-
-
 # --------------------------------------------------------------------------- discovery
 
 
