@@ -29,8 +29,7 @@ import numpy as np
 
 from reassembly.database import CandidateRow, FragmentDB
 from reassembly.descriptors import ShapeDescriptor
-from reassembly.geometry import apply_transform, chamfer, make_transform, rotation_deg
-from reassembly.icp import icp_2d
+from reassembly.geometry import apply_transform, chamfer, make_transform
 from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate, combined_score
 
 _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
@@ -163,18 +162,7 @@ class IndexedSweep(RotationSweep):
             if best is None or sc > best[0]:
                 best = (sc, i, ch, T)
         assert best is not None
-        sc, i, ch, T = best
-        if cfg.icp_refine:
-            res = icp_2d(self.query.points, target.points, init=T, max_iter=30,
-                         max_dist=max(4.0 * ch, 1e-6), target_tree=target.tree())
-            s2, i2, ch2 = self._evaluate(res.transform, target, t_raster, t_area_px)
-            if s2 >= sc:
-                sc, i, ch, T = s2, i2, ch2, res.transform
-        to_origin = make_transform(0.0, *(-self.query.centroid))
-        from_origin = make_transform(0.0, *target.centroid)
-        full = from_origin @ T @ to_origin
-        return Alignment(score=sc, iou=i, chamfer=ch, transform=full, angle_deg=rotation_deg(full),
-                         mirrored=bool(np.linalg.det(T[:2, :2]) < 0))
+        return self._finish(best, target, t_raster, t_area_px)
 
 
 class RetrievalIndex:

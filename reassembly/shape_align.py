@@ -161,8 +161,14 @@ class RotationSweep:
                 if best is None or s > best[0]:
                     best = (s, i, ch, T)
         assert best is not None
+        return self._finish(best, target, t_raster, t_area_px)
+
+    def _finish(self, best: tuple[float, float, float, np.ndarray], target: ShapeTemplate, t_raster: np.ndarray,
+                t_area_px: float) -> Alignment:
+        """The sweep's best (score, IoU, Chamfer, centred T), ICP-refined if that scores no worse, as an
+        Alignment between the original frames."""
         s, i, ch, T = best
-        if cfg.icp_refine:
+        if self.cfg.icp_refine:
             res = icp_2d(self.query.points, target.points, init=T, max_iter=30,
                          max_dist=max(4.0 * ch, 1e-6), target_tree=target.tree())
             # ICP returns a proper rotation composed with the initial (possibly mirrored) transform.
