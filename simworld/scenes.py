@@ -16,6 +16,10 @@ Frames (consistent with ``reassembly.geometry``):
 
 Only numpy, OpenCV and trimesh here (plus the data generator's geometry, which adds manifold3d);
 no torch, no Blender.
+
+One module of ~480 lines on purpose: breaking, laying, rendering, pressing and the ground-truth helpers
+share the frame conventions above, and every benchmark and the sim rig import them together; split
+apart, each piece would need the conventions restated.
 """
 from __future__ import annotations
 
