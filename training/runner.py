@@ -94,6 +94,10 @@ def _check_model(model: Any) -> None:
         if key in ("decoder_dims", "hidden", "tactile_channels", "channels") and value is not None and not (
                 isinstance(value, Sequence | ListConfig) and len(value) > 0 and all(_int(v) and v >= 1 for v in value)):
             raise _bad(name, value, "must be a non-empty list of integers >= 1")
+        if key == "deform_impl" and value not in ("torchvision", "grid_sample"):
+            raise _bad(name, value, "must be torchvision or grid_sample")
+        if key == "deform_at" and value not in ("coarse", "fine"):
+            raise _bad(name, value, "must be coarse (before each x2 step) or fine (after it)")
         if key == "width_mult" and not (_num(value) and value > 0):
             raise _bad(name, value, "must be a finite number > 0")
         if key == "dropout":

@@ -75,3 +75,38 @@ def test_backbone_weights_from_local_file(tmp_path) -> None:
 def test_missing_weights_file_names_the_field(tmp_path) -> None:
     with pytest.raises(FileNotFoundError, match="model.weights"):
         build_model({"name": "transfragnet", "img_size": 64, "weights": str(tmp_path / "none.safetensors")})
+
+
+TINY_SWIN = {"embed_dim": 16, "depths": [1, 1, 1, 1], "num_heads": [1, 1, 1, 1]}
+
+
+@pytest.mark.parametrize("deform_at", ["coarse", "fine"])
+def test_lean_and_literal_decoders_keep_the_papers_parts(deform_at: str) -> None:
+    from training.models.blocks import Blur, DualPathUp, EdgeAttention, ReductionHead
+
+    net = build_model({"name": "transfragnet", "img_size": 64, "fpn_dim": 16, "decoder_dims": [8, 8],
+                       "deform_at": deform_at, "backbone_kwargs": TINY_SWIN}).eval()
+    kinds = {type(m) for m in net.modules()}
+    assert {DeformConv, Blur, DualPathUp, EdgeAttention, ReductionHead} <= kinds
+    ups = [m for m in net.modules() if isinstance(m, DualPathUp)]
+    assert len(ups) == 2 and all(u.deform_at == deform_at and u.gate.out_channels == 2 for u in ups)
+    # The deformable conv runs before the x2 step ("coarse") or after it ("fine"): its input size says which.
+    seen: list[int] = []
+    hook = ups[0].deform.register_forward_hook(lambda m, i, o: seen.append(i[0].shape[-1]))
+    with torch.no_grad():
+        assert net(torch.randn(1, 3, 64, 64)).shape == (1, 1, 64, 64)
+    hook.remove()
+    assert seen == [16 if deform_at == "coarse" else 32]  # stride 4 of 64 px is 16; one x2 step is 32
+
+
+def test_transfragnet_defaults_are_the_lean_decoder() -> None:
+    net = build_model({"name": "transfragnet", "img_size": 64, "backbone_kwargs": TINY_SWIN})
+    ups = [m for m in net.modules() if type(m).__name__ == "DualPathUp"]
+    assert [u.deform_at for u in ups] == ["coarse", "coarse"]
+    assert [u.reduce.out_channels for u in ups] == [32, 16]
+    assert all(u.deform.impl == "grid_sample" for u in ups)
+
+
+def test_bad_deform_at_names_the_field() -> None:
+    with pytest.raises(ValueError, match="model.deform_at='middle'"):
+        build_model({"name": "transfragnet", "img_size": 64, "deform_at": "middle", "backbone_kwargs": TINY_SWIN})

@@ -108,6 +108,9 @@ class DeformConv(nn.Module):
         return deform_conv2d(x, offset, self.weight, self.bias, padding=(1, 1), mask=mask)
 
 
+DEFORM_AT = ("fine", "coarse")  # where DualPathUp's deformable conv runs: after or before its x2 step
+
+
 class DualPathUp(nn.Module):
     """One x2 decoder stage: deformable transposed-conv path + anti-aliased path, learned fusion.
 
@@ -115,8 +118,11 @@ class DualPathUp(nn.Module):
     path on jagged contours and the smooth path on thin straight edges.
     """
 
-    def __init__(self, cin: int, cout: int, deform_impl: str = "torchvision") -> None:
+    def __init__(self, cin: int, cout: int, deform_impl: str = "torchvision", deform_at: str = "fine") -> None:
         super().__init__()
+        if deform_at not in DEFORM_AT:
+            raise ValueError(f"model.deform_at={deform_at!r} must be one of {list(DEFORM_AT)}")
+        self.deform_at = deform_at
         # Channels are reduced at the coarse resolution first: every op after it runs at 4x the pixels.
         self.reduce = nn.Conv2d(cin, cout, 1)
         self.tconv = nn.ConvTranspose2d(cout, cout, 2, stride=2)
@@ -130,7 +136,10 @@ class DualPathUp(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.reduce(x)
-        d = self.deform(self.tconv(x))
+        # "coarse": the grid bends before the x2 step, on a quarter of the pixels; the transposed conv then
+        # carries the adapted features up. On CPU the deformable sampling (and above all its backward)
+        # dominates the step, and it costs per output pixel.
+        d = self.tconv(self.deform(x)) if self.deform_at == "coarse" else self.deform(self.tconv(x))
         a = F.interpolate(self.blur_in(x), scale_factor=2.0, mode="bilinear", align_corners=False)
         a = self.blur_out(self.aa_conv(a))
         w = torch.softmax(self.gate(torch.cat((d, a), dim=1)), dim=1)
