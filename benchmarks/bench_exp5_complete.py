@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, bootstrap_auc, verification_summary, write_result  # noqa: E402
+from common import RESULTS, ObjectParts, bootstrap_auc, verification_summary, write_result  # noqa: E402
 
 from core.cli import ArgumentParser, report  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
@@ -213,11 +213,23 @@ def main(argv: list[str] | None = None) -> int:
     sampling = TactileSampling()
     face_cfg = FacePressConfig()
     args.out.mkdir(parents=True, exist_ok=True)
+    run_name = "exp5_complete_quick" if args.quick else "exp5_complete"  # a quick run never overwrites the full one
+    if not args.quick:  # other sets than the default get their own file
+        run_name += (f"_{args.objects}obj" if args.objects != 5 else "") + (f"_seed{args.seed}" if args.seed != 5
+                                                                            else "")
+    parts = ObjectParts(args.out / f".{run_name}.parts", {k: v for k, v in vars(args).items() if k != "out"})
     per_object, tiles = {}, []
     t_start = time.perf_counter()
     for k in range(n_obj):
         material, kind = MATERIALS[k % len(MATERIALS)], kinds[(k // len(MATERIALS)) % len(kinds)]
         name = f"{material}_{kind}" if k < len(MATERIALS) * len(kinds) else f"{material}_{kind}_{k}"
+        done = parts.load(k)
+        if done is not None:  # finished by an earlier, interrupted run with the same settings
+            per_object[name], tile = done
+            if tile is not None and len(tiles) < 10:
+                tiles.append(tile)
+            print(f"[{k + 1}/{n_obj}] {name}: resumed", flush=True)
+            continue
         rng = np.random.default_rng([args.seed, k])  # one stream per object: results do not shift with --quick
         obj = break_object(name, kind, material, rng, "complete", args.mm_per_px, pieces)
         t0 = time.perf_counter()
@@ -273,16 +285,17 @@ def main(argv: list[str] | None = None) -> int:
             per_object[name]["degraded_masks"] = degraded
         path = args.out / f"exp5_{name}.png"
         gt = {f.id: f.gt_pose for f in obj.fragments}
+        tile = None
         if best is not None and len(tiles) < 10:
             from reassembly.assembly import AssemblyPlan
             img = render_assembly(AssemblyPlan([best], plan.unplaced, {}), fused, path, gt, size_px=400)
             cv2.putText(img, name, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
             tiles.append(img)
+            tile = img
             path.unlink()
+        parts.save(k, per_object[name], tile)
         print(f"[{k + 1}/{n_obj}] {name}: {time.perf_counter() - t_start:.0f} s", flush=True)
-    name = "exp5_complete_quick" if args.quick else "exp5_complete"  # a quick run never overwrites the full one
-    if not args.quick:  # other sets than the default get their own file
-        name += (f"_{args.objects}obj" if args.objects != 5 else "") + (f"_seed{args.seed}" if args.seed != 5 else "")
+    name = run_name
     if tiles:
         rows_img = [np.hstack(tiles[i:i + 5] + [np.full_like(tiles[0], 255)] * (5 - len(tiles[i:i + 5])))
                     for i in range(0, len(tiles), 5)]
@@ -320,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
         "wall_seconds": time.perf_counter() - t_start,
     }
     out = write_result(name, figures, args.out)
+    parts.clear()  # the result is written: the per-object checkpoints have served
     print(out)
     for run in runs:
         sm = summary[run]

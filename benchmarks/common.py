@@ -40,8 +40,60 @@ def write_result(name: str, figures: dict[str, Any], out_dir: Path | None = None
     payload = {"benchmark": name, "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                "command": " ".join([Path(sys.executable).name, *sys.argv]), "machine": machine(),
                "figures": figures}
-    out.write_text(json.dumps(payload, indent=2))
+    write_json_atomic(out, payload)
     return out
+
+
+def write_json_atomic(path: Path, payload: Any) -> None:
+    """Write JSON beside ``path`` and move it in: an interrupted run leaves the old file, never half a new one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(payload, indent=2))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+class ObjectParts:
+    """Per-object checkpoints of a long benchmark, so that an interrupted run resumes where it stopped.
+
+    Each finished object is written (atomically) as ``<dir>/<k>.json`` with the run's settings; a later
+    run with the same settings takes it instead of recomputing. Objects draw from their own random streams,
+    so a resumed run gives the figures an uninterrupted one would.
+    """
+
+    def __init__(self, folder: Path, settings: dict[str, Any]) -> None:
+        self.folder = Path(folder)
+        self.settings = json.loads(json.dumps(settings, default=str))
+
+    def load(self, k: int) -> tuple[dict[str, Any], np.ndarray | None] | None:
+        path = self.folder / f"{k}.json"
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None  # not there, or unreadable: compute it again
+        if doc.get("settings") != self.settings:
+            return None
+        tile = None
+        if (self.folder / f"{k}.png").is_file():
+            import cv2
+
+            tile = cv2.imread(str(self.folder / f"{k}.png"), cv2.IMREAD_COLOR)
+        return doc["entry"], tile
+
+    def save(self, k: int, entry: dict[str, Any], tile: np.ndarray | None) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        if tile is not None:
+            import cv2
+
+            cv2.imwrite(str(self.folder / f"{k}.png"), tile)
+        write_json_atomic(self.folder / f"{k}.json", {"settings": self.settings, "entry": entry})
+
+    def clear(self) -> None:
+        import shutil
+
+        shutil.rmtree(self.folder, ignore_errors=True)
 
 
 def verification_summary(assemblies: list, errors: dict[str, tuple[float, float]], rot_tol: float,
