@@ -38,7 +38,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 from common import write_result  # noqa: E402
 
 LABELS = {"paper": "transfragnet", "paper_reference": "reference_fpn", "paper_efficientnet": "efficientnet",
-          "paper_mobilenet": "mobilenet"}
+          "paper_mobilenet": "mobilenet", "paper_full_decoder": "transfragnet_full_decoder"}
 
 
 def train_command(exp: str, args: argparse.Namespace, run_dir: Path, budget_s: int) -> list[str]:
