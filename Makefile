@@ -33,7 +33,8 @@ dataset-shards: setup
 	$(PYTHON) -m datagen.generate --multirun hydra/launcher=joblib hydra.launcher.n_jobs=$(SHARDS) \
 	  output_dir=$(OUT) shard.count=$(SHARDS) shard.index=$$(seq -s, 0 $$(($(SHARDS)-1))) \
 	  render.threads=1 $(ARGS)
-	$(BIN)/datagen merge $(OUT)
+	@# one shard writes the dataset itself (no shards/ folder): nothing to merge
+	@if [ $(SHARDS) -gt 1 ]; then $(BIN)/datagen merge $(OUT); fi
 
 ## verify / preview: check a dataset (DIR=...) or write its contact sheet
 DIR ?= data/transfrag_default
