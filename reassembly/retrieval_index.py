@@ -87,13 +87,8 @@ class IndexedSweep(RotationSweep):
     """
 
     def __init__(self, query: ShapeTemplate, cfg: AlignConfig) -> None:
-        self.query = query
-        self.cfg = cfg
+        self._set_grid(query, cfg)
         g = cfg.grid_size
-        self.px = 2.0 * cfg.grid_margin * query.radius / g
-        self.origin = np.full(2, -(g - 1) / 2.0 * self.px)
-        self.angles = np.radians(np.arange(0.0, 360.0, cfg.angle_step_deg))
-        self.mirrors = (False, True) if cfg.allow_mirror else (False,)
         posed = [apply_transform(T, query.points) for T in _sweep_transforms(cfg.angle_step_deg, cfg.allow_mirror)]
         self.Q = batch_rasterize(posed, g, self.origin, self.px).reshape(len(posed), -1).astype(np.float32)
         self.q_area = self.Q.sum(axis=1)

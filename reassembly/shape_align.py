@@ -96,6 +96,13 @@ class RotationSweep:
     """Precomputed query rasters for aligning one query against many targets."""
 
     def __init__(self, query: ShapeTemplate, cfg: AlignConfig) -> None:
+        self._set_grid(query, cfg)
+        rasters = [self._raster(make_transform(a, mirror=m)) for m in self.mirrors for a in self.angles]
+        self.Q = np.stack(rasters).reshape(len(rasters), -1).astype(np.float32)
+        self.q_area = self.Q.sum(axis=1)
+
+    def _set_grid(self, query: ShapeTemplate, cfg: AlignConfig) -> None:
+        """The query, the raster grid (cell size, origin) and the sweep's angles and mirror states."""
         self.query = query
         self.cfg = cfg
         g = cfg.grid_size
@@ -103,9 +110,6 @@ class RotationSweep:
         self.origin = np.full(2, -(g - 1) / 2.0 * self.px)
         self.angles = np.radians(np.arange(0.0, 360.0, cfg.angle_step_deg))
         self.mirrors = (False, True) if cfg.allow_mirror else (False,)
-        rasters = [self._raster(make_transform(a, mirror=m)) for m in self.mirrors for a in self.angles]
-        self.Q = np.stack(rasters).reshape(len(rasters), -1).astype(np.float32)
-        self.q_area = self.Q.sum(axis=1)
 
     def _raster(self, T: np.ndarray, pts: np.ndarray | None = None) -> np.ndarray:
         p = self.query.points if pts is None else pts
