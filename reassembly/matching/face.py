@@ -34,6 +34,9 @@ class FaceEvidence:
     propose_slide_mm: float = 6.0
     propose_min_ncc: float = 0.5
     propose_top: int = 6
+    # hypotheses() depends only on the patches and the settings above; the junction search and the
+    # segment search of one pair both ask for them.
+    _hypotheses: list[np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
 
     def __bool__(self) -> bool:
         return bool(self.a) and bool(self.b)
@@ -49,6 +52,11 @@ class FaceEvidence:
         mask is noisy; a relief that interlocks at one slide proposes the pose on its own, to the
         robot's pose error. The matcher refines and scores these like any other candidate.
         """
+        if self._hypotheses is None:
+            self._hypotheses = self._propose()
+        return [T.copy() for T in self._hypotheses]
+
+    def _propose(self) -> list[np.ndarray]:
         found: list[tuple[float, np.ndarray]] = []
         for pa in self.a:
             for pb in self.b:
