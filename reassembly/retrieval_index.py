@@ -82,7 +82,8 @@ def _sweep_transforms(angle_step_deg: float, allow_mirror: bool) -> tuple[np.nda
 class IndexedSweep(RotationSweep):
     """``RotationSweep`` with batched rasterisation and a coarse IoU restricted to the query's support.
 
-    ``align`` is the parent's. The attributes set here are the parent's, with identical values
+    ``align`` runs the parent's search with batched rasters and ends in the parent's ``_finish``. The
+    attributes set here are the parent's, with identical values
     (``tests/reassembly/test_reasm_retrieval_index.py`` compares them).
     """
 
