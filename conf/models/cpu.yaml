@@ -1,0 +1,38 @@
+# make models ARGS="--preset cpu": the CPU recipe at the sizes issue 14 asks for. What a user runs for HOURS
+# on a CPU machine (not measured in CI or by the tests; `python -m training.models_chain --preset cpu`).
+#   dataset: 1,500 fast-preset renders at 320x240 (~7 s/img on 2 cores: about 3 hours), material model on;
+#   tactile: up to 6 material-aware frames per fragment (~0.25 s/frame);
+#   each network capped by trainer.max_time (segmenter 3 h, contact U-Net 1 h, material classifier 1 h).
+# From scratch (no pretrained weights can be fetched): lr 1e-3 with cosine decay for the segmenter (lr 1e-4
+# is a fine-tuning lr, docs/training.md), experiment=material_scratch for the classifier.
+# Overrides as in quick.yaml; the chain sets paths, seed and the test/export switches.
+name: cpu
+note: null                    # a real recipe: its metrics are reported as measured
+seed: 0
+
+dataset:
+  generate: [preset=fast, num_images=1500, "resolution=[320,240]"]
+
+tactile:
+  args: [contacts_per_edge=2, max_frames_per_fragment=6, material_model=true, workers=2]
+
+segmenter:
+  experiment: paper           # TransFragNet, Tversky, 224x224, the data group's augmentation
+  args: [trainer=cpu, logger=csv, data.batch_size=8, data.num_workers=2, optim.lr=1.0e-3, optim.scheduler=cosine,
+         trainer.max_epochs=1000, "+trainer.max_time=00:03:00:00"]
+  checkpoint: best            # by val IoU
+  export: {exporter: dynamo, opset: 19}
+
+contact_unet:
+  experiment: tactile_paper
+  args: [trainer=cpu, logger=csv, model.width_mult=0.25, data.batch_size=8, trainer.max_epochs=1000,
+         "+trainer.max_time=00:01:00:00"]
+  checkpoint: best
+  export: {exporter: legacy, opset: 19}
+
+material:
+  experiment: material_scratch
+  args: [trainer=cpu, logger=csv, visual_size=96, data.batch_size=16, trainer.max_epochs=1000,
+         "+trainer.max_time=00:01:00:00"]
+  checkpoint: best
+  export: {exporter: legacy, opset: 18}
