@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 comma   := ,
 STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
-.PHONY: setup dataset dataset-shards verify preview tactile-dataset train train-tactile train-material sweep evaluate export rig-sim rig-selftest demo test test-fast lint format \
+.PHONY: setup dataset dataset-shards verify preview tactile-dataset train train-tactile train-material sweep evaluate export models rig-sim rig-selftest demo test test-fast lint format \
         bench bench-seg bench-material bench-retrieval clean-venv
 
 $(STAMP): pyproject.toml
@@ -71,6 +71,11 @@ evaluate: setup
 CKPT ?=
 export: setup
 	$(PYTHON) -m training.export checkpoint=$(CKPT) $(ARGS)
+
+## models: render (or reuse ARGS="--dataset DIR"), train, evaluate and export the three networks into models/ with
+## cards and manifest.yaml (make models ARGS="--preset quick"; presets in conf/models/, quick by default)
+models: setup
+	$(PYTHON) -m training.models_chain $(ARGS)
 
 ## rig-sim: the figure-12 loop on the simulated rig (DIR = a dataset, MODEL = an exported segmenter .onnx)
 MODEL ?=

@@ -1,15 +1,18 @@
 """`make demo`: the figure-12 loop end to end, on the simulated rig by default.
 
-    python -m hardware.demo [--model SEG.onnx | --smoke] [--material-model MAT.onnx] [--contact-model UNET.onnx]
+    python -m hardware.demo [--model SEG.onnx | --smoke | --oracle] [--material-model MAT.onnx]
+                            [--contact-model UNET.onnx] [--models-dir models]
                             [--out DIR] [--seed N] [--resolution W H] ... [conf/rig.yaml overrides]
 
 1. scene: the Blender generator renders one overhead image of one completely broken flat object
    (``python -m datagen.generate``, a subprocess: this package never imports bpy); the sim rig's
    table, GelSight contacts and ground truth come from that sample's meshes and poses;
-2. models: exported ONNX files by path.  Without ``--model`` the detector is the labelled
-   ORACLE (true instance masks, hardware.sim.oracle) so the demo runs in minutes on 2 cores;
-   ``--smoke`` instead trains a tiny smoke TransFragNet for a bounded time on a small generated
-   set, exports it (cached) and uses that — every output says which one ran;
+2. models: exported ONNX files by path.  With no model flag, the learned segmenter, material
+   classifier and contact U-Net of ``make models`` when ``models/manifest.yaml`` exists (``--models-dir``;
+   each file's sha256 is checked against the manifest), else the labelled ORACLE (true instance masks,
+   hardware.sim.oracle) so the demo runs in minutes on 2 cores; ``--oracle`` asks for the oracle
+   explicitly; ``--smoke`` instead trains a tiny smoke TransFragNet for a bounded time on a small generated
+   set, exports it (cached) and uses that — every output says which one ran (path + sha256);
 3. the database gets the reference scan (the paper's first imaging pass, hardware.sim.oracle);
 4. ``hardware.runtime.run`` on the rig built from conf/rig.yaml — the same call as
    ``python -m hardware.cli run``, so ``rig=real ...`` runs the same code on the real cell;
@@ -18,9 +21,9 @@
 
 Subprocesses (generator, training, export) are started with the interpreter running this module.
 
-The module is ~480 lines because it is the demo's script, read top to bottom: option parsing, the stages
-above in order, and the summary. Their machinery lives elsewhere (hardware.sim.indexing, hardware.runtime,
-hardware.sim.report).
+The module is ~570 lines because it is the demo's script, read top to bottom: option parsing, model selection,
+the stages above in order, and the summary. Their machinery lives elsewhere (hardware.sim.indexing,
+hardware.runtime, hardware.sim.report).
 """
 
 from __future__ import annotations
@@ -128,6 +131,47 @@ def _overrides_kind(overrides: Sequence[str]) -> str:
     return str(compose_rig_config(overrides).rig.kind)
 
 
+MODEL_FLAGS = {"segmenter": "model", "classifier": "material_model", "contact_unet": "contact_model"}
+MANIFEST_MODELS = {"segmenter": "segmenter", "classifier": "material", "contact_unet": "contact_unet"}
+
+
+def select_models(a: argparse.Namespace) -> dict[str, Any]:
+    """Which models run: ``source`` oracle | flags | manifest, and for the manifest each model's path + sha256.
+
+    The learned models of ``make models`` (``<models-dir>/manifest.yaml``) are the default when no model
+    flag is given; ``--oracle`` (or ``--mask-noise-mm``, which degrades oracle masks) keeps the oracle.
+    Fills ``a.model``, ``a.material_model`` and ``a.contact_model`` from the manifest."""
+    explicit = bool(a.model or a.smoke or a.material_model or a.contact_model)
+    if a.oracle and explicit:
+        raise RigConfigError("--oracle: cannot be combined with --model, --smoke, --material-model or --contact-model")
+    manifest = Path(a.models_dir) / "manifest.yaml"
+    if a.oracle or explicit or a.mask_noise_mm > 0 or not manifest.is_file():
+        return {"source": "oracle" if not explicit else "flags", "manifest": None}
+    import yaml
+
+    try:
+        doc = yaml.safe_load(manifest.read_text())
+        entries = {k: doc["models"][name] for k, name in MANIFEST_MODELS.items()}
+    except (yaml.YAMLError, KeyError, TypeError) as e:
+        raise RigConfigError(f"--models-dir: {manifest} is not a make models manifest ({cli.one_line(e)})") from None
+    chosen: dict[str, Any] = {"source": "manifest", "manifest": str(manifest.resolve()), "preset": doc.get("preset"),
+                              "label": doc.get("label")}
+    for key, entry in entries.items():
+        onnx = next((f for f in entry.get("files", []) if str(f.get("path", "")).endswith(".onnx")), None)
+        if onnx is None:
+            raise RigConfigError(f"--models-dir: {manifest}: models.{MANIFEST_MODELS[key]} lists no .onnx file")
+        path = manifest.parent / onnx["path"]
+        if not path.is_file():
+            raise RigConfigError(f"--models-dir: {path} is missing (listed in {manifest}; rerun make models)")
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if digest != onnx.get("sha256"):
+            raise RigConfigError(f"--models-dir: {path}: sha256 {digest[:12]}... differs from {manifest} "
+                                 f"({str(onnx.get('sha256'))[:12]}...); rerun make models")
+        chosen[key] = {"path": str(path.resolve()), "sha256": digest}
+        setattr(a, MODEL_FLAGS[key], str(path.resolve()))
+    return chosen
+
+
 def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     from hardware.config import load_rig_config
     from hardware.perception.onnx_models import OnnxClassifier, OnnxSegmenter
@@ -143,6 +187,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     times: dict[str, float] = {}
     kind = _overrides_kind(a.overrides)
     sim = kind == "sim"
+    chosen = select_models(a)  # before anything renders: a damaged models/ is one line now, not after the scene
 
     # 1. scene (sim only: the real rig has a real table)
     dataset = Path(a.dataset).resolve() if a.dataset else out / "scene"
@@ -151,8 +196,12 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         times["generate_scene"] = generate_scene(dataset, a)
 
     # 2. models
-    if a.model:
-        seg_info: dict[str, Any] = {"kind": "onnx", "path": str(Path(a.model).resolve())}
+    if chosen["source"] == "manifest":
+        seg_info: dict[str, Any] = {"kind": "learned", **chosen["segmenter"],
+                                    "note": f"learned ({chosen['preset']} preset, {chosen['manifest']})"
+                                    + (f": {chosen['label']}" if chosen["label"] else "")}
+    elif a.model:
+        seg_info = {"kind": "onnx", "path": str(Path(a.model).resolve())}
     elif a.smoke:
         log.info("2/5 models: SMOKE TransFragNet (trained here, cached in %s)", a.cache)
         t = time.perf_counter()
@@ -271,6 +320,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     report: dict[str, Any] = {
         "seed": a.seed, "rig": kind, "out_dir": str(out), "dataset": str(dataset) if sim else None,
         "segmenter": seg_info, "classifier": cfg.models.classifier, "contact_unet": cfg.models.contact_unet,
+        "models": _models_report(chosen, seg_info, cfg),
         "generator": generator_args(dataset, a.seed, tuple(a.resolution), a.samples, tuple(a.fragments), a.kinds)
         if sim and not a.dataset else None,
         "index": index_info, "loop_summary": summary,
@@ -289,6 +339,19 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     report["stages"] = _stage_times(times, report["step_times"], index_info)
     (out / "report.json").write_text(json.dumps(report, indent=1))
     return report
+
+
+def _models_report(chosen: dict[str, Any], seg_info: dict[str, Any], cfg: Any) -> dict[str, Any]:
+    """Which models ran, each with its path and sha256 (the oracle says so)."""
+    def entry(path: Any) -> dict[str, Any] | None:
+        if not path:
+            return None
+        return {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+
+    return {"source": chosen["source"], "manifest": chosen.get("manifest"), "preset": chosen.get("preset"),
+            "label": chosen.get("label"),
+            "segmenter": entry(seg_info.get("path")) or {"kind": seg_info["kind"], "note": seg_info.get("note")},
+            "classifier": entry(cfg.models.classifier), "contact_unet": entry(cfg.models.contact_unet)}
 
 
 def _stage_times(times: dict[str, float], steps: dict[str, dict[str, float]],
@@ -370,6 +433,22 @@ def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: 
     return res
 
 
+def models_header(models: dict[str, Any] | None) -> list[str]:
+    """The summary's lines naming the models that ran (path + sha256), or the oracle."""
+    if not models:
+        return []
+    head = {"manifest": f"models: LEARNED, from {models['manifest']} (preset {models['preset']}"
+                        + (f"; {models['label']})" if models["label"] else ")"),
+            "flags": "models: given by flags", "oracle": "models: ORACLE segmenter (no learned models; --oracle or "
+                                                          "no models/manifest.yaml)"}[models["source"]]
+    lines = [head]
+    for key in ("segmenter", "classifier", "contact_unet"):
+        m = models.get(key)
+        if m and "sha256" in m:
+            lines.append(f"  {key}: {m['path']} sha256 {m['sha256']}")
+    return lines
+
+
 def format_summary(r: dict[str, Any]) -> str:
     """One screen of text."""
     seg = r["segmenter"]
@@ -377,6 +456,7 @@ def format_summary(r: dict[str, Any]) -> str:
              f"segmenter: {seg['kind'].upper()} - " + (seg.get("note") or str(seg.get("path"))),
              f"plan: {r['planner']['kind'].upper()} - {r['planner']['note']}",
              f"classifier: {r['classifier'] or 'none'}   contact U-Net: {r['contact_unet'] or 'none (threshold)'}"]
+    lines[2:2] = models_header(r.get("models"))
     ix = r.get("index")
     if ix:
         lines.append(f"stage 1 index: {len(ix['fragments'])} fragments imaged at {ix['mm_per_px']} mm/px (mask noise "
@@ -436,6 +516,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--model", help="exported TransFragNet model.onnx (training/export.py)")
     p.add_argument("--smoke", action="store_true", help="no --model: train + export a smoke TransFragNet "
                    "instead of the oracle")
+    p.add_argument("--oracle", action="store_true", help="the labelled oracle segmenter even when models/ holds "
+                   "learned models (make models)")
+    p.add_argument("--models-dir", default="models", help="where make models wrote manifest.yaml (used when no "
+                   "model flag is given)")
     p.add_argument("--material-model", help="exported material classifier .onnx (training/export_material.py)")
     p.add_argument("--contact-model", help="exported tactile contact U-Net .onnx (training/train_tactile.py)")
     p.add_argument("--dataset", help="use this dataset root instead of rendering a scene")

@@ -15,8 +15,9 @@ import pytest
 @pytest.mark.blender
 def test_demo_end_to_end_tiny(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    cmd = [sys.executable, "-m", "hardware.demo", "--out", str(out), "--seed", "3", "--resolution", "320", "240",
-           "--samples", "4", "--fragments", "3", "4", "-q"]
+    # --oracle: the assertions below are the oracle's, whether or not `make models` filled models/
+    cmd = [sys.executable, "-m", "hardware.demo", "--out", str(out), "--oracle", "--seed", "3", "--resolution", "320",
+           "240", "--samples", "4", "--fragments", "3", "4", "-q"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=Path(__file__).resolve().parents[2])
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "segmenter: ORACLE" in r.stdout and "retrieval: Top-1" in r.stdout  # the one-screen summary

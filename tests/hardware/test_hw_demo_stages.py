@@ -28,7 +28,7 @@ def test_demo_four_stages_on_the_toy_scene(asym_toy: Path, tmp_path: Path, capsy
     from reassembly.face_store import FaceStore
 
     out = tmp_path / "demo"
-    assert main(["--dataset", str(asym_toy), "--out", str(out), "--seed", "0", "-q"]) == 0
+    assert main(["--dataset", str(asym_toy), "--out", str(out), "--seed", "0", "--oracle", "-q"]) == 0
     text = capsys.readouterr().out
     assert "stage 1 index:" in text and "plan: STORED" in text and "matching alone" in text
     r = json.loads((out / "report.json").read_text())
