@@ -82,7 +82,8 @@ MODEL ?=
 rig-sim: setup
 	$(PYTHON) -m hardware.cli run rig.sim.dataset=$(DIR) models.segmenter=$(MODEL) $(ARGS)
 
-## demo: the whole loop on the simulated rig (models by path; without MODEL a labelled oracle detector)
+## demo: the whole loop on the simulated rig (models by path; without MODEL the learned models of models/ when
+## make models made them, else a labelled oracle detector; ARGS=--oracle forces the oracle)
 MATERIAL_MODEL ?=
 CONTACT_MODEL  ?=
 demo: setup

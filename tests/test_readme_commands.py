@@ -108,6 +108,7 @@ PLANS: dict[str, Plan] = {
                           marks=("slow", "train")),
     "train-material": Plan("experiment=material_smoke visual_size=32 tactile_size=32 trainer.max_epochs=1 "
                            "logger=csv hydra.run.dir={out}/run", marks=("slow", "train")),
+    "models": Plan("--out {out}/models", marks=("slow", "blender", "train")),  # the quick preset as it is: ~1 min
     "demo": Plan("--out {out}/demo --resolution 96 72 --samples 1 --fragments 2 3 -q", marks=("slow", "blender")),
     "rig-sim": Plan("run.out_dir={out}/rig", marks=("slow", "train")),
     "rig-selftest": Plan(marks=()),
@@ -326,3 +327,5 @@ def _check_outputs(target: str, out: Path, fills: dict[str, str]) -> None:
         assert list((out / "rig" / "steps").glob("*.json")), "rig-sim wrote no step log"
     elif target == "demo":
         assert (out / "demo" / "report.json").is_file()
+    elif target == "models":
+        assert (out / "models" / "manifest.yaml").is_file()

@@ -389,7 +389,7 @@ class Chain:
                       lambda n=n: {"train": self.hashes[f"train_{n}"], "export": self.preset[n]["export"],
                                    "out": str(self.out)},
                       lambda s=spec: self.export_run(s),
-                      lambda n=n: [self.out / n / "model.onnx", self.out / n / "model.json"]),
+                      lambda n=n: [self.out / n / f for f in ("model.onnx", "model.safetensors", "model.json")]),
             ]
         return stages
 
