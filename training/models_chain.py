@@ -370,6 +370,33 @@ class Chain:
         return {"dir": str(out), "files": meta["files"], "parity": meta["parity"], "exporter": exp["exporter"],
                 "opset": exp["opset"]}
 
+    # ---- before anything runs
+    def preflight(self) -> None:
+        """Compose and check every stage's overrides now: a typo in the last section must not surface after
+        hours of rendering. The dataset's through datagen's own preflight; each network's config through
+        training.runner.validate_config (its data root, which may not exist yet, checked as the repo)."""
+        from omegaconf import OmegaConf, open_dict
+
+        from training.runner import validate_config
+
+        if self.given is None:
+            from datagen.config import preflight
+            from datagen.config import validate_config as validate_dataset
+
+            msg = preflight("dataset", [*self.preset["dataset"]["generate"], f"seed={self.seed}",
+                                        f"output_dir={self.dataset}"], validate_dataset)
+            if msg:
+                raise TransFragInputError(f"{self.preset_path}: dataset.generate: {msg}")
+        for spec in MODELS:
+            cfg = compose(spec.config_name, [*self.overrides(spec), f"paths.output_dir={self.run_dir(spec)}"],
+                          spec.name)
+            with open_dict(cfg):
+                OmegaConf.update(cfg, "data.root", str(REPO))
+            try:
+                validate_config(cfg)
+            except TransFragInputError as e:
+                raise TransFragInputError(f"{self.preset_path}: {spec.name}.args: {e}") from None
+
     # ---- the stage list
     def stages(self) -> list[Stage]:
         stages = [Stage("dataset", "dataset (reuse --dataset)" if self.given else "dataset (datagen.generate)",
@@ -406,7 +433,7 @@ def compose(config_name: str, overrides: list[str], section: str) -> Any:
             return hydra_compose(config_name=config_name, overrides=overrides)
     except (HydraException, OmegaConfBaseException) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise TransFragInputError(f"{section}.args: {first}") from None
+        raise TransFragInputError(f"{section}.args: {' '.join(first.split())}") from None
 
 
 def dataset_fingerprint(root: Path) -> str:
@@ -511,6 +538,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           *(["--dataset", str(dataset)] if dataset else []), "--out", str(a.out)])
         chain = Chain(preset, preset_path, out, work, seed, dataset, command)
         t0 = time.perf_counter()
+        chain.preflight()
         stages = chain.stages()
         print(f"make models: preset {preset['name']} ({preset_path}), seed {seed}, out {out}, work {work}", flush=True)
         for i, stage in enumerate(stages, 1):

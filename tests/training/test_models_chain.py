@@ -156,6 +156,10 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.
     ({"material__args": ["data.root=/elsewhere"]}, "material.args[0]: data.root is set by the chain"),
     ({"contact_unet__experiment": "no_such"}, "contact_unet.experiment: 'no_such' is not in conf/experiment/"),
     ({"segmenter__checkpoint": "middle"}, "segmenter.checkpoint: must be best or last"),
+    # checked before anything renders: composed as each command would, then each command's own checks
+    ({"segmenter__args": ["trainer.max_epoch=1"]}, "segmenter.args: Could not override 'trainer.max_epoch'"),
+    ({"material__args": ["optim.lr=-1"]}, "material.args: optim.lr=-1: must be a finite number > 0"),
+    ({"dataset__generate": ["num_images=0"]}, "dataset.generate: num_images"),
 ])
 def test_bad_preset_is_one_line_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture, change: dict,
                                                  field: str) -> None:
@@ -172,13 +176,16 @@ def test_bad_preset_is_one_line_naming_the_field(tmp_path: Path, capsys: pytest.
     assert not (tmp_path / "models").exists()
 
 
-def test_shipped_presets_load() -> None:
-    from training.models_chain import load_preset
+def test_shipped_presets_load_and_compose(tmp_path: Path) -> None:
+    from training.models_chain import Chain, load_preset
 
-    quick, _ = load_preset("quick")
-    cpu, _ = load_preset("cpu")
+    quick, qpath = load_preset("quick")
+    cpu, cpath = load_preset("cpu")
     assert quick["note"] and "not a usable model" in quick["note"] and cpu["note"] is None
     assert "num_images=1500" in cpu["dataset"]["generate"]
+    for preset, path in ((quick, qpath), (cpu, cpath)):  # every stage's overrides compose and pass their checks
+        Chain(preset, path, tmp_path / "models", tmp_path / "work", 0, None, "cmd").preflight()
+    assert not (tmp_path / "models").exists() and not (tmp_path / "work").exists()
 
 
 # ------------------------------------------------------------------------------------------ the demo
