@@ -292,7 +292,12 @@ class Chain:
     # ---- per-network stages (in this process)
     def overrides(self, spec: ModelSpec) -> list[str]:
         sec = self.preset[spec.name]
-        return [f"experiment={sec['experiment']}", *sec["args"], *spec.data(self), f"seed={self.seed}", *spec.fixed]
+        # Lightning 2.6 refreshes last.ckpt only when it also saves a top-k checkpoint (the monitored metric
+        # improved). Without a monitor it saves every epoch, so last.ckpt and the "best" checkpoint the
+        # trainer's own test uses are both the final weights: what is tested is what is exported.
+        last = ["callbacks.model_checkpoint.monitor=null"] if sec["checkpoint"] == "last" else []
+        return [f"experiment={sec['experiment']}", *sec["args"], *spec.data(self), f"seed={self.seed}", *spec.fixed,
+                *last]
 
     def train_config(self, spec: ModelSpec) -> dict[str, Any]:
         sec = self.preset[spec.name]
@@ -445,6 +450,7 @@ def dataset_fingerprint(root: Path) -> str:
 
 
 def pick_checkpoint(folder: Path, which: str) -> Path:
+    """last: the final weights (last.ckpt); best: the top-1 checkpoint by the monitored metric."""
     best = sorted(p for p in folder.glob("*.ckpt") if p.name != "last.ckpt")
     last = folder / "last.ckpt"
     order = [last, *best] if which == "last" else [*best, last]

@@ -16,7 +16,7 @@ tactile:                      # python -m datagen.tactile_dataset: the GelSight 
 segmenter:                    # python -m training.train (TransFragNet)
   experiment: smoke           # a 1-block Swin at 64x64
   args: [logger=csv, trainer.max_epochs=2, data.num_workers=0, optim.lr=1.0e-3, +trainer.enable_progress_bar=false]
-  checkpoint: last            # a few steps: the latest weights (val IoU on one image is noise)
+  checkpoint: last            # the final weights (val IoU on one image is noise), tested and exported
   export: {exporter: dynamo, opset: 19}
 
 contact_unet:                 # python -m training.train_tactile (contact U-Net on the tactile frames)

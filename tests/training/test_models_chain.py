@@ -30,7 +30,7 @@ def tiny_preset(**changes: object) -> dict:
     doc["tactile"]["args"] = ["contacts_per_edge=1", "max_frames_per_fragment=2", "material_model=true",
                               "sensor.width_px=80", "sensor.height_px=60", "sensor.mm_per_px=0.25"]
     doc["segmenter"]["args"] = ["logger=csv", "img_size=32", TINY_SWIN, "model.fpn_dim=16", "model.decoder_dims=[8,8]",
-                                "data.batch_size=2", "data.num_workers=0", "trainer.max_epochs=1", NO_BAR]
+                                "data.batch_size=2", "data.num_workers=0", "trainer.max_epochs=2", NO_BAR]
     doc["contact_unet"]["args"] = ["logger=csv", "trainer.max_epochs=1", "data.frame_size=[60,80]",
                                    "input_size=[32,48]", "model.width_mult=0.0625", "data.batch_size=4",
                                    "data.num_workers=0", NO_BAR]
@@ -106,6 +106,9 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.
         assert card["label"] == card["held_out"]["label"] == "test preset: not a usable model"
         assert card["data"]["dataset"] == str(toy_scenes) and card["data"]["images"] == 6 and card["seed"] == 5
         assert card["training"]["wall_seconds"] > 0 and card["recipe"]["steps"]["global_step"] >= 1
+        # checkpoint: last is the final epoch's weights (Lightning alone keeps last.ckpt at the best epoch)
+        assert card["recipe"]["checkpoint"] == "last.ckpt"
+        assert card["recipe"]["steps"]["epochs"] == card["recipe"]["hyper_parameters"]["trainer.max_epochs"]
         assert "not a usable model" in (out / name / "card.md").read_text()
     seg = json.loads((out / "segmenter" / "card.json").read_text())
     assert seg["contract"]["input_size_hw"] == [32, 32] and seg["recipe"]["hyper_parameters"]["img_size"] == 32
