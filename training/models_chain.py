@@ -42,7 +42,7 @@ from training.errors import TransFragInputError
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 PRESETS = CONF / "models"
-CHAIN_VERSION = 1  # bump when a stage's recipe changes in code: it is part of every stage hash
+CHAIN_VERSION = 2  # bump when a stage's recipe changes in code: it is part of every stage hash
 SECTIONS = ("dataset", "tactile", "segmenter", "contact_unet", "material")
 # Keys the chain sets itself; a preset that sets them would silently fight the chain.
 _RESERVED = {"dataset": ("output_dir", "seed"), "tactile": ("dataset_dir", "output_dir", "seed", "hydra.run.dir"),
@@ -303,7 +303,8 @@ class Chain:
         sec = self.preset[spec.name]
         up = ["dataset", "tactile"] if spec.name != "segmenter" else ["dataset"]
         return {"experiment": sec["experiment"], "args": sec["args"], "checkpoint": sec["checkpoint"],
-                "seed": self.seed, "inputs": {u: self.hashes[u] for u in up}}
+                "seed": self.seed, "inputs": {u: self.hashes[u] for u in up},
+                "overrides": self.overrides(spec)}  # the chain's own overrides too (paths, switches)
 
     def run_dir(self, spec: ModelSpec) -> Path:
         return self.work / "runs" / spec.name
