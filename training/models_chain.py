@@ -208,6 +208,10 @@ class Stage:
     config: Callable[[], dict[str, Any]]
     run: Callable[[], dict[str, Any]]
     outputs: Callable[[], list[Path]]
+    # A datagen job's folder: the job resumes into it, but refuses one made with another config, so it is
+    # removed when the stage's own config changed (not for a chain_version bump alone, which the job
+    # resumes through: hours of rendering are not redone for a code change downstream).
+    folder: Callable[[], Path | None] = lambda: None
 
 
 class Chain:
@@ -240,6 +244,10 @@ class Chain:
         if rec is not None:
             why = changed_fields(rec["config"], config) if rec["config_hash"] != digest else ["outputs missing"]
             print(f"{head}: rerun ({', '.join(why[:4])} changed)", flush=True)
+            folder = stage.folder()
+            if folder is not None and folder.exists() and set(why) - {"chain_version", "outputs missing"}:
+                print(f"{head}: removing {folder} (made with the old config)", flush=True)
+                shutil.rmtree(folder)
         else:
             print(f"{head} ...", flush=True)
         t = time.perf_counter()
@@ -280,7 +288,9 @@ class Chain:
                 "command": _shell(cmd) if cmd else None}
 
     def tactile_config(self) -> dict[str, Any]:
-        return {"args": self.preset["tactile"]["args"], "seed": self.seed, "dataset": self.hashes["dataset"]}
+        # The dataset's content, not its stage hash: a chain_version bump alone must not redo the frames.
+        return {"args": self.preset["tactile"]["args"], "seed": self.seed,
+                "dataset": dataset_fingerprint(self.dataset)}
 
     def tactile_run(self) -> dict[str, Any]:
         cmd = self._subprocess(["datagen.tactile_dataset", f"dataset_dir={self.dataset}",
@@ -407,9 +417,10 @@ class Chain:
     def stages(self) -> list[Stage]:
         stages = [Stage("dataset", "dataset (reuse --dataset)" if self.given else "dataset (datagen.generate)",
                         self.dataset_config, self.dataset_run,
-                        lambda: [self.dataset / "meta"] if self.given else [self.dataset / "dataset.json"]),
+                        lambda: [self.dataset / "meta"] if self.given else [self.dataset / "dataset.json"],
+                        lambda: None if self.given else self.dataset),  # a given dataset is never removed
                   Stage("tactile", "tactile frames (datagen.tactile_dataset)", self.tactile_config, self.tactile_run,
-                        lambda: [self.tactile / "dataset.json"])]
+                        lambda: [self.tactile / "dataset.json"], lambda: self.tactile)]
         for spec in MODELS:
             n = spec.name
             stages += [

@@ -128,14 +128,21 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.
     assert manifest_path.read_bytes() == before
     assert {p.name: p.stat().st_mtime_ns for p in (out / ".work" / "tiny" / "stages").glob("*.json")} == records
 
-    # A changed material recipe reruns the material stages only.
-    changed = tiny_preset(material__args=[*tiny_preset()["material"]["args"], "label_smoothing=0.1"])
+    # Changed touches and material recipe: the tactile frames are made again from nothing (the tactile job
+    # refuses to resume into frames of another config) and every stage downstream of them reruns.
+    frames_before = json.loads((out / "material" / "card.json").read_text())["data"]["tactile_frames"]
+    args = tiny_preset()["tactile"]["args"]
+    changed = tiny_preset(tactile__args=[a.replace("max_frames_per_fragment=2", "max_frames_per_fragment=1")
+                                         for a in args],
+                          material__args=[*tiny_preset()["material"]["args"], "label_smoothing=0.1"])
     write_preset(preset, changed)
     assert main(argv) == 0
     third = capsys.readouterr().out
-    assert third.count("skipped (finished") == 8 and "train material (training.train_material): rerun (args" in third
-    assert json.loads((out / "material" / "card.json").read_text())["recipe"]["hyper_parameters"][
-        "label_smoothing"] == 0.1
+    assert third.count("skipped (finished") == 4 and "tactile_dataset): rerun (args changed)" in third
+    assert "(made with the old config)" in third and "train material (training.train_material): rerun (args" in third
+    material = json.loads((out / "material" / "card.json").read_text())
+    assert material["recipe"]["hyper_parameters"]["label_smoothing"] == 0.1
+    assert 0 < material["data"]["tactile_frames"] < frames_before
 
     # A damaged stage record is refused with one line naming the file and the field.
     rec = out / ".work" / "tiny" / "stages" / "train_segmenter.json"
