@@ -85,6 +85,11 @@ class FacePatch:
     axis: np.ndarray
     normal: np.ndarray
     meta: dict = field(default_factory=dict)
+    # Where the face lies behind the press centre: per grid cell, mm along ``normal`` (into the fragment)
+    # from the line through ``centre_mm`` along ``axis``; the first-touched cell is 0. The relief is
+    # high-passed and says nothing about that position; the recess does, and it fixes the pose across
+    # the face (``patch_agreement``'s gap). None: not measured (patches stored before it existed).
+    recess: np.ndarray | None = None
     # FFTs of this patch as the "A" side of ``patch_agreement``, per search shape: a patch is compared
     # under hundreds of candidate transforms, and its own transforms never change.
     _fft_cache: dict = field(default_factory=dict, repr=False, compare=False)
@@ -135,9 +140,15 @@ def face_patch(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float
     ms = cv2.resize(m.astype(np.float64), size, interpolation=cv2.INTER_AREA)
     inside = ms > 0.999
     hs = np.where(inside, hs / np.maximum(ms, 1e-9), 0.0)
+    # The press's deepest indentation is where the gel first touched the face: the recess of every other
+    # cell is how much less it was indented. Taken on the smoothed height (reconstruction noise would
+    # otherwise set the zero) and before the erosion (the first touch may lie near the band's edge).
+    smooth = _normalised_blur(hs, inside, cfg.highpass_mm / cfg.step_mm)
+    recess_ref = float(smooth[inside].max()) if inside.any() else 0.0
     er = int(round(cfg.erode_mm / cfg.step_mm))
     if er > 0:
         inside = cv2.erode(inside.astype(np.uint8), np.ones((2 * er + 1,) * 2, np.uint8)).astype(bool)
+    hs_raw = hs
     if cfg.detrend and inside.sum() >= 10:
         rr, cc = np.nonzero(inside)
         z, s_ = rr.astype(float), cc.astype(float)
@@ -146,11 +157,12 @@ def face_patch(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float
         coef, *_ = np.linalg.lstsq(basis, hs[rr, cc], rcond=None)
         hs = hs.copy()
         hs[rr, cc] -= basis @ coef
+    recess = np.where(inside, recess_ref - hs_raw, np.nan) if inside.any() else None
     low = _normalised_blur(hs, inside, cfg.highpass_mm / cfg.step_mm)
     relief = np.where(inside, hs - low, np.nan)
     rows, cols = relief.shape
     return FacePatch(relief, cfg.step_mm, -(cols - 1) / 2.0 * cfg.step_mm, z_centre_mm - (rows - 1) / 2.0 * cfg.step_mm,
-                     np.asarray(centre_mm, dtype=np.float64), _unit(axis), _unit(normal))
+                     np.asarray(centre_mm, dtype=np.float64), _unit(axis), _unit(normal), recess=recess)
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -167,6 +179,12 @@ class PatchAgreement:
     overlap_mm2: float
     shift_s_mm: float  # slide of B along A's edge that gives it
     shift_z_mm: float
+    # With both patches' recess (``FacePatch.recess``), at that slide: how far B's face lies into A's
+    # along A's normal (mean over the overlap, mm; > 0: B must back off by it), how that gap grows along
+    # A's edge (mm per mm: a rotation left over), and the overlap's middle in A's s. None without recess.
+    gap_mm: float | None = None
+    gap_slope: float | None = None
+    s_mid_mm: float | None = None
 
 
 def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: FaceConfig | None = None,
@@ -229,8 +247,42 @@ def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: Face
     kz, ks = np.unravel_index(int(np.argmax(ncc)), ncc.shape)
     if not np.isfinite(ncc[kz, ks]):
         return None
-    return PatchAgreement(float(ncc[kz, ks]), float(round(n[kz, ks])) * pa.step_mm**2,
-                          float((ks - k_max) * pa.step_mm), float((kz - k_z) * pa.step_mm))
+    ag = PatchAgreement(float(ncc[kz, ks]), float(round(n[kz, ks])) * pa.step_mm**2,
+                        float((ks - k_max) * pa.step_mm), float((kz - k_z) * pa.step_mm))
+    if spec.recess is not None and pb.recess is not None:
+        rec_b = cv2.remap(pb.recess.astype(np.float32), np.ascontiguousarray(map_x), np.ascontiguousarray(map_y),
+                          cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+        _face_gap(ag, spec, rec_b, int(kz), int(ks), k_max, a, b, T, pa, pb)
+    return ag
+
+
+def _face_gap(ag: PatchAgreement, spec: _ASide, rec_b: np.ndarray, kz: int, ks: int, k_max: int, a: float, b: float,
+              T: np.ndarray, pa: FacePatch, pb: FacePatch) -> None:
+    """Fill ``ag``'s gap terms: B's face point against A's along A's normal, cell by cell of the overlap.
+
+    A's face point at (s, z): c_A + s axis_A + r_A normal_A. B's, carried by T: T c_B + s_b R axis_B +
+    r_B R normal_B. Their difference along normal_A is the gap; it is 0 over the whole overlap for mates
+    at the right pose, because their faces are one surface.
+    """
+    n_rows, n_cols = spec.recess.shape
+    rb = rec_b[kz:kz + n_rows, ks:ks + n_cols]
+    ov = np.isfinite(spec.recess) & np.isfinite(rb)
+    if ov.sum() < 10:
+        return
+    R, t = T[:2, :2], T[:2, 2]
+    na = pa.normal
+    g0 = float((R @ pb.centre_mm + t - pa.centre_mm) @ na)
+    s_a = spec.s_ext[k_max:k_max + n_cols]
+    s_b = a * spec.s_ext[ks:ks + n_cols] + b  # B's own s of the cells facing A's columns
+    _, cols = np.nonzero(ov)
+    e = (g0 + s_b[cols] * float((R @ pb.axis) @ na) + rb[ov] * float((R @ pb.normal) @ na) - spec.recess[ov])
+    s = s_a[cols]
+    s_mid = float(s.mean())
+    ds = s - s_mid
+    var = float((ds * ds).sum())
+    ag.gap_mm = float(e.mean())
+    ag.gap_slope = float((ds * (e - e.mean())).sum() / var) if var > 1e-6 else 0.0
+    ag.s_mid_mm = s_mid
 
 
 @dataclass
@@ -242,6 +294,7 @@ class _ASide:
     shape: tuple[int, int]
     fa: np.ndarray  # conj FFTs of A's mask, relief and relief squared
     n_valid: int
+    recess: np.ndarray | None = None  # A's recess on the crop, rows as rel_a's
 
 
 def _a_side(pa: FacePatch, flip: bool, k_max: int, k_z: int) -> _ASide | None:
@@ -255,10 +308,12 @@ def _a_side(pa: FacePatch, flip: bool, k_max: int, k_z: int) -> _ASide | None:
         # Only A's touched rows and columns matter: crop to them.
         r0, r1, c0, c1 = ra.min(), ra.max() + 1, ca.min(), ca.max() + 1
         rel_a = pa.relief[r0:r1, c0:c1]
+        rec_a = None if pa.recess is None else np.where(valid, pa.recess, np.nan)[r0:r1, c0:c1]
         s_a = pa.s0_mm + np.arange(c0, c1) * pa.step_mm
         z_a = pa.z0_mm + np.arange(r0, r1) * pa.step_mm
         if flip:  # B's z runs against A's: reverse A's rows so that one z slide is one row shift of B
             rel_a, z_a = rel_a[::-1], z_a[::-1]
+            rec_a = None if rec_a is None else rec_a[::-1]
         m_a = np.isfinite(rel_a)
         x_a = np.where(m_a, rel_a, 0.0)
         n_rows, n_cols = rel_a.shape
@@ -270,7 +325,7 @@ def _a_side(pa: FacePatch, flip: bool, k_max: int, k_z: int) -> _ASide | None:
         # Any size at least the widened grid's avoids wrap-around; fast sizes keep the FFTs cheap.
         shape = (sfft.next_fast_len(n_rows + 2 * k_z, real=True), sfft.next_fast_len(n_cols + 2 * k_max, real=True))
         fa = np.conj(sfft.rfft2(np.stack([m_a.astype(np.float64), x_a, x_a * x_a]), shape))
-        out = _ASide(s_ext, z_ext, shape, fa, int(m_a.sum()))
+        out = _ASide(s_ext, z_ext, shape, fa, int(m_a.sum()), rec_a)
     pa._fft_cache[key] = out
     return out
 

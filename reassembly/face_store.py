@@ -38,6 +38,7 @@ _TABLES = (
         pose TEXT NOT NULL,
         relief BLOB NOT NULL,
         meta TEXT NOT NULL,
+        recess BLOB,
         PRIMARY KEY (fragment_id, idx))""",
     """CREATE TABLE IF NOT EXISTS edge_profiles (
         fragment_id TEXT PRIMARY KEY REFERENCES fragments(id) ON DELETE CASCADE,
@@ -92,6 +93,9 @@ def _check_patch(k: int, p: Any) -> None:
         raise FaceStoreError(f"FacePatch.step_mm (patches[{k}]): must be > 0, got {p.step_mm!r}")
     for name in ("centre_mm", "axis", "normal"):
         _vec2(f"{name} (patches[{k}])", getattr(p, name))
+    if p.recess is not None and np.shape(p.recess) != r.shape:
+        raise FaceStoreError(f"FacePatch.recess (patches[{k}]): shape {np.shape(p.recess)} is not the relief's "
+                             f"{r.shape}")
 
 
 def _npy(a: np.ndarray) -> bytes:
@@ -140,6 +144,9 @@ class FaceStore:
             self._conn.execute("BEGIN IMMEDIATE")
             for stmt in _TABLES:
                 self._conn.execute(stmt)
+            cols = {r[1] for r in self._conn.execute("PRAGMA table_info(face_patches)")}
+            if "recess" not in cols:  # a store written before patches carried their recess: it reads as None
+                self._conn.execute("ALTER TABLE face_patches ADD COLUMN recess BLOB")
             self._conn.execute("COMMIT")
         except sqlite3.DatabaseError as e:
             self._conn.close()
@@ -168,7 +175,8 @@ class FaceStore:
         rows = [(fragment_id, k, float(p.step_mm), float(p.s0_mm), float(p.z0_mm),
                  _json("pose", {"centre_mm": _vec2("centre_mm", p.centre_mm).tolist(),
                                 "axis": _vec2("axis", p.axis).tolist(), "normal": _vec2("normal", p.normal).tolist()}),
-                 _npy(np.asarray(p.relief, dtype=np.float32)), _json(f"patches[{k}].meta", p.meta))
+                 _npy(np.asarray(p.relief, dtype=np.float32)), _json(f"patches[{k}].meta", p.meta),
+                 None if p.recess is None else _npy(np.asarray(p.recess, dtype=np.float32)))
                 for k, p in enumerate(patches)]
         prof_row = None
         if profile is not None:
@@ -191,7 +199,8 @@ class FaceStore:
         conn.execute("BEGIN IMMEDIATE")
         try:
             conn.execute("DELETE FROM face_patches WHERE fragment_id = ?", (fragment_id,))
-            conn.executemany("INSERT INTO face_patches VALUES (?, ?, ?, ?, ?, ?, ?, ?)", rows)
+            conn.executemany("INSERT INTO face_patches (fragment_id, idx, step_mm, s0_mm, z0_mm, pose, relief, meta, "
+                             "recess) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
             if prof_row is not None:
                 conn.execute("INSERT OR REPLACE INTO edge_profiles VALUES (?, ?, ?)", prof_row)
             conn.execute("COMMIT")
@@ -211,13 +220,15 @@ class FaceStore:
     def patches(self, fragment_id: str) -> list[FacePatch]:
         """The fragment's patches in stored order (empty when it has none)."""
         out = []
-        for step, s0, z0, pose, blob, meta in self._conn.execute(
-                "SELECT step_mm, s0_mm, z0_mm, pose, relief, meta FROM face_patches WHERE fragment_id = ? "
+        for step, s0, z0, pose, blob, meta, rblob in self._conn.execute(
+                "SELECT step_mm, s0_mm, z0_mm, pose, relief, meta, recess FROM face_patches WHERE fragment_id = ? "
                 "ORDER BY idx", (fragment_id,)):
             pz = json.loads(pose)
             relief = np.load(io.BytesIO(blob), allow_pickle=False).astype(np.float64)
+            recess = None if rblob is None else np.load(io.BytesIO(rblob), allow_pickle=False).astype(np.float64)
             out.append(FacePatch(relief, float(step), float(s0), float(z0), np.asarray(pz["centre_mm"], float),
-                                 np.asarray(pz["axis"], float), np.asarray(pz["normal"], float), json.loads(meta)))
+                                 np.asarray(pz["axis"], float), np.asarray(pz["normal"], float), json.loads(meta),
+                                 recess=recess))
         return out
 
     def profile(self, fragment_id: str) -> EdgeProfile | None:

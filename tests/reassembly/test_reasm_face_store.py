@@ -127,3 +127,35 @@ def test_bad_files(tmp_path: Path) -> None:
     sqlite3.connect(other).execute("CREATE TABLE t (x)").connection.close()
     with pytest.raises(FaceStoreError, match="no 'fragments' table"):
         FaceStore(other)
+
+
+def test_recess_round_trips_and_an_older_store_reads_without_it(tmp_path: Path) -> None:
+    path = _db(tmp_path)
+    rng = np.random.default_rng(3)
+    with_recess, without = _patch(rng, 0), _patch(rng, 1)
+    with_recess.recess = np.where(np.isfinite(with_recess.relief), 0.3, np.nan)
+    with FaceStore(path) as fs:
+        fs.put("a", [with_recess, without])
+    with FaceStore(path) as fs:
+        got = fs.patches("a")
+    np.testing.assert_allclose(got[0].recess, with_recess.recess, equal_nan=True)
+    assert got[1].recess is None
+    # A store written before the recess column existed: opened, migrated, its patches read with None.
+    (tmp_path / "old").mkdir()
+    old = _db(tmp_path / "old")
+    conn = sqlite3.connect(old)
+    conn.execute("CREATE TABLE face_patches (fragment_id TEXT NOT NULL, idx INTEGER NOT NULL, step_mm REAL NOT NULL, "
+                 "s0_mm REAL NOT NULL, z0_mm REAL NOT NULL, pose TEXT NOT NULL, relief BLOB NOT NULL, "
+                 "meta TEXT NOT NULL, PRIMARY KEY (fragment_id, idx))")
+    conn.commit()
+    conn.close()
+    with FaceStore(old) as fs:
+        fs.put("a", [without])
+        assert fs.patches("a")[0].recess is None
+
+
+def test_recess_of_the_wrong_shape_is_refused(tmp_path: Path) -> None:
+    p = _patch(np.random.default_rng(4), 0)
+    p.recess = np.zeros((3, 3))
+    with FaceStore(_db(tmp_path)) as fs, pytest.raises(FaceStoreError, match=r"FacePatch.recess \(patches\[0\]\)"):
+        fs.put("a", [p])
