@@ -28,7 +28,11 @@ class FaceEvidence:
     # agreements scatter); the outline's own pose has one too. The refinement takes the touch slide
     # weighted by var_outline / (var_outline + var_touch), like the rim slide (rim.rim_centred).
     outline_slide_sigma_mm: float = 0.5
+    outline_rot_sigma_deg: float = 1.0
     press_pose_sigma_mm: float = 0.3
+    press_pose_sigma_deg: float = 1.0
+    use_gap: bool = True  # the recess fixes the pose across the face
+    use_gap_slope: bool = False  # ... and the gap's turn along it the rotation
     # Pose proposals from the faces alone (``hypotheses``): patch pairs put face to face, slid along
     # the edge by up to ``propose_slide_mm``, that agree at least ``propose_min_ncc``.
     propose_slide_mm: float = 6.0
@@ -77,37 +81,52 @@ class FaceEvidence:
         return out
 
     def refine(self, T_ab: np.ndarray, fs: FaceScore | None = None) -> np.ndarray:
-        """``T_ab`` moved along the shared face by the slide the agreeing patches ask for.
+        """``T_ab`` corrected by what the agreeing patches measure of B's pose against A's.
 
-        Each agreement says: B's relief lines up with A's when B moves by -shift along A's edge axis.
-        The move across the face is left to the outline (a slide across the face changes no relief),
-        and the slide is weighted against the outline's own uncertainty and capped at the search range.
+        Each agreement of a patch pair measures, where the two patches overlap: the slide along A's edge
+        that lines the reliefs up, and, where both patches carry their recess, how far B's face lies
+        into A's across the edge (the gap) and how that gap turns along it. A small rigid move of B
+        (translation and rotation about the agreements' middle) is fitted to these by weighted least
+        squares, each measurement weighted by its noise (two presses' pose errors each) against the
+        outline's own uncertainty as a prior. Without recess this is the slide along the face alone.
         """
         fs = fs if fs is not None else self.score(T_ab)
-        keep = [(self.a[i].axis, ag) for i, _, ag in fs.agreements if ag.ncc >= self.min_ncc]
+        keep = [(self.a[i], ag) for i, _, ag in fs.agreements if ag.ncc >= self.min_ncc]
         if not keep:
             return T_ab
-        # One slide along the shared face: the agreeing patches' axes, signs aligned to the best one's.
-        # (A 2D least-squares fit over near-parallel axes is ill-conditioned: it turned 1 mm slides into
-        # 2-5 mm moves across the face in exp5's quick run.)
-        ref = max(keep, key=lambda k: k[1].ncc * k[1].overlap_mm2)[0]
-        shifts, w = [], []
-        for axis, ag in keep:
-            c = float(axis @ ref)
-            if abs(c) < np.cos(np.radians(self.config.max_axis_deg)):
-                continue  # another face: its slide is not along this one
-            shifts.append(-ag.shift_s_mm * np.sign(c))
-            w.append(ag.ncc * ag.overlap_mm2)
-        shifts_a, w_a = np.asarray(shifts), np.asarray(w)
-        slide = float((w_a * shifts_a).sum() / w_a.sum())
-        n = len(shifts_a)
-        scatter = float((w_a * (shifts_a - slide) ** 2).sum() / w_a.sum()) if n > 1 else 0.0
-        var_touch = (scatter + 2.0 * self.press_pose_sigma_mm**2) / n  # two presses' pose errors per agreement
-        gain = self.outline_slide_sigma_mm**2 / (self.outline_slide_sigma_mm**2 + var_touch)
-        slide = float(np.clip(gain * slide, -self.config.search_s_mm, self.config.search_s_mm))
-        out = np.array(T_ab, dtype=float, copy=True)
-        out[:2, 2] += slide * ref
-        return out
+        w_ag = np.array([ag.ncc * ag.overlap_mm2 for _, ag in keep])
+        q = np.array([pa.centre_mm + (ag.s_mid_mm or 0.0) * pa.axis for pa, ag in keep])
+        c0 = (w_ag[:, None] * q).sum(axis=0) / w_ag.sum()
+        var_press = 2.0 * self.press_pose_sigma_mm**2  # two presses' pose errors per agreement
+        rows, rhs, inv_var = [], [], []
+        for (pa, ag), qi in zip(keep, q, strict=True):
+            d = qi - c0
+            lever = np.array([-d[1], d[0]])  # displacement at qi per radian of rotation about c0
+            rows.append([pa.axis[0], pa.axis[1], float(pa.axis @ lever)])
+            rhs.append(-ag.shift_s_mm)
+            inv_var.append(1.0 / var_press)
+            if self.use_gap and ag.gap_mm is not None:
+                rows.append([pa.normal[0], pa.normal[1], float(pa.normal @ lever)])
+                rhs.append(-ag.gap_mm)
+                inv_var.append(1.0 / var_press)
+            if self.use_gap_slope and ag.gap_slope is not None:
+                turn = float(np.array([-pa.axis[1], pa.axis[0]]) @ pa.normal)
+                rows.append([0.0, 0.0, 1.0])
+                rhs.append(-ag.gap_slope / turn if abs(turn) > 0.5 else 0.0)
+                inv_var.append(1.0 / (2.0 * np.radians(self.press_pose_sigma_deg) ** 2))
+        A, y, wv = np.asarray(rows), np.asarray(rhs), np.asarray(inv_var)
+        prior = np.diag([1.0 / self.outline_slide_sigma_mm**2] * 2 + [1.0 / np.radians(self.outline_rot_sigma_deg)**2])
+        N = A.T @ (wv[:, None] * A) + prior
+        x = np.linalg.solve(N, A.T @ (wv * y))
+        cap = self.config.search_s_mm
+        tx, ty = np.clip(x[:2], -cap, cap)
+        phi = float(np.clip(x[2], -np.radians(3.0), np.radians(3.0)))
+        c, s_ = np.cos(phi), np.sin(phi)
+        Rm = np.array([[c, -s_], [s_, c]])
+        M = np.eye(3)  # rotate about c0 by phi, then translate
+        M[:2, :2] = Rm
+        M[:2, 2] = c0 - Rm @ c0 + np.array([tx, ty])
+        return M @ np.asarray(T_ab, dtype=float)
 
 
 def _angle(T: np.ndarray) -> float:

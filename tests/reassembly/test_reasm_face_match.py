@@ -123,3 +123,48 @@ def test_refine_slides_along_the_face_only_and_within_the_search() -> None:
         err_before = abs((off[:2, 2] - T[:2, 2]) @ pa.axis)
         err_after = abs((refined[:2, 2] - T[:2, 2]) @ pa.axis)
         assert err_after < 0.6 * err_before
+
+
+def _slanted_pair(T_ab: np.ndarray, slant: float = 0.4):
+    """``_pair`` on a slanted face y = slant (z - z_min) of A's frame, both patches with their recess.
+
+    A's gel first touches the face's lowest edge (recess 0 there), B's its top edge, so B's press centre
+    lies ``slant * thickness`` into A's side: the outline cannot see that, the recess can.
+    """
+    pa, pb = _pair(np.random.default_rng(11), T_ab)
+    z = pa.z0_mm + np.arange(pa.relief.shape[0]) * STEP
+    y = slant * (z - z[0])
+    pa.recess = np.broadcast_to(y[:, None], pa.relief.shape).copy()
+    pb.recess = np.broadcast_to((y[-1] - y)[:, None], pb.relief.shape).copy()
+    R, t = T_ab[:2, :2], T_ab[:2, 2]
+    pb.centre_mm = np.linalg.inv(R) @ (np.array([0.0, y[-1]]) - t)  # B's first touch, in B's frame
+    return pa, pb
+
+
+def test_recess_gap_is_zero_for_mates_at_the_right_pose() -> None:
+    T = make_transform(0.9, 6.0, -3.0)
+    pa, pb = _slanted_pair(T)
+    ag = face_score([pa], [pb], T).agreements[0][2]
+    assert ag.gap_mm is not None and abs(ag.gap_mm) < 0.02 and abs(ag.gap_slope) < 0.01
+    # B pushed 0.7 mm into A: the gap says so, with the sign that backs it off.
+    into = make_transform(0.0, *(0.7 * pa.normal)) @ T
+    ag2 = face_score([pa], [pb], into).agreements[0][2]
+    assert abs(ag2.gap_mm - 0.7) < 0.05
+
+
+def test_refine_fixes_the_pose_across_the_face_from_the_recess() -> None:
+    from reassembly.matching.face import FaceEvidence
+
+    T = make_transform(-0.5, 2.0, 7.0)
+    pa, pb = _slanted_pair(T)
+    off = make_transform(0.0, *(0.6 * pa.axis + 0.9 * pa.normal)) @ T  # 0.6 mm along, 0.9 mm across
+    # A sure measurement (no press error, a loose outline prior) recovers both components.
+    ev = FaceEvidence([pa], [pb], press_pose_sigma_mm=0.02, outline_slide_sigma_mm=5.0)
+    err = ev.refine(off)[:2, 2] - T[:2, 2]
+    assert abs(err @ pa.normal) < 0.1 and abs(err @ pa.axis) < 0.15
+    # Negative control, the old behaviour: without the recess only the slide along the face is fixed.
+    pa.recess = pb.recess = None
+    pa._fft_cache.clear()
+    old = FaceEvidence([pa], [pb], press_pose_sigma_mm=0.02, outline_slide_sigma_mm=5.0)
+    err_old = old.refine(off)[:2, 2] - T[:2, 2]
+    assert abs(err_old @ pa.normal) > 0.8 and abs(err_old @ pa.axis) < 0.15
