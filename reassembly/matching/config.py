@@ -76,6 +76,7 @@ class MatchConfig:
     # 0.81 -> 0.83, placed 18 of 25 either way; dishes unchanged.
     face_choose_margin: float = 0.1
     face_choose_min: float = 0.5
+    face_keep_pose: bool = True  # a face proposal is a candidate as ICP leaves it too, not only re-fitted
 
     def term_weights(self) -> tuple[tuple[str, float], ...]:
         """(term name, weight) of every term S(T) averages: the paper's three, then the extra terms."""

@@ -174,12 +174,33 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
     cands: list[_Candidate] = []
     shared_rim = _circles_compatible(A, B, cfg)
     lines = cfg.use_lines and not shared_rim
-    H = (junction_hypotheses(A, B) + (rim_sweep_hypotheses(A, B, cfg) if cfg.rim_sweep else [])
-         + (line_hypotheses(A, B, cfg) if lines else []) + _face_hypotheses(faces, cfg))
-    for T0 in H:
+    H_outline = (junction_hypotheses(A, B) + (rim_sweep_hypotheses(A, B, cfg) if cfg.rim_sweep else [])
+                 + (line_hypotheses(A, B, cfg) if lines else []))
+    H_face = _face_hypotheses(faces, cfg)
+    H = H_outline + H_face
+
+    def consider(T: np.ndarray, jp: list) -> None:
+        sb = score_transform(A, B, T, cfg)
+        if sb.overlap > cfg.max_overlap:
+            return
+        bc = band_coverage(A, B, T, cfg.band_mm)
+        if bc < cfg.min_band_coverage:
+            return
+        outline_key = sb.total * bc
+        sb = _with_face(sb, T, faces, cfg)
+        # Coverage reports the band share here: the contact share of slanted silhouettes is not
+        # a measure of how much edge the match explains.
+        cands.append(_Candidate(sb.total * bc, outline_key, sb.face, (T, replace(sb, coverage=bc), jp)))
+
+    for h, T0 in enumerate(H):
         res = icp_2d(B.points, A.points, init=T0, max_iter=cfg.icp_max_iter, max_dist=cfg.band_mm, target_tree=tree,
                      trim_fraction=0.2)
         T1 = res.transform if res.n_inliers >= 3 else T0
+        if h >= len(H_outline) and cfg.face_keep_pose:
+            # A pose the faces proposed is also kept as the ICP left it: the junction and rim re-fits
+            # below re-pair junctions, which on a noisy outline can carry it far from where the faces
+            # interlock (exp5's tuning dishes: faces 0.75 at the proposal, 0.2 after the re-fit).
+            consider(T1, matched_junctions(A, B, T1, cfg))
         # A pane's shared side: rotation and offset from the side, the slide from the fracture fit. It
         # comes before the junction re-fit, whose tangents are fitted on a few mm next to a corner.
         Tl = line_centred(A, B, T1, cfg) if lines else None
@@ -195,17 +216,7 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
             if lines:
                 Tl = line_centred(A, B, T, cfg)
                 T = T if Tl is None else Tl
-        sb = score_transform(A, B, T, cfg)
-        if sb.overlap > cfg.max_overlap:
-            continue
-        bc = band_coverage(A, B, T, cfg.band_mm)
-        if bc < cfg.min_band_coverage:
-            continue
-        outline_key = sb.total * bc
-        sb = _with_face(sb, T, faces, cfg)
-        # Coverage reports the band share here: the contact share of slanted silhouettes is not
-        # a measure of how much edge the match explains.
-        cands.append(_Candidate(sb.total * bc, outline_key, sb.face, (T, replace(sb, coverage=bc), jp)))
+        consider(T, jp)
     if not cands:
         return None
     T, sb, jp = _pick(cands, cfg).payload
