@@ -88,13 +88,35 @@ def _press_depth_with_relief(frag: SimFragment, contact: Contact, cfg: FacePress
     return out.reshape(depth.shape)
 
 
+def face_height_range(frag: SimFragment, point_mm: np.ndarray, radius_mm: float = 3.0) -> tuple[float, float]:
+    """Table heights (m) of the fracture face near outline point ``point_mm`` (fragment mm).
+
+    The gel is aimed at the face's mid-height there, and the patch's z is measured from it: the rig
+    reads the top surface at the edge from the RGB-D camera and knows the sheet's thickness. The
+    fragment's bounding box is not that height where a piece carries a lid's skirt or knob (its
+    presses missed the plate's faces), and its middle is not the same height on two mates.
+    """
+    mesh = frag.mesh_table
+    lo, hi = (float(x) for x in mesh.bounds[:, 2])
+    broken = frag.meta.get("fractured_faces")
+    if broken is None or not np.any(broken):
+        return lo, hi
+    tri = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[np.asarray(broken, dtype=bool)]]  # (F, 3, 3) m
+    xy_mm = tri[:, :, :2].mean(axis=1) * 1000.0 - frag.offset_mm
+    near = np.linalg.norm(xy_mm - point_mm[None, :], axis=1) < radius_mm
+    if not near.any():
+        return lo, hi
+    z = tri[near][:, :, 2]
+    return float(z.min()), float(z.max())
+
+
 def press_face(frag: SimFragment, point_mm: np.ndarray, inward: np.ndarray, rng: np.random.Generator,
                cfg: FacePressConfig | None = None, cal=None) -> FacePatch | None:
     """One side press at fragment-mm outline point ``point_mm``, pressing along unit ``inward``."""
     cfg = cfg or FacePressConfig()
     sensor = cfg.sim.sensor
     inward = np.asarray(inward, dtype=np.float64) / np.linalg.norm(inward)
-    lo, hi = frag.mesh_table.bounds[:, 2]
+    lo, hi = face_height_range(frag, np.asarray(point_mm, dtype=np.float64))
     z_mid = 0.5 * (lo + hi)
     centre_table_mm = np.asarray(point_mm) + frag.offset_mm - cfg.standoff_mm * inward
     direction = np.array([inward[0], inward[1], 0.0])
@@ -125,7 +147,7 @@ def press_face(frag: SimFragment, point_mm: np.ndarray, inward: np.ndarray, rng:
     # The patch sits where the gel first touched (the finger's stroke at contact tells the robot).
     face_mm = centre_table_mm - frag.offset_mm + first * inward
     centre_belief = face_mm + cfg.pose_noise_mm * rng.normal(size=2)
-    z_centre = 1000.0 * (z_mid - 0.5 * (lo + hi)) + cfg.pose_noise_mm * rng.normal() / 3.0
+    z_centre = cfg.pose_noise_mm * rng.normal() / 3.0  # the press aims at the face's mid-height
     patch = face_patch(height, mask, sensor.mm_per_px, centre_belief, rot @ axis, rot @ inward, z_centre,
                        rows_up=rows_up, config=cfg.face)
     patch.meta.update(true_centre_mm=face_mm.tolist(), true_axis=axis.tolist(),
