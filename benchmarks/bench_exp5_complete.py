@@ -200,7 +200,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-faces", action="store_true", help="skip the side presses on the fracture faces and their run")
     ap.add_argument("--runs", default="visual_tactile,vision_only,visual_tactile_faces",
                     help="comma-separated runs to score (visual_tactile, vision_only, visual_tactile_faces)")
+    ap.add_argument("--shard", default=None, metavar="I/N",
+                    help="compute only objects k with k %% N == I into the checkpoints and stop; a run without "
+                         "--shard then takes every checkpoint and writes the result (parallel runs on one machine)")
     args = ap.parse_args(argv)
+    shard = None
+    if args.shard is not None:
+        try:
+            i, n = (int(x) for x in args.shard.split("/"))
+            if not 0 <= i < n:
+                raise ValueError
+        except ValueError:
+            return report(f"--shard: expected I/N with 0 <= I < N, got {args.shard!r}")
+        shard = (i, n)
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
     wanted = [r.strip() for r in args.runs.split(",") if r.strip()]
     bad = sorted(set(wanted) - set(ALL_RUNS))
@@ -217,12 +229,15 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quick:  # other sets than the default get their own file
         run_name += (f"_{args.objects}obj" if args.objects != 5 else "") + (f"_seed{args.seed}" if args.seed != 5
                                                                             else "")
-    parts = ObjectParts(args.out / f".{run_name}.parts", {k: v for k, v in vars(args).items() if k != "out"})
+    parts = ObjectParts(args.out / f".{run_name}.parts",
+                        {k: v for k, v in vars(args).items() if k not in ("out", "shard")})
     per_object, tiles = {}, []
     t_start = time.perf_counter()
     for k in range(n_obj):
         material, kind = MATERIALS[k % len(MATERIALS)], kinds[(k // len(MATERIALS)) % len(kinds)]
         name = f"{material}_{kind}" if k < len(MATERIALS) * len(kinds) else f"{material}_{kind}_{k}"
+        if shard is not None and k % shard[1] != shard[0]:
+            continue
         done = parts.load(k)
         if done is not None:  # finished by an earlier, interrupted run with the same settings
             per_object[name], tile = done
@@ -295,6 +310,9 @@ def main(argv: list[str] | None = None) -> int:
             path.unlink()
         parts.save(k, per_object[name], tile)
         print(f"[{k + 1}/{n_obj}] {name}: {time.perf_counter() - t_start:.0f} s", flush=True)
+    if shard is not None:
+        print(f"shard {args.shard}: checkpoints in {parts.folder}; run again without --shard to write the result")
+        return 0
     name = run_name
     if tiles:
         rows_img = [np.hstack(tiles[i:i + 5] + [np.full_like(tiles[0], 255)] * (5 - len(tiles[i:i + 5])))
