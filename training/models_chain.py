@@ -4,7 +4,8 @@ networks into ``models/`` with a card each and one ``models/manifest.yaml``.
     python -m training.models_chain [--preset quick|cpu|FILE.yaml] [--dataset DIR] [--out models] [--seed N]
                                     [--work DIR] [--force]
 
-Presets live in ``conf/models/`` (quick: minutes, not usable models; cpu: the hours-long CPU recipe).
+Presets live in ``conf/models/`` (quick: minutes, not usable models; cpu: the hours-long CPU recipe),
+read and checked by ``training.model_presets``.
 Stages, in order: ``dataset`` (``datagen.generate``, or ``--dataset DIR`` as it is), ``tactile``
 (``datagen.tactile_dataset``), then per network (segmenter, contact_unet, material) ``train``, ``evaluate``
 on the held-out test split and ``export`` to ONNX; last the cards and the manifest (``training.model_cards``).
@@ -38,16 +39,9 @@ from typing import Any
 from core import cli
 from training import fileio
 from training.errors import TransFragInputError
+from training.model_presets import CONF, REPO, check_out_dir, load_preset
 
-REPO = Path(__file__).resolve().parents[1]
-CONF = REPO / "conf"
-PRESETS = CONF / "models"
 CHAIN_VERSION = 2  # bump when a stage's recipe changes in code: it is part of every stage hash
-SECTIONS = ("dataset", "tactile", "segmenter", "contact_unet", "material")
-# Keys the chain sets itself; a preset that sets them would silently fight the chain.
-_RESERVED = {"dataset": ("output_dir", "seed"), "tactile": ("dataset_dir", "output_dir", "seed", "hydra.run.dir"),
-             "train": ("data.root", "data.tactile_root", "seed", "paths.output_dir", "hydra.run.dir",
-                       "test_after_fit", "export_after_fit", "export.after_fit", "experiment")}
 
 
 class ChainError(RuntimeError):
@@ -81,86 +75,6 @@ MODELS = (
               ("model.variant", "model.backbone", "model.tactile_norm", "visual_size", "tactile_size",
                "optim.lr_scale", "label_smoothing", *_COMMON_HYPER), "MaterialContract"),
 )
-
-
-# --------------------------------------------------------------------------------------------- presets
-
-
-def _strings(value: Any, where: str) -> list[str]:
-    if not isinstance(value, list) or not all(isinstance(v, str) and v.strip() for v in value):
-        raise TransFragInputError(f"{where}: must be a list of non-empty strings (Hydra overrides), got {value!r}")
-    return list(value)
-
-
-def _check_reserved(args: list[str], reserved: Sequence[str], where: str) -> None:
-    for i, arg in enumerate(args):
-        key = arg.split("=", 1)[0].lstrip("+~")
-        if key in reserved:
-            raise TransFragInputError(f"{where}[{i}]: {key} is set by the chain (see training/models_chain.py)")
-
-
-def _check_keys(node: Any, allowed: dict[str, bool], where: str) -> dict[str, Any]:
-    """A mapping with only ``allowed`` keys (value: required)."""
-    if not isinstance(node, dict):
-        raise TransFragInputError(f"{where}: must be a mapping, got {node!r}")
-    for key in node:
-        if key not in allowed:
-            raise TransFragInputError(f"{where}.{key}: unknown field (known: {sorted(allowed)})")
-    for key, required in allowed.items():
-        if required and key not in node:
-            raise TransFragInputError(f"{where}.{key}: missing")
-    return node
-
-
-def load_preset(name_or_path: str) -> tuple[dict[str, Any], Path]:
-    """The preset (conf/models/<name>.yaml or a YAML file), checked: bad fields are one line naming them."""
-    import yaml
-
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml"):
-        path = PRESETS / f"{name_or_path}.yaml"
-    if not path.is_file():
-        known = sorted(p.stem for p in PRESETS.glob("*.yaml"))
-        raise TransFragInputError(f"--preset {name_or_path}: no such preset (known: {known}, or a .yaml file)")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise TransFragInputError(f"{path}: invalid YAML ({' '.join(str(e).split())})") from None
-    where = str(path)
-    top = {"name": True, "note": True, "seed": False, **{s: True for s in SECTIONS}}
-    _check_keys(doc, top, where)
-    if not isinstance(doc["name"], str) or not doc["name"].isidentifier():
-        raise TransFragInputError(f"{where}: name: must be a word (letters, digits, _), got {doc['name']!r}")
-    if doc["note"] is not None and not isinstance(doc["note"], str):
-        raise TransFragInputError(f"{where}: note: must be a string or null, got {doc['note']!r}")
-    seed = doc.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
-        raise TransFragInputError(f"{where}: seed: must be an integer in [0, 2**31), got {seed!r}")
-    _check_keys(doc["dataset"], {"generate": True}, f"{where}: dataset")
-    _check_reserved(_strings(doc["dataset"]["generate"], f"{where}: dataset.generate"), _RESERVED["dataset"],
-                    f"{where}: dataset.generate")
-    _check_keys(doc["tactile"], {"args": True}, f"{where}: tactile")
-    _check_reserved(_strings(doc["tactile"]["args"], f"{where}: tactile.args"), _RESERVED["tactile"],
-                    f"{where}: tactile.args")
-    experiments = {p.stem for p in (CONF / "experiment").glob("*.yaml")}
-    for spec in MODELS:
-        sec = _check_keys(doc[spec.name], {"experiment": True, "args": True, "checkpoint": True, "export": True},
-                          f"{where}: {spec.name}")
-        if sec["experiment"] not in experiments:
-            raise TransFragInputError(f"{where}: {spec.name}.experiment: {sec['experiment']!r} is not in "
-                                      f"conf/experiment/")
-        _check_reserved(_strings(sec["args"], f"{where}: {spec.name}.args"), _RESERVED["train"],
-                        f"{where}: {spec.name}.args")
-        if sec["checkpoint"] not in ("best", "last"):
-            raise TransFragInputError(f"{where}: {spec.name}.checkpoint: must be best or last, got "
-                                      f"{sec['checkpoint']!r}")
-        exp = _check_keys(sec["export"], {"exporter": True, "opset": True}, f"{where}: {spec.name}.export")
-        if exp["exporter"] not in ("dynamo", "legacy"):
-            raise TransFragInputError(f"{where}: {spec.name}.export.exporter: must be dynamo or legacy, got "
-                                      f"{exp['exporter']!r}")
-        if isinstance(exp["opset"], bool) or not isinstance(exp["opset"], int):
-            raise TransFragInputError(f"{where}: {spec.name}.export.opset: must be an integer, got {exp['opset']!r}")
-    return doc, path
 
 
 # --------------------------------------------------------------------------------------------- records
@@ -505,23 +419,6 @@ def _shell(cmd: Sequence[str]) -> str:
     import shlex
 
     return shlex.join(str(c) for c in cmd)
-
-
-def check_out_dir(out: Path, preset: str, force: bool) -> None:
-    """Models of another preset in ``--out`` are not replaced without --force (hours of cpu training)."""
-    import yaml
-
-    path = out / "manifest.yaml"
-    if not path.is_file() or force:
-        return
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError:
-        raise TransFragInputError(f"--out {out}: manifest.yaml is not valid YAML; pass --force to replace it") from None
-    old = doc.get("preset") if isinstance(doc, dict) else None
-    if old != preset:
-        raise TransFragInputError(f"--out {out}: manifest.yaml field 'preset' is {old!r}, this run's is {preset!r}; "
-                                  "pass --force to replace those models, or give another --out")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
