@@ -14,7 +14,8 @@ Resuming: each finished stage leaves a record ``<work>/stages/<stage>.json`` (wr
 holding the hash of everything the stage depends on: its preset section, the seed, and the hashes of
 the stages it reads. A rerun skips a stage whose record matches and whose outputs exist, and reruns it
 (and so everything downstream) when anything it depends on changed. The generator and the tactile job
-resume by themselves (finished images and frames are kept); a training run is built under
+resume by themselves (finished images and frames are kept), and start from an empty folder when their own
+settings changed (they refuse to mix two configs); a training run is built under
 ``<run>.partial`` and renamed when it is complete; the exporters publish their files atomically.
 
 Datagen stages run as subprocesses (bpy lives there); training, evaluation and export run in this
