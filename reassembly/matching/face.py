@@ -32,7 +32,7 @@ class FaceEvidence:
     press_pose_sigma_mm: float = 0.3
     press_pose_sigma_deg: float = 1.0
     use_gap: bool = True  # the recess fixes the pose across the face
-    use_gap_slope: bool = False  # ... and the gap's turn along it the rotation
+    use_gap_slope: bool = True  # ... and the gap's turn along it the rotation
     # Pose proposals from the faces alone (``hypotheses``): patch pairs put face to face, slid along
     # the edge by up to ``propose_slide_mm``, that agree at least ``propose_min_ncc``.
     propose_slide_mm: float = 6.0
