@@ -346,8 +346,14 @@ def face_score(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T
     cfg = config or FaceConfig()
     T = np.asarray(T_ab, dtype=np.float64)
     found: list[tuple[int, int, PatchAgreement]] = []
+    # Most patch pairs do not face each other under T: patch_agreement's first three tests (opposed
+    # normals, the gap across the face, overlap along it) run here on all pairs at once, and only the
+    # pairs that pass them are compared. With contradictions on, every pair is visited as before.
+    facing = None if cfg.contradiction_mm > 0 else _may_face(patches_a, patches_b, T, cfg)
     for i, pa in enumerate(patches_a):
         for j, pb in enumerate(patches_b):
+            if facing is not None and not facing[i, j]:
+                continue
             ag = patch_agreement(pa, pb, T, cfg)
             if ag is not None:
                 found.append((i, j, ag))
@@ -362,6 +368,31 @@ def face_score(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T
     w = np.array([ag.overlap_mm2 for _, _, ag in found])
     c = np.array([ag.ncc for _, _, ag in found])
     return FaceScore(float(max(0.0, (w * c).sum() / w.sum())), len(found), float(w.sum()), found)
+
+
+def _may_face(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T: np.ndarray,
+              cfg: FaceConfig) -> np.ndarray:
+    """(len A, len B) flags: the pairs that pass ``patch_agreement``'s geometric tests under T.
+
+    Kept a little looser than those tests (1e-9), so that a pair on the boundary is still compared and
+    decided by ``patch_agreement`` itself: the answers are the same as without this filter.
+    """
+    if not patches_a or not patches_b:
+        return np.zeros((len(patches_a), len(patches_b)), dtype=bool)
+    R, t = T[:2, :2], T[:2, 2]
+    na = np.array([p.normal for p in patches_a])
+    ca = np.array([p.centre_mm for p in patches_a])
+    wa = np.array([p.relief.shape[1] * p.step_mm for p in patches_a])
+    nb = np.array([p.normal for p in patches_b]) @ R.T
+    ab = np.array([p.axis for p in patches_b]) @ R.T
+    cb = np.array([p.centre_mm for p in patches_b]) @ R.T + t
+    wb = np.array([p.relief.shape[1] * p.step_mm for p in patches_b])
+    eps = 1e-9
+    opposed = na @ nb.T <= -np.cos(np.radians(cfg.max_axis_deg)) + eps
+    d = ca[:, None, :] - cb[None, :, :]  # A centre - B centre
+    gap = np.abs(np.einsum("ijk,ik->ij", -d, na))
+    along = np.abs(np.einsum("ijk,jk->ij", d, ab))
+    return opposed & (gap <= cfg.max_gap_mm + eps) & (along <= 0.5 * (wa[:, None] + wb[None, :]) - 1.0 + eps)
 
 
 def touched_outline(contour_mm: np.ndarray, patches: Sequence[FacePatch], tol_mm: float = 0.5) -> np.ndarray:

@@ -168,3 +168,20 @@ def test_refine_fixes_the_pose_across_the_face_from_the_recess() -> None:
     old = FaceEvidence([pa], [pb], press_pose_sigma_mm=0.02, outline_slide_sigma_mm=5.0)
     err_old = old.refine(off)[:2, 2] - T[:2, 2]
     assert abs(err_old @ pa.normal) > 0.8 and abs(err_old @ pa.axis) < 0.15
+
+
+def test_face_score_prefilter_keeps_every_facing_pair() -> None:
+    """face_score skips pairs that cannot face (``_may_face``); the answers equal comparing every pair."""
+    from reassembly.face_match import patch_agreement
+
+    rng = np.random.default_rng(12)
+    T = make_transform(0.3, 4.0, 1.0)
+    pa, pb = _pair(rng, T)
+    pa2, pb2 = _pair(rng, make_transform(-2.0, 8.0, 3.0))
+    A, B = [pa, pa2], [pb, pb2, pb]
+    for k in range(40):
+        Tk = make_transform(np.radians(rng.normal(0, 20)), *rng.normal(0, 4, 2)) @ (T if k % 2 else np.eye(3))
+        fs = face_score(A, B, Tk)
+        brute = [(i, j, ag.ncc) for i, a in enumerate(A) for j, b in enumerate(B)
+                 if (ag := patch_agreement(a, b, Tk)) is not None]
+        assert [(i, j, ag.ncc) for i, j, ag in fs.agreements] == brute
