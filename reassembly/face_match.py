@@ -141,10 +141,11 @@ def face_patch(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float
     inside = ms > 0.999
     hs = np.where(inside, hs / np.maximum(ms, 1e-9), 0.0)
     # The press's deepest indentation is where the gel first touched the face: the recess of every other
-    # cell is how much less it was indented. Taken on the smoothed height (reconstruction noise would
-    # otherwise set the zero) and before the erosion (the first touch may lie near the band's edge).
-    smooth = _normalised_blur(hs, inside, cfg.highpass_mm / cfg.step_mm)
-    recess_ref = float(smooth[inside].max()) if inside.any() else 0.0
+    # cell is how much less it was indented. Taken before the erosion (on a slanted face the first touch
+    # is at the band's edge) and unsmoothed: a smoothed maximum sits below a one-sided peak, which put B's
+    # face 0.11 mm into A's at the true pose on the test pane (0.03 mm unsmoothed, true heights; 0.07 mm
+    # reconstructed, tests/reassembly_bench/test_rbench_face_presses.py's pane, no pose error).
+    recess_ref = float(hs[inside].max()) if inside.any() else 0.0
     er = int(round(cfg.erode_mm / cfg.step_mm))
     if er > 0:
         inside = cv2.erode(inside.astype(np.uint8), np.ones((2 * er + 1,) * 2, np.uint8)).astype(bool)

@@ -44,3 +44,49 @@ def test_mates_interlock_at_truth_not_when_slid_or_without_relief(pane) -> None:
     qa = sample_face_presses(a, np.random.default_rng(0), smooth)
     qb = sample_face_presses(b, np.random.default_rng(1), smooth)
     assert face_score(qa, qb, T).score < right.score - 0.2
+
+
+@pytest.mark.slow
+def test_recess_places_mates_faces_on_one_surface(pane) -> None:
+    """At the true transform B's face lies on A's (gap ~ 0); pushed 0.8 mm into A, the gap says 0.8 mm.
+
+    Without the robot's pose error, so that what is checked is the recess itself (reconstructed frames).
+    """
+    a, b = pane
+    cfg = FacePressConfig(pose_noise_mm=0.0, pose_noise_deg=0.0)
+    pa = sample_face_presses(a, np.random.default_rng(0), cfg)
+    pb = sample_face_presses(b, np.random.default_rng(1), cfg)
+    T = gt_pair_transform(a, b)
+
+    def gaps(T_ab: np.ndarray) -> dict[tuple[int, int], float]:
+        return {(i, j): ag.gap_mm for i, j, ag in face_score(pa, pb, T_ab).agreements
+                if ag.ncc > 0.5 and ag.gap_mm is not None}
+
+    at_truth = gaps(T)
+    assert len(at_truth) >= 3
+    assert np.median(np.abs(list(at_truth.values()))) < 0.15
+    i = max(range(len(pa)), key=lambda k: pa[k].area_mm2())
+    pushed = gaps(make_transform(0.0, *(0.8 * pa[i].normal)) @ T)
+    both = [k for k in at_truth if k in pushed and k[0] == i] or [k for k in at_truth if k in pushed]
+    assert both
+    shift = np.median([pushed[k] - at_truth[k] for k in both])
+    assert abs(shift - 0.8) < 0.15
+
+
+def test_presses_aim_at_the_plate_of_a_lid_piece_not_its_bounding_box() -> None:
+    from simworld.face_presses import face_height_range
+
+    obj = break_object("lid_t", "lid", "glass", np.random.default_rng(3), "complete", 0.25, (3, 3))
+    t = obj.meta["params"]["thickness"]
+    checked = 0
+    for f in obj.fragments:
+        lo_box, hi_box = (float(x) for x in f.mesh_table.bounds[:, 2])
+        contour = f.contour_mm(0.5)
+        broken = f.fracture_flags(contour)
+        for p in contour[broken][::25]:
+            lo, hi = face_height_range(f, p)
+            assert lo_box - 1e-9 <= lo <= hi <= hi_box + 1e-9
+            if hi_box - lo_box > 1.5 * t:  # a piece with skirt or knob: its box is taller than the plate
+                # Negative control: the box middle is not the face's middle there.
+                checked += abs(0.5 * (lo + hi) - 0.5 * (lo_box + hi_box)) > 0.25 * t
+    assert checked >= 1
