@@ -28,6 +28,40 @@ from datagen.tonemap import exposure_for_mean, to_display
 
 GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI")
 
+# Optional render keys (set with ``+render.<key>=...``): absent or null leaves Blender's factory value,
+# so configs without them render exactly as before. key -> (Cycles property, allowed values or a type).
+OPTIONAL_CYCLES = {
+    "denoise_prefilter": ("denoising_prefilter", ("NONE", "FAST", "ACCURATE")),      # factory ACCURATE
+    "denoise_passes": ("denoising_input_passes", ("RGB", "RGB_ALBEDO", "RGB_ALBEDO_NORMAL")),  # ..._NORMAL
+    "denoise_quality": ("denoising_quality", ("HIGH", "BALANCED", "FAST")),          # factory HIGH
+    "light_tree": ("use_light_tree", bool),                                           # factory on
+    "path_guiding": ("use_guiding", bool),                                            # factory off (CPU only)
+    "clamp_direct": ("sample_clamp_direct", float),                                   # factory 0 = off
+    "clamp_indirect": ("sample_clamp_indirect", float),                               # factory 10
+    "filter_glossy": ("blur_glossy", float),                                          # factory 1.0
+}
+
+
+def _apply_optional(c: Any, render_cfg: Mapping[str, Any]) -> dict:
+    """Set the optional Cycles keys that ``render_cfg`` holds; a ConfigError names a bad one."""
+    applied: dict[str, Any] = {}
+    for key, (prop, kind) in OPTIONAL_CYCLES.items():
+        value = render_cfg.get(key)
+        if value is None:
+            continue
+        if isinstance(kind, tuple):
+            value = str(value).upper()
+            if value not in kind:
+                raise ConfigError(f"render.{key}: expected one of {', '.join(kind)}, got {value!r}")
+        elif kind is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(f"render.{key}: expected true or false, got {value!r}")
+        elif isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+            raise ConfigError(f"render.{key}: expected a number >= 0, got {value!r}")
+        setattr(c, prop, kind(value) if kind in (bool, float) else value)
+        applied[key] = value
+    return applied
+
 
 @dataclass
 class RenderResult:
@@ -109,6 +143,7 @@ def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:
     c.volume_bounces = 2
     c.caustics_refractive = c.caustics_reflective = bool(render_cfg["caustics"])
     c.seed = 0
+    optional = _apply_optional(c, render_cfg)
     # the EXR we read is scene-linear; Standard keeps Blender's own preview consistent with ours
     scene.view_settings.view_transform = "Standard"
     scene.render.film_transparent = False
@@ -139,11 +174,14 @@ def configure(render_cfg: Mapping[str, Any], width: int, height: int) -> dict:
         tree.links.new(layers.outputs[name], out.inputs[name])
     composite = tree.nodes.new("CompositorNodeComposite")
     tree.links.new(layers.outputs["Image"], composite.inputs["Image"])
-    return {"engine": "CYCLES", "device": backend, "samples": c.samples,
-            "adaptive_threshold": c.adaptive_threshold, "denoiser": denoiser,
-            "bounces": {"max": c.max_bounces, "transmission": c.transmission_bounces,
-                        "glossy": c.glossy_bounces, "transparent": c.transparent_max_bounces},
-            "blender": bpy.app.version_string}
+    setup = {"engine": "CYCLES", "device": backend, "samples": c.samples,
+             "adaptive_threshold": c.adaptive_threshold, "denoiser": denoiser,
+             "bounces": {"max": c.max_bounces, "transmission": c.transmission_bounces,
+                         "glossy": c.glossy_bounces, "transparent": c.transparent_max_bounces},
+             "blender": bpy.app.version_string}
+    if optional:  # only when set, so the meta of a config without them is unchanged
+        setup["cycles_options"] = optional
+    return setup
 
 
 def read_passes(path: Path, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
