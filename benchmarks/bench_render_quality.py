@@ -195,19 +195,22 @@ def cache_key(scene: dict, rcfg: dict, setting: Setting, resolution: tuple[int, 
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:20]
 
 
-def load_cached(path: Path) -> tuple[np.ndarray, float] | None:
+def load_cached(path: Path) -> tuple[np.ndarray, float, dict] | None:
+    """Linear RGB, render seconds and the Cycles setup of a cached render; None if absent or torn."""
     try:
         with np.load(path) as z:
-            return z["linear"].astype(np.float32), float(z["seconds"])
+            setup = json.loads(str(z["setup"])) if "setup" in z.files else {}  # files of the first version
+            return z["linear"].astype(np.float32), float(z["seconds"]), setup
     except (OSError, ValueError, KeyError):
         return None  # absent or a torn file: render again
 
 
-def save_cached(path: Path, linear: np.ndarray, seconds: float) -> None:
+def save_cached(path: Path, linear: np.ndarray, seconds: float, setup: dict) -> None:
     """Written beside ``path`` and moved in, so an interrupted run never leaves half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
-    np.savez_compressed(buf, linear=linear.astype(np.float32), seconds=np.float64(seconds))
+    np.savez_compressed(buf, linear=linear.astype(np.float32), seconds=np.float64(seconds),
+                        setup=np.array(json.dumps(setup, default=str)))
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         tmp.write_bytes(buf.getvalue())
@@ -359,14 +362,15 @@ def main(argv: list[str] | None = None) -> int:
             cached = load_cached(path)
             if cached is None:
                 br.reset_blender()  # a fresh Blender per render: no option leaks into the next setting
-                info[setting.name] = br.configure(rcfg, *resolution)
+                setup = {**br.configure(rcfg, *resolution), "cycles_seed": setting.cycles_seed}
                 bpy.context.scene.cycles.seed = setting.cycles_seed
                 lin, secs = render_linear(br, sc["spec"], log_path)
-                save_cached(path, lin, secs)
+                save_cached(path, lin, secs, setup)
                 how = "rendered"
             else:
-                lin, secs = cached
+                lin, secs, setup = cached
                 how = "cached"
+            info[setting.name] = setup
             linear[sc["name"], setting.name], seconds[sc["name"], setting.name] = lin, secs
             bar.update(cost(setting, int(base_render["samples"])))
             bar.write(f"{sc['name']:>22} {setting.name:<18} {secs:7.1f} s ({how}); "

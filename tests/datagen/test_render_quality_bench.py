@@ -103,7 +103,7 @@ def test_quick_run_end_to_end_and_resume(tmp_path: Path, monkeypatch: pytest.Mon
     capsys.readouterr()
     # a rerun takes every render from the parts folder and gives the same figures
     assert _load().main(["--quick", "--scenes", "1"]) == 0
-    err = capsys.readouterr().err
-    assert "(rendered)" not in err and err.count("(cached)") == 4
+    out = capsys.readouterr().out
+    assert "(rendered)" not in out and out.count("(cached)") == 4
     again = json.loads((tmp_path / "render_quality_quick.json").read_text())["figures"]
-    assert again["per_scene"] == fig["per_scene"]
+    assert again["per_scene"] == fig["per_scene"] and again["settings"] == fig["settings"]
