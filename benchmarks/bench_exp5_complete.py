@@ -28,7 +28,14 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, ObjectParts, bootstrap_auc, verification_summary, write_result  # noqa: E402
+from common import (  # noqa: E402
+    RESULTS,
+    ObjectParts,
+    bootstrap_auc,
+    source_fingerprint,
+    verification_summary,
+    write_result,
+)
 
 from core.cli import ArgumentParser, report  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
@@ -229,8 +236,12 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quick:  # other sets than the default get their own file
         run_name += (f"_{args.objects}obj" if args.objects != 5 else "") + (f"_seed{args.seed}" if args.seed != 5
                                                                             else "")
-    parts = ObjectParts(args.out / f".{run_name}.parts",
-                        {k: v for k, v in vars(args).items() if k not in ("out", "shard")})
+    # An object's result depends on its own stream [seed, k], not on how many objects the run has: the
+    # checkpoints of a 30-object run serve a 40-object one with the same settings (hence one folder per seed).
+    parts_name = "exp5_complete_quick" if args.quick else f"exp5_complete_seed{args.seed}"
+    settings = {k: v for k, v in vars(args).items() if k not in ("out", "shard", "objects")}
+    settings["code"] = source_fingerprint("core", "datagen", "reassembly", "simworld", Path(__file__))
+    parts = ObjectParts(args.out / f".{parts_name}.parts", settings)
     per_object, tiles = {}, []
     t_start = time.perf_counter()
     for k in range(n_obj):
@@ -351,7 +362,8 @@ def main(argv: list[str] | None = None) -> int:
         "wall_seconds": time.perf_counter() - t_start,
     }
     out = write_result(name, figures, args.out)
-    parts.clear()  # the result is written: the per-object checkpoints have served
+    # The checkpoints are kept (benchmarks/results/.*.parts is ignored): a larger run with the same
+    # settings reuses them. Delete the folder to recompute.
     print(out)
     for run in runs:
         sm = summary[run]

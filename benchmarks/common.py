@@ -55,6 +55,26 @@ def write_json_atomic(path: Path, payload: Any) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def source_fingerprint(*paths: str | Path) -> str:
+    """sha256 over the Python sources under ``paths`` (folders or files, repository-relative) and this file.
+
+    Part of a checkpoint's settings, so that checkpoints written by other code are recomputed, not reused.
+    """
+    import hashlib
+
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    found: set[Path] = {Path(__file__).resolve()}
+    for p in paths:
+        q = (root / p).resolve()
+        found.update(q.rglob("*.py") if q.is_dir() else [q])
+    files = sorted(found)
+    for path in files:
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
 class ObjectParts:
     """Per-object checkpoints of a long benchmark, so that an interrupted run resumes where it stopped.
 
