@@ -29,3 +29,18 @@ def test_exp4_quick(name: str, result: str, tmp_path: Path, monkeypatch: pytest.
     assert "paper" in fig and fig["seed"] == 4
     s = fig["clean"]["summary"]
     assert s["n_matches"] >= 1 and 0.0 < s["iou_mean"] <= 1.0
+
+
+def test_object_checkpoints_are_reused_only_with_the_same_settings_and_code(tmp_path: Path) -> None:
+    common = _load("common")
+    settings = {"seed": 5, "code": common.source_fingerprint("reassembly")}
+    parts = common.ObjectParts(tmp_path / ".p.parts", settings)
+    parts.save(3, {"placed": 4}, None)
+    assert common.ObjectParts(tmp_path / ".p.parts", dict(settings)).load(3) == ({"placed": 4}, None)
+    assert parts.load(2) is None  # never computed
+    # Other code (or other settings) wrote it: recomputed, not reused.
+    other = {**settings, "code": common.source_fingerprint("reassembly", "simworld")}
+    assert other["code"] != settings["code"]
+    assert common.ObjectParts(tmp_path / ".p.parts", other).load(3) is None
+    assert common.ObjectParts(tmp_path / ".p.parts", {**settings, "seed": 6}).load(3) is None
+    assert common.source_fingerprint("reassembly") == settings["code"]  # deterministic
