@@ -248,7 +248,7 @@ def plot(mean: dict[str, dict[str, float]], labels: dict[str, str], path: Path, 
     """PSNR against mean seconds per image (log x), with the goal lines; cv2 (matplotlib is not installed)."""
     import cv2
 
-    w, h, m = 900, 560, 70
+    w, h, m, legend = 1220, 560, 70, 370  # plot area on the left, a numbered legend on the right
     img = np.full((h, w, 3), 255, np.uint8)
     names = [n for n in mean if n != "ref_1024"]
     xs = np.log10([mean[n]["seconds"] for n in names])
@@ -257,9 +257,10 @@ def plot(mean: dict[str, dict[str, float]], labels: dict[str, str], path: Path, 
     y0, y1 = ys.min() - 1.0, ys.max() + 1.0
 
     def px(x: float, y: float) -> tuple[int, int]:
-        return int(m + (x - x0) / (x1 - x0) * (w - 2 * m)), int(h - m - (y - y0) / (y1 - y0) * (h - 2 * m))
+        return (int(m + (x - x0) / (x1 - x0) * (w - legend - 2 * m)),
+                int(h - m - (y - y0) / (y1 - y0) * (h - 2 * m)))
 
-    cv2.rectangle(img, (m, m), (w - m, h - m), (0, 0, 0), 1)
+    cv2.rectangle(img, (m, m), (w - legend - m, h - m), (0, 0, 0), 1)
     for dec in range(int(np.floor(x0)), int(np.ceil(x1)) + 1):
         for f in (1, 2, 5):
             x = dec + np.log10(f)
@@ -278,12 +279,14 @@ def plot(mean: dict[str, dict[str, float]], labels: dict[str, str], path: Path, 
             cv2.line(img, px(gx, y0), px(gx, y1), (0, 0, 220), 1)
             cv2.putText(img, "1/10 of 256-spp time", (px(gx, y1)[0] + 4, m + 14), cv2.FONT_HERSHEY_SIMPLEX,
                         0.4, (0, 0, 220), 1)
-    for n, x, y in zip(names, xs, ys, strict=True):
+    for i, (n, x, y) in enumerate(zip(names, xs, ys, strict=True), 1):
         colour = (0, 0, 220) if n == "authors_256" else (200, 90, 0) if n.startswith(("default", "fast")) \
             else (60, 140, 60)
         p = px(x, y)
         cv2.circle(img, p, 5, colour, -1)
-        cv2.putText(img, n, (p[0] + 7, p[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.38, colour, 1)
+        cv2.putText(img, str(i), (p[0] + 6, p[1] - 6 - 10 * (i % 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1)
+        row = f"{i:>2} {n:<18} {mean[n]['seconds']:6.2f} s {mean[n]['psnr']:5.2f} dB"
+        cv2.putText(img, row, (w - legend + 5, m + 14 + 20 * (i - 1)), cv2.FONT_HERSHEY_PLAIN, 0.95, colour, 1)
     cv2.putText(img, title, (m, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
     cv2.putText(img, "mean render seconds per image (log)", (w // 2 - 140, h - 20), cv2.FONT_HERSHEY_SIMPLEX,
                 0.45, (0, 0, 0), 1)
