@@ -17,21 +17,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, write_result  # noqa: E402
+from common import RESULTS, compose_dataset_config, write_result  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def compose(*overrides: str) -> dict:
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from omegaconf import OmegaConf
-
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = hydra_compose(config_name="dataset", overrides=list(overrides))
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    plain["assets_manifest"] = str(ROOT / plain["assets_manifest"])
-    return plain
+compose = compose_dataset_config  # conf/dataset.yaml with overrides (benchmarks/common.py)
 
 
 def bench_dataset(label: str, n: int, *overrides: str) -> dict:

@@ -162,3 +162,17 @@ def bootstrap_auc(pos: list[tuple[int, float]], neg: list[tuple[int, float]], rn
             boots.append(roc_auc(p, n))
     lo, hi = (np.percentile(boots, [2.5, 97.5]) if boots else (float("nan"), float("nan")))
     return {"auc": point, "ci95": [float(lo), float(hi)], "n_pos": len(pos), "n_neg": len(neg)}
+
+
+def compose_dataset_config(*overrides: str) -> dict:
+    """conf/dataset.yaml composed with Hydra overrides, as a plain dict (the generator's own input)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    root = Path(__file__).resolve().parents[1]
+    with initialize_config_dir(config_dir=str(root / "conf"), version_base="1.3"):
+        cfg = hydra_compose(config_name="dataset", overrides=list(overrides))
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    plain["assets_manifest"] = str(root / plain["assets_manifest"])
+    return plain
