@@ -210,6 +210,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shard", default=None, metavar="I/N",
                     help="compute only objects k with k %% N == I into the checkpoints and stop; a run without "
                          "--shard then takes every checkpoint and writes the result (parallel runs on one machine)")
+    ap.add_argument("--trust-checkpoints", action="store_true",
+                    help="take checkpoints written by other code (their source fingerprint is not compared): "
+                         "for merging shards that were started before an unrelated edit")
     args = ap.parse_args(argv)
     shard = None
     if args.shard is not None:
@@ -239,9 +242,9 @@ def main(argv: list[str] | None = None) -> int:
     # An object's result depends on its own stream [seed, k], not on how many objects the run has: the
     # checkpoints of a 30-object run serve a 40-object one with the same settings (hence one folder per seed).
     parts_name = "exp5_complete_quick" if args.quick else f"exp5_complete_seed{args.seed}"
-    settings = {k: v for k, v in vars(args).items() if k not in ("out", "shard", "objects")}
+    settings = {k: v for k, v in vars(args).items() if k not in ("out", "shard", "objects", "trust_checkpoints")}
     settings["code"] = source_fingerprint("core", "datagen", "reassembly", "simworld", Path(__file__))
-    parts = ObjectParts(args.out / f".{parts_name}.parts", settings)
+    parts = ObjectParts(args.out / f".{parts_name}.parts", settings, ("code",) if args.trust_checkpoints else ())
     per_object, tiles = {}, []
     t_start = time.perf_counter()
     for k in range(n_obj):

@@ -83,9 +83,10 @@ class ObjectParts:
     so a resumed run gives the figures an uninterrupted one would.
     """
 
-    def __init__(self, folder: Path, settings: dict[str, Any]) -> None:
+    def __init__(self, folder: Path, settings: dict[str, Any], ignore: tuple[str, ...] = ()) -> None:
         self.folder = Path(folder)
         self.settings = json.loads(json.dumps(settings, default=str))
+        self.ignore = tuple(ignore)  # settings not compared on load (e.g. "code": take checkpoints of other code)
 
     def load(self, k: int) -> tuple[dict[str, Any], np.ndarray | None] | None:
         path = self.folder / f"{k}.json"
@@ -93,7 +94,10 @@ class ObjectParts:
             doc = json.loads(path.read_text())
         except (OSError, ValueError):
             return None  # not there, or unreadable: compute it again
-        if doc.get("settings") != self.settings:
+        def kept(d: dict[str, Any]) -> dict[str, Any]:
+            return {k: v for k, v in d.items() if k not in self.ignore}
+
+        if kept(doc.get("settings") or {}) != kept(self.settings):
             return None
         tile = None
         if (self.folder / f"{k}.png").is_file():

@@ -44,3 +44,5 @@ def test_object_checkpoints_are_reused_only_with_the_same_settings_and_code(tmp_
     assert common.ObjectParts(tmp_path / ".p.parts", other).load(3) is None
     assert common.ObjectParts(tmp_path / ".p.parts", {**settings, "seed": 6}).load(3) is None
     assert common.source_fingerprint("reassembly") == settings["code"]  # deterministic
+    # Asked to, it takes another code's checkpoint (merging shards started before an unrelated edit).
+    assert common.ObjectParts(tmp_path / ".p.parts", other, ("code",)).load(3) == ({"placed": 4}, None)
