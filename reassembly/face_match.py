@@ -149,7 +149,7 @@ def face_patch(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float
     er = int(round(cfg.erode_mm / cfg.step_mm))
     if er > 0:
         inside = cv2.erode(inside.astype(np.uint8), np.ones((2 * er + 1,) * 2, np.uint8)).astype(bool)
-    hs_raw = hs
+    recess = np.where(inside, recess_ref - hs, np.nan) if inside.any() else None  # before the detrend
     if cfg.detrend and inside.sum() >= 10:
         rr, cc = np.nonzero(inside)
         z, s_ = rr.astype(float), cc.astype(float)
@@ -158,7 +158,6 @@ def face_patch(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float
         coef, *_ = np.linalg.lstsq(basis, hs[rr, cc], rcond=None)
         hs = hs.copy()
         hs[rr, cc] -= basis @ coef
-    recess = np.where(inside, recess_ref - hs_raw, np.nan) if inside.any() else None
     low = _normalised_blur(hs, inside, cfg.highpass_mm / cfg.step_mm)
     relief = np.where(inside, hs - low, np.nan)
     rows, cols = relief.shape
@@ -229,10 +228,10 @@ def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: Face
     if row_b.max() < 0 or row_b.min() > pb.relief.shape[0] - 1:
         return None
     neg_b = (-pb.relief).astype(np.float32)  # NaN stays NaN off the contact
-    map_x = np.broadcast_to(col_b[None, :].astype(np.float32), (len(row_b), len(col_b)))
-    map_y = np.broadcast_to(row_b[:, None].astype(np.float32), (len(row_b), len(col_b)))
-    rb = cv2.remap(neg_b, np.ascontiguousarray(map_x), np.ascontiguousarray(map_y), cv2.INTER_LINEAR,
-                   borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+    # One pair of maps for the relief and, below, the recess.
+    map_x = np.ascontiguousarray(np.broadcast_to(col_b[None, :].astype(np.float32), (len(row_b), len(col_b))))
+    map_y = np.ascontiguousarray(np.broadcast_to(row_b[:, None].astype(np.float32), (len(row_b), len(col_b))))
+    rb = cv2.remap(neg_b, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
     m_b = np.isfinite(rb)
     y_b = np.where(m_b, rb, 0.0).astype(np.float64)
     fb = sfft.rfft2(np.stack([m_b.astype(np.float64), y_b, y_b * y_b]), spec.shape)
@@ -251,8 +250,8 @@ def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: Face
     ag = PatchAgreement(float(ncc[kz, ks]), float(round(n[kz, ks])) * pa.step_mm**2,
                         float((ks - k_max) * pa.step_mm), float((kz - k_z) * pa.step_mm))
     if spec.recess is not None and pb.recess is not None:
-        rec_b = cv2.remap(pb.recess.astype(np.float32), np.ascontiguousarray(map_x), np.ascontiguousarray(map_y),
-                          cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+        rec_b = cv2.remap(pb.recess.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
         _face_gap(ag, spec, rec_b, int(kz), int(ks), k_max, a, b, T, pa, pb)
     return ag
 

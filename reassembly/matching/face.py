@@ -24,9 +24,9 @@ class FaceEvidence:
     b: Sequence[FacePatch]
     config: FaceConfig = field(default_factory=FaceConfig)
     min_ncc: float = 0.3  # patch agreements below this do not steer the slide
-    # The slide is a measurement with an error (each press carries the robot's pose error, and the
-    # agreements scatter); the outline's own pose has one too. The refinement takes the touch slide
-    # weighted by var_outline / (var_outline + var_touch), like the rim slide (rim.rim_centred).
+    # Each agreement's slide, gap and gap slope are measurements with an error (two presses' pose
+    # errors); the outline's own pose has one too. ``refine`` fits the move to both by weighted least
+    # squares: the press sigmas weight the measurements, the outline sigmas the prior.
     outline_slide_sigma_mm: float = 0.5
     outline_rot_sigma_deg: float = 1.0
     press_pose_sigma_mm: float = 0.3
@@ -41,12 +41,17 @@ class FaceEvidence:
     # hypotheses() depends only on the patches and the settings above; the junction search and the
     # segment search of one pair both ask for them.
     _hypotheses: list[np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
+    # score() by transform: the winner's score is asked for again by ``refine`` (pairwise._face_refined).
+    _scores: dict[bytes, FaceScore] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __bool__(self) -> bool:
         return bool(self.a) and bool(self.b)
 
     def score(self, T_ab: np.ndarray) -> FaceScore:
-        return face_score(self.a, self.b, T_ab, self.config)
+        key = np.asarray(T_ab, dtype=np.float64).tobytes()
+        if key not in self._scores:
+            self._scores[key] = face_score(self.a, self.b, T_ab, self.config)
+        return self._scores[key]
 
     def hypotheses(self) -> list[np.ndarray]:
         """Pair transforms (B mm -> A mm) proposed by the faces: every patch pair of A and B put face to
