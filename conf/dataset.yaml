@@ -43,6 +43,7 @@ fracture:
   mode_weights: {complete: 0.8, partial: 0.2}
   seed_count: [5, 9]
   seed_noise: 0.15
+  seeds_mid_wall: true    # seeds in the wall's middle, jittered along it: cuts cross thin walls near square
   margin: 0.0002          # metres of gap between neighbouring pieces
   recursion: 0
   recursion_fraction: 0.3

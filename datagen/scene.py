@@ -74,7 +74,7 @@ def fracture_config(cfg: Mapping[str, Any], mode: str) -> FractureConfig:
         recursion=int(cfg["recursion"]), recursion_fraction=float(cfg["recursion_fraction"]),
         jagged_amplitude=float(cfg["jagged_amplitude"]), jagged_resolution=float(cfg["jagged_resolution"]),
         mode=mode, partial_pieces=tuple(cfg["partial_pieces"]), min_dimension=float(cfg["min_dimension"]),
-        min_thickness=float(cfg["min_thickness"]))
+        min_thickness=float(cfg["min_thickness"]), seeds_mid_wall=bool(cfg.get("seeds_mid_wall", False)))
 
 
 def _user_object(lib: AssetLibrary, rng: np.random.Generator) -> ParametricObject:

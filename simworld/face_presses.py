@@ -42,6 +42,15 @@ class FacePressConfig:
     min_contact_px: int = 400
     reconstruct: bool = True  # False: the simulator's ground-truth height (no optics, no noise)
     relief: bool = True  # False: the faces as the mesh has them (no hackle or rib marks), a control
+    # A face slanted against the vertical gel meets it along a narrow band at the face's top or bottom
+    # edge, too narrow for a usable patch (demo panes: faces 45-55 deg off vertical kept 0 mm2 after the
+    # erosion). The first frame shows the slant: the indentation falls off across the thickness at
+    # tan(slant) mm per mm. A press whose patch keeps less than ``tilt_min_area_mm2`` is made again with
+    # the gel tilted by that slant (up to ``max_tilt_deg``: the wrist's reach with the fingers level), and
+    # the larger patch is kept. 0 passes: vertical presses only.
+    tilt_passes: int = 1
+    tilt_min_area_mm2: float = 30.0
+    max_tilt_deg: float = 40.0
     sim: SimConfig = field(default_factory=SimConfig)
     face: FaceConfig = field(default_factory=FaceConfig)
     plan: EdgeSamplingConfig = field(default_factory=EdgeSamplingConfig)
@@ -50,7 +59,11 @@ class FacePressConfig:
         v.positive(self, "standoff_mm")
         if not (isinstance(self.retouch_passes, int) and self.retouch_passes >= 0):
             v.fail(self, "retouch_passes", "must be an integer >= 0", self.retouch_passes)
-        v.non_negative(self, "pose_noise_mm", "pose_noise_deg")
+        if not (isinstance(self.tilt_passes, int) and self.tilt_passes >= 0):
+            v.fail(self, "tilt_passes", "must be an integer >= 0", self.tilt_passes)
+        if not (isinstance(self.max_tilt_deg, int | float) and 0 <= self.max_tilt_deg < 90):
+            v.fail(self, "max_tilt_deg", "must be in [0, 90)", self.max_tilt_deg)
+        v.non_negative(self, "pose_noise_mm", "pose_noise_deg", "tilt_min_area_mm2")
 
 
 def _press_depth_with_relief(frag: SimFragment, contact: Contact, cfg: FacePressConfig) -> np.ndarray:
@@ -110,18 +123,41 @@ def face_height_range(frag: SimFragment, point_mm: np.ndarray, radius_mm: float 
     return float(z.min()), float(z.max())
 
 
+def slope_across(height_mm: np.ndarray, contact_mask: np.ndarray, mm_per_px: float, rows_up: bool) -> float | None:
+    """How fast the indentation grows up the thickness (mm per mm; None with too little contact).
+
+    Against a flat face leaning by ``a`` from the gel's plane the indentation changes by tan(a) per mm
+    across the band: a plane fit of height over the contact gives it. Positive: deeper higher up (the
+    face's top stands out), so the gel must tilt to press upwards."""
+    rr, cc = np.nonzero(np.asarray(contact_mask, dtype=bool))
+    if len(rr) < 50 or np.ptp(rr) < 3:
+        return None
+    z = (rr if rows_up else -rr).astype(np.float64) * mm_per_px
+    s_ = cc.astype(np.float64) * mm_per_px
+    basis = np.column_stack([np.ones_like(z), z - z.mean(), s_ - s_.mean()])
+    coef, *_ = np.linalg.lstsq(basis, np.asarray(height_mm, dtype=np.float64)[rr, cc], rcond=None)
+    return float(coef[1])
+
+
 def press_face(frag: SimFragment, point_mm: np.ndarray, inward: np.ndarray, rng: np.random.Generator,
-               cfg: FacePressConfig | None = None, cal=None) -> FacePatch | None:
-    """One side press at fragment-mm outline point ``point_mm``, pressing along unit ``inward``."""
+               cfg: FacePressConfig | None = None, cal=None, tilt_deg: float = 0.0) -> FacePatch | None:
+    """One side press at fragment-mm outline point ``point_mm``, pressing along unit ``inward``.
+
+    ``tilt_deg``: the press direction turned up (> 0) or down out of the horizontal, to meet a slanted
+    face square on; the gel starts ``standoff_mm`` back along that direction from the face's mid-height.
+    The patch's rows then run up the face's slope, and its recess is converted to the horizontal offset
+    of the face that the matcher compares (a plane moved by d shifts along the tilted press by d cos t).
+    """
     cfg = cfg or FacePressConfig()
     sensor = cfg.sim.sensor
     inward = np.asarray(inward, dtype=np.float64) / np.linalg.norm(inward)
     lo, hi = face_height_range(frag, np.asarray(point_mm, dtype=np.float64))
     z_mid = 0.5 * (lo + hi)
-    centre_table_mm = np.asarray(point_mm) + frag.offset_mm - cfg.standoff_mm * inward
-    direction = np.array([inward[0], inward[1], 0.0])
-    contact = Contact(point=np.array([*(centre_table_mm / 1000.0), z_mid]), direction=direction, rotation_rad=0.0,
-                      depth_mm=float(rng.uniform(*cfg.depth_mm)))
+    ct, st = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
+    centre_table_mm = np.asarray(point_mm) + frag.offset_mm - cfg.standoff_mm * ct * inward
+    direction = np.array([ct * inward[0], ct * inward[1], st])
+    contact = Contact(point=np.array([*(centre_table_mm / 1000.0), z_mid - cfg.standoff_mm * st / 1000.0]),
+                      direction=direction, rotation_rad=0.0, depth_mm=float(rng.uniform(*cfg.depth_mm)))
     depth = _press_depth_with_relief(frag, contact, cfg)
     finite = np.isfinite(depth)
     if not finite.any():
@@ -145,13 +181,16 @@ def press_face(frag: SimFragment, point_mm: np.ndarray, inward: np.ndarray, rng:
     c, s = np.cos(ang), np.sin(ang)
     rot = np.array([[c, -s], [s, c]])
     # The patch sits where the gel first touched (the finger's stroke at contact tells the robot).
-    face_mm = centre_table_mm - frag.offset_mm + first * inward
+    face_mm = centre_table_mm - frag.offset_mm + first * ct * inward
     centre_belief = face_mm + cfg.pose_noise_mm * rng.normal(size=2)
     z_centre = cfg.pose_noise_mm * rng.normal() / 3.0  # the press aims at the face's mid-height
     patch = face_patch(height, mask, sensor.mm_per_px, centre_belief, rot @ axis, rot @ inward, z_centre,
                        rows_up=rows_up, config=cfg.face)
+    if patch.recess is not None and tilt_deg != 0.0:
+        patch.recess = patch.recess / ct
     patch.meta.update(true_centre_mm=face_mm.tolist(), true_axis=axis.tolist(),
-                      contact_px=int(mask.sum()), depth_mm=contact.depth_mm)
+                      contact_px=int(mask.sum()), depth_mm=contact.depth_mm, tilt_deg=float(tilt_deg),
+                      slope_across=slope_across(height, mask, sensor.mm_per_px, rows_up))
     return patch
 
 
@@ -177,7 +216,7 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
         for i, n in zip(p.indices, p.normals, strict=True):
             patch = press_face(frag, contour[i], n, rng, c, cal)
             if patch is not None:
-                patch.meta["contour_index"] = int(i)
+                patch.meta.update(contour_index=int(i), press_inward=np.asarray(n, dtype=float).tolist())
                 out.append(patch)
 
     press_plan(plan, cfg)
@@ -191,14 +230,50 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
         n_retouch += len(again.indices)
         press_plan(again, replace(cfg, depth_mm=cfg.retouch_depth_mm))
         touched = touched_outline(contour, out)
+    n_tilt = 0
+    for _ in range(cfg.tilt_passes):
+        retilted = _tilt_pass(frag, contour, out, rng, cfg, cal)
+        n_tilt += retilted
+        if not retilted:
+            break
+    if n_tilt:
+        touched = touched_outline(contour, out)
     if report is not None:
         report.update(plan.to_json())
         def share(m: np.ndarray) -> float:
             return float(length[flags & m].sum() / total) if total > 0 else 1.0
 
         report.update(planned_coverage=plan.coverage, measured_coverage_first_pass=share(first),
-                      measured_coverage=share(touched), retouch_presses=n_retouch, frames=len(out),
-                      rig_seconds=plan.rig_seconds + n_retouch * cfg.plan.seconds_per_grasp)
+                      measured_coverage=share(touched), retouch_presses=n_retouch, tilted_presses=n_tilt,
+                      frames=len(out),
+                      rig_seconds=plan.rig_seconds + (n_retouch + n_tilt) * cfg.plan.seconds_per_grasp)
     return out
+
+
+def _tilt_pass(frag: SimFragment, contour: np.ndarray, patches: list[FacePatch], rng: np.random.Generator,
+               cfg: FacePressConfig, cal) -> int:
+    """Presses whose patch is narrow made again, tilted by the slant their frame shows; the tilted
+    frames are appended to ``patches`` (the narrow one stays: it touched its columns too). Returns how
+    many were pressed again."""
+    n = 0
+    for p in list(patches):
+        slope = p.meta.get("slope_across")
+        if (p.area_mm2() >= cfg.tilt_min_area_mm2 or slope is None or "contour_index" not in p.meta
+                or p.meta.get("retilted")):
+            continue
+        tilt = float(np.clip(p.meta.get("tilt_deg", 0.0) + np.degrees(np.arctan(slope)),
+                             -cfg.max_tilt_deg, cfg.max_tilt_deg))
+        if abs(tilt - p.meta.get("tilt_deg", 0.0)) < 3.0:  # already square to the face
+            continue
+        i = int(p.meta["contour_index"])
+        p.meta["retilted"] = True
+        inward = np.asarray(p.meta["press_inward"], dtype=np.float64)
+        again = press_face(frag, contour[i], inward, rng, replace(cfg, depth_mm=cfg.retouch_depth_mm), cal,
+                           tilt_deg=tilt)
+        n += 1
+        if again is not None:
+            again.meta.update(contour_index=i, press_inward=p.meta["press_inward"])
+            patches.append(again)
+    return n
 
 

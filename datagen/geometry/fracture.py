@@ -63,6 +63,13 @@ class FractureConfig:
     partial_pieces: tuple[int, int] = (1, 2)
     min_dimension: float = 0.02
     min_thickness: float = 0.0005
+    # Seeds on a thin wall are moved into the wall and jittered along it, so that the cuts run across
+    # the wall: a crack in a plate or shell is driven by in-plane tension and crosses
+    # the thickness near square to the surface (slanted by bending by some degrees, not tens). Jittered
+    # in 3D, a surface seed lands above or below the wall and the bisectors lean: the pipeline's
+    # seed_noise 0.15 gave demo panes faces 45-65 deg off square, which a vertical gel cannot image.
+    # Off by default so that seeded geometry made without it stays the same (tests/geometry pins it).
+    seeds_mid_wall: bool = False
 
     def validate(self) -> None:
         """Raise a one-line ValueError naming the first bad field."""
@@ -126,22 +133,59 @@ class FractureResult:
 
 def sample_surface(mesh: trimesh.Trimesh, count: int, rng: np.random.Generator) -> np.ndarray:
     """Area-weighted uniform points on a mesh surface, drawn from the given generator."""
+    return _sample_surface_faces(mesh, count, rng)[0]
+
+
+def _sample_surface_faces(mesh: trimesh.Trimesh, count: int, rng: np.random.Generator
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """``sample_surface``'s points and the face each lies on (the same draws from ``rng``)."""
     area = mesh.area_faces
     faces = rng.choice(len(area), size=count, p=area / area.sum())
     r1, r2 = rng.random(count), rng.random(count)
     s = np.sqrt(r1)
     tri = mesh.triangles[faces]
-    return (1.0 - s)[:, None] * tri[:, 0] + (s * (1.0 - r2))[:, None] * tri[:, 1] + (s * r2)[:, None] * tri[:, 2]
+    pts = (1.0 - s)[:, None] * tri[:, 0] + (s * (1.0 - r2))[:, None] * tri[:, 1] + (s * r2)[:, None] * tri[:, 2]
+    return pts, faces
+
+
+# A surface point counts as on a thin wall when the wall behind it (along the inward normal) is at
+# most this share of the object's size: a pane's rim faces and a solid knob are not walls.
+_WALL_MAX_SHARE = 0.2
+
+
+def _wall_depth(mesh: trimesh.Trimesh, origins: np.ndarray, inward: np.ndarray) -> np.ndarray:
+    """Distance from each surface point along its inward normal to where the ray leaves the solid
+    (inf where it does not)."""
+    eps = 1e-6 * _size(mesh)
+    starts = origins + eps * inward
+    locs, ray_idx, _ = mesh.ray.intersects_location(starts, inward, multiple_hits=False)
+    depth = np.full(len(origins), np.inf)
+    if len(ray_idx):
+        depth[ray_idx] = np.linalg.norm(locs - starts[ray_idx], axis=1) + eps
+    return depth
 
 
 def _size(mesh: trimesh.Trimesh) -> float:
     return float(np.ptp(mesh.bounds, axis=0).max())
 
 
-def _draw_seeds(solid: manifold3d.Manifold, count: int, noise: float, rng: np.random.Generator) -> np.ndarray:
+def _draw_seeds(solid: manifold3d.Manifold, count: int, noise: float, rng: np.random.Generator,
+                mid_wall: bool = False) -> np.ndarray:
     mesh, _ = to_trimesh_with_origin(solid)
-    pts = sample_surface(mesh, count, rng)
-    pts = pts + rng.normal(0.0, noise * _size(mesh), pts.shape)
+    pts, faces = _sample_surface_faces(mesh, count, rng)
+    jitter = rng.normal(0.0, noise * _size(mesh), pts.shape)
+    if mid_wall:  # FractureConfig.seeds_mid_wall: same draws, the seed put in the wall and moved along it
+        normal = np.asarray(mesh.face_normals)[faces]
+        depth = _wall_depth(mesh, pts, -normal)
+        wall = depth <= _WALL_MAX_SHARE * _size(mesh)
+        across = (jitter * normal).sum(axis=1, keepdims=True)
+        # Across the wall the seed stays inside it: tanh of the jitter's normal part (in units of its
+        # spread) places it between the faces, so neighbouring cuts lean by up to ~atan(t / spacing)
+        # (a 5.6 mm pane cut every 30 mm: 0-11 deg), as bending tilts real cuts.
+        inside = 0.5 * np.where(wall, depth, 0.0)[:, None] * (np.tanh(across / max(noise * _size(mesh), 1e-12)) - 1.0)
+        pts = np.where(wall[:, None], pts + inside * normal, pts)
+        jitter = np.where(wall[:, None], jitter - across * normal, jitter)
+    pts = pts + jitter
     # Coincident seeds have no bisector; nudging is deterministic and never needed in practice.
     for i in range(1, len(pts)):
         while np.min(np.linalg.norm(pts[:i] - pts[i], axis=1)) < 1e-6:
@@ -248,7 +292,7 @@ def _complete(
     solid: manifold3d.Manifold, cfg: FractureConfig, size: float, rng: np.random.Generator
 ) -> tuple[list[manifold3d.Manifold], int]:
     count = _draw_count(cfg.seed_count, rng)
-    pieces = _voronoi(solid, _draw_seeds(solid, count, cfg.seed_noise, rng), cfg, size, rng)
+    pieces = _voronoi(solid, _draw_seeds(solid, count, cfg.seed_noise, rng, cfg.seeds_mid_wall), cfg, size, rng)
     for _ in range(int(cfg.recursion)):
         order = sorted(range(len(pieces)), key=lambda i: -pieces[i].volume())
         n_big = max(1, round(cfg.recursion_fraction * len(pieces)))
@@ -259,7 +303,7 @@ def _complete(
                 refined.append(piece)
                 continue
             sub = _draw_count(cfg.seed_count, rng)
-            seeds = _draw_seeds(piece, sub, cfg.seed_noise, rng)
+            seeds = _draw_seeds(piece, sub, cfg.seed_noise, rng, cfg.seeds_mid_wall)
             refined.extend(_voronoi(piece, seeds, cfg, size, rng))
         pieces = refined
     return pieces, count

@@ -90,3 +90,45 @@ def test_presses_aim_at_the_plate_of_a_lid_piece_not_its_bounding_box() -> None:
                 # Negative control: the box middle is not the face's middle there.
                 checked += abs(0.5 * (lo + hi) - 0.5 * (lo_box + hi_box)) > 0.25 * t
     assert checked >= 1
+
+
+def _slanted_pane(offset_mm: float = 4.0):
+    """Two pieces of a pane cut by one plane leaning ~30 deg off square (seeds on opposite faces)."""
+    import datagen.geometry.fracture as fracture
+
+    def two_seeds(solid, count, noise, rng, mid_wall=False):
+        lo, hi = fracture._bounds(solid)
+        c, t, d = 0.5 * (lo + hi), hi[2] - lo[2], offset_mm / 1000.0
+        return np.array([c + [-d, 0.0, 0.5 * t], c + [d, 0.0, -0.5 * t]])
+
+    real = fracture._draw_seeds
+    fracture._draw_seeds = two_seeds
+    try:
+        obj = break_object("pane_s", "pane", "glass", np.random.default_rng(11), "complete", 0.25, (2, 2),
+                           ranges={"pane": {"width": (0.05, 0.05), "depth": (0.04, 0.04)}})
+    finally:
+        fracture._draw_seeds = real
+    return obj.fragments
+
+
+@pytest.mark.slow
+def test_tilted_retouch_images_a_slanted_face_the_vertical_gel_cannot() -> None:
+    a, b = _slanted_pane()
+    T = gt_pair_transform(a, b)
+    scores = {}
+    for passes in (0, 1):
+        cfg = FacePressConfig(tilt_passes=passes)
+        rep: dict = {}
+        pa = sample_face_presses(a, np.random.default_rng(0), cfg, report=rep)
+        pb = sample_face_presses(b, np.random.default_rng(1), cfg)
+        scores[passes] = (face_score(pa, pb, T), pa, rep)
+    vertical, tilted = scores[0], scores[1]
+    # Negative control: upright presses meet the leaning face along a band too narrow to compare.
+    assert vertical[0].n_pairs == 0 and vertical[2]["tilted_presses"] == 0
+    # Tilted by the slant their first frame showed, the retouches give patches that face the mate's.
+    assert tilted[2]["tilted_presses"] >= 2
+    assert tilted[0].n_pairs >= 2 and tilted[0].score > 0.3
+    tilts = [p.meta["tilt_deg"] for p in tilted[1] if p.meta.get("tilt_deg")]
+    assert tilts and len({np.sign(t) for t in tilts}) == 1  # all lean the same way, into the face
+    assert max(p.area_mm2() for p in tilted[1]) >= max(p.area_mm2() for p in vertical[1])
+    assert tilted[2]["rig_seconds"] > vertical[2]["rig_seconds"]  # the retouches are paid for
