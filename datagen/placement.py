@@ -39,23 +39,47 @@ def _facet_pose(normal: np.ndarray, origin: np.ndarray) -> np.ndarray:
     return pose
 
 
-def resting_poses(mesh: trimesh.Trimesh, max_poses: int = 8) -> tuple[list[np.ndarray], np.ndarray]:
+# A facet the centre of mass projects into is a stable base in the quasi-static sense, however little
+# it takes to topple the body off it. A flat shard standing on its 5 mm cut edge (square cuts, datagen
+# fracture.seeds_mid_wall) tips over at 2-8 deg: a dropped piece does not stay there, yet the solid angle
+# of that edge gave it a share of the landings (a demo pane piece stood on edge, seen as a line by the
+# camera). Facets whose tipping angle is below this are not resting poses.
+MIN_TIPPING_DEG = 10.0
+
+
+def _tipping_deg(com: np.ndarray, p: np.ndarray, normal: np.ndarray, vertices: np.ndarray,
+                 boundary: np.ndarray) -> float:
+    """Tilt that moves the centre of mass's projection ``p`` over the nearest edge of the facet."""
+    a, b = vertices[boundary[:, 0]], vertices[boundary[:, 1]]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30), 0.0, 1.0)
+    d = float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1))) if len(boundary) else 0.0
+    h = float(abs(np.dot(com - p, normal)))
+    return float(np.degrees(np.arctan2(d, max(h, 1e-12))))
+
+
+def resting_poses(mesh: trimesh.Trimesh, max_poses: int = 8,
+                  min_tipping_deg: float = MIN_TIPPING_DEG) -> tuple[list[np.ndarray], np.ndarray]:
     """Stable resting poses on z = 0, with quasi-static probabilities.
 
-    A facet of the convex hull is a stable base when the centre of mass projects inside it; the
-    chance of landing on it is taken as the solid angle it subtends from the centre of mass (the
-    usual quasi-static estimate). This is ~50x cheaper than a topple-graph analysis.
+    A facet of the convex hull is a stable base when the centre of mass projects inside it, at least
+    ``min_tipping_deg`` of tilt away from toppling over its nearest edge; the chance of landing on it
+    is taken as the solid angle it subtends from the centre of mass (the usual quasi-static estimate).
+    This is ~50x cheaper than a topple-graph analysis.
     """
     hull = mesh.convex_hull
     com = mesh.center_mass if mesh.is_volume else mesh.centroid
     poses, weights = [], []
-    for facet, normal in zip(hull.facets, hull.facets_normal, strict=True):
+    boundaries = hull.facets_boundary
+    for facet, normal, boundary in zip(hull.facets, hull.facets_normal, boundaries, strict=True):
         tri = hull.triangles[facet]  # (k, 3, 3)
         origin = tri[0, 0]
         # projection of the centre of mass onto the facet plane, inside one of its triangles?
         p = com - np.dot(com - origin, normal) * normal
         bary = trimesh.triangles.points_to_barycentric(tri, np.repeat(p[None], len(tri), axis=0))
         if not np.any(np.all(bary >= -1e-9, axis=1)):
+            continue
+        if min_tipping_deg > 0 and _tipping_deg(com, p, normal, hull.vertices, boundary) < min_tipping_deg:
             continue
         vecs = tri - com
         # solid angle of each triangle (Van Oosterom & Strackee)

@@ -46,7 +46,7 @@ from hardware.errors import RigConfigError, RigError
 
 log = logging.getLogger("hardware.demo")
 FLAT_KINDS = ("pane",)  # the rig places fragments in the table plane: only flat objects can be re-formed
-SMOKE_RECIPE = 2  # bump when the smoke recipe changes: it is part of the cache key
+SMOKE_RECIPE = 3  # bump when the smoke recipe changes: it is part of the cache key
 ALL_KINDS = ("dish", "bowl", "cup", "beaker", "bottle", "test_tube", "wine_glass", "lid", "pane")
 
 
@@ -107,9 +107,13 @@ def smoke_model(a: argparse.Namespace, logs: Path) -> tuple[Path, dict[str, Any]
     train_s = _run([sys.executable, "-m", "training.train", "experiment=smoke", f"data.root={data}",
                     f"seed={a.seed}", "logger=csv", "optim.lr=1e-3",
                     f"+trainer.max_time=00:00:{a.train_minutes:02d}:00", "trainer.max_epochs=1000",
-                    "test_after_fit=false", f"hydra.run.dir={run_dir}", *a.train_args],
+                    "test_after_fit=false", f"hydra.run.dir={run_dir}",
+                    # Lightning 2.6 refreshes last.ckpt only with a top-k save (the monitored metric
+                    # improved): unmonitored, last.ckpt is the final weights (as in training/models_chain.py).
+                    "callbacks.model_checkpoint.monitor=null", *a.train_args],
                    logs / "smoke_train.log", "smoke training (training.train)", timeout_s=a.train_minutes * 60 + 300)
-    # last.ckpt: for a minutes-long run the latest weights are the best guess (val IoU on 1-2 images is noise).
+    # last.ckpt: for a minutes-long run the latest weights are the best guess (val IoU on 1-2 images is noise)
+    # and, unmonitored, they are what last.ckpt holds.
     ckpts = sorted((run_dir / "checkpoints").glob("*.ckpt"), key=lambda p: (p.name != "last.ckpt", p.name))
     if not ckpts:
         raise RuntimeError(f"smoke training: no checkpoint under {run_dir / 'checkpoints'}")

@@ -90,6 +90,8 @@ def material_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], sc
             continue
         rows.append({"id": did, "true": scene.fragments[gid].material, "predicted": rec["result"]["material"]})
     judged = [r for r in rows if r["predicted"] is not None]
+    if not rows:  # a classifier may have been given: nothing matched to a true fragment reached it
+        return {"evaluated": False, "reason": "no detected fragment reached the classify step", "per_fragment": rows}
     if not judged:
         return {"evaluated": False, "reason": "no material classifier given (MATERIAL_MODEL=...)", "per_fragment": rows}
     acc = sum(r["true"] == r["predicted"] for r in judged) / len(judged)
