@@ -198,7 +198,9 @@ def choose_rest(mesh: trimesh.Trimesh, to_parent: np.ndarray, rng: np.random.Gen
     that puts fragments down face up produces, and the only case a 2D reassembly can mate
     without flipping; falls back to the in-object orientation itself when no such pose is stable.
     """
-    poses, probs = resting_poses(mesh)
+    # A robot putting a piece down face up needs no tipping margin (datagen.placement.MIN_TIPPING_DEG is
+    # for pieces dropped on the table); without it the upright poses are the ones exp4-6 always had.
+    poses, probs = resting_poses(mesh, min_tipping_deg=0.0) if orientation == "upright" else resting_poses(mesh)
     parent_rot = to_parent[:3, :3]
 
     def tilt(pose: np.ndarray) -> float:

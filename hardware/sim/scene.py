@@ -32,6 +32,22 @@ class SimFragment:
         return v @ self.pose[:3, :3].T + self.pose[:3, 3]
 
 
+def pixel_centre_K(K_dataset: object) -> np.ndarray:
+    """The dataset's K in the convention the rig code and real cameras use.
+
+    The generator writes Blender's K: principal point at (W/2, H/2) with the origin at the image's
+    corner, so pixel (i, j) is centred at (i + 0.5, j + 0.5). The rig code, like OpenCV and the
+    RealSense intrinsics, puts pixel (i, j)'s centre at (i, j). Taken as written, every outline the
+    camera saw (mask pixel indices) was off by half a pixel in both axes, 0.3-0.5 mm on the table and
+    the same way for every piece of a scene (demo tuning seed 104: the pieces' alignment to their
+    records was biased by +0.47 mm in x on all four).
+    """
+    K = np.array(K_dataset, dtype=np.float64)
+    K[0, 2] -= 0.5
+    K[1, 2] -= 0.5
+    return K
+
+
 @dataclass
 class SimScene:
     root: Path
@@ -67,4 +83,4 @@ class SimScene:
                                                   int(f.get("instance_id", 0)))
         cam = meta["camera"]
         return cls(root, meta["stem"], np.asarray(world_in_base, dtype=np.float64),
-                   np.asarray(cam["K"], dtype=np.float64), np.asarray(cam["world_to_cam"], dtype=np.float64), frags)
+                   pixel_centre_K(cam["K"]), np.asarray(cam["world_to_cam"], dtype=np.float64), frags)
