@@ -43,8 +43,11 @@ def _facet_pose(normal: np.ndarray, origin: np.ndarray) -> np.ndarray:
 # it takes to topple the body off it. A flat shard standing on its 5 mm cut edge (square cuts, datagen
 # fracture.seeds_mid_wall) tips over at 2-8 deg: a dropped piece does not stay there, yet the solid angle
 # of that edge gave it a share of the landings (a demo pane piece stood on edge, seen as a line by the
-# camera). Facets whose tipping angle is below this are not resting poses.
-MIN_TIPPING_DEG = 10.0
+# camera). Facets whose tipping angle is below this are not resting poses. At 20 deg no shard of a 5-6
+# mm wall wider than the generator's 20 mm minimum stands on its cut edge (atan(2.8 / 10) = 16 deg for
+# a 20 mm one; at 10 deg a 24 mm demo piece still stood), while a wine glass keeps its foot (26 deg);
+# a bottle stood upright tips at ~19 deg and, dropped, lies down.
+MIN_TIPPING_DEG = 20.0
 
 
 def _tipping_deg(com: np.ndarray, p: np.ndarray, normal: np.ndarray, vertices: np.ndarray,

@@ -34,11 +34,16 @@ class EdgeSamplingConfig:
     antipodal_deg: float = 20.0
     stroke_mm: float = 95.0  # AG-95 opening
     seconds_per_grasp: float = 9.0  # move 0.3 m at 0.25 m/s, approach, close, two frames, open, retreat
+    # The press direction: square to the chord of the outline over +/- this much (the rigid pad meets the
+    # edge's high points across its width, not the local tangent of a jagged or noisy outline). 0: the
+    # outline's local normal over +/- 2 vertices' spacing x 4, as before.
+    normal_window_mm: float = 0.0
 
     def __post_init__(self) -> None:
         v.positive(self, "pad_width_mm", "press_depth_mm", "min_gain_mm", "candidate_step_mm", "antipodal_deg",
                    "stroke_mm", "seconds_per_grasp")
         v.unit_interval(self, "target_coverage")
+        v.non_negative(self, "normal_window_mm")
 
 
 @dataclass
@@ -104,10 +109,11 @@ def plan_edge_sampling(contour_mm: np.ndarray, broken: np.ndarray, config: EdgeS
         raise ValueError(f"plan_edge_sampling.broken: shape {flags.shape} != ({len(pts)},)")
     length = vertex_lengths(pts)
     total = float(length[flags].sum())
-    _, inward = tangents_and_inward_normals(pts)
+    spacing = float(np.median(np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)))  # typical vertex spacing
+    window = max(int(round(cfg.normal_window_mm / max(spacing, 1e-9))), 4) if cfg.normal_window_mm > 0 else 4
+    _, inward = tangents_and_inward_normals(pts, window=min(window, max(len(pts) // 4, 1)))
     touched = np.zeros(len(pts), dtype=bool)
     chosen: list[int] = []
-    spacing = float(np.median(np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)))  # typical vertex spacing
     stride = max(int(round(cfg.candidate_step_mm / max(spacing, 1e-9))), 1)
     cands = np.flatnonzero(flags)[::stride]
     foot = {int(i): press_footprint(pts, int(i), inward[i], cfg) for i in cands}
