@@ -196,12 +196,14 @@ def press_face(frag: SimFragment, point_mm: np.ndarray, inward: np.ndarray, rng:
 
 def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePressConfig | None = None,
                         contour_mm: np.ndarray | None = None, broken: np.ndarray | None = None,
-                        report: dict | None = None) -> list[FacePatch]:
+                        report: dict | None = None, touch_tol_mm: float = 0.5) -> list[FacePatch]:
     """Side presses planned by ``plan_edge_sampling`` over the broken outline (ground-truth labels unless given).
 
     ``report`` (a dict) receives the plan (presses, grasps, planned coverage, rig seconds) and the
-    coverage measured from the presses' actual contact: broken-outline points within 0.5 mm of a touched
-    column of some patch, as a share of the broken length, after the first pass and after the retouches.
+    coverage measured from the presses' actual contact: broken-outline points within ``touch_tol_mm`` of a
+    touched column of some patch, as a share of the broken length, after the first pass and after the
+    retouches. On an outline from a noisy mask the touched edge lies up to the noise off it: give the
+    tolerance that much wider, or touched arcs read as gaps and are pressed again.
     """
     cfg = cfg or FacePressConfig()
     contour = frag.contour_mm(0.5) if contour_mm is None else np.asarray(contour_mm)
@@ -220,7 +222,7 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
                 out.append(patch)
 
     press_plan(plan, cfg)
-    first = touched_outline(contour, out)
+    first = touched_outline(contour, out, touch_tol_mm)
     touched, n_retouch = first, 0
     for _ in range(cfg.retouch_passes):
         gaps = flags & ~touched
@@ -229,7 +231,7 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
         again = plan_edge_sampling(contour, gaps, cfg.plan)
         n_retouch += len(again.indices)
         press_plan(again, replace(cfg, depth_mm=cfg.retouch_depth_mm))
-        touched = touched_outline(contour, out)
+        touched = touched_outline(contour, out, touch_tol_mm)
     n_tilt = 0
     for _ in range(cfg.tilt_passes):
         retilted = _tilt_pass(frag, contour, out, rng, cfg, cal)
@@ -237,7 +239,7 @@ def sample_face_presses(frag: SimFragment, rng: np.random.Generator, cfg: FacePr
         if not retilted:
             break
     if n_tilt:
-        touched = touched_outline(contour, out)
+        touched = touched_outline(contour, out, touch_tol_mm)
     if report is not None:
         report.update(plan.to_json())
         def share(m: np.ndarray) -> float:

@@ -133,8 +133,11 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         tol = 2 + int(np.ceil(2 * cfg.mask_noise_mm / cfg.mm_per_px))
         broken = frag.fracture_flags(contour, tol)
         rep: dict[str, Any] = {}
-        patches = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=broken, report=rep)
-        touched = touched_outline(contour, patches)
+        # A touched edge point lies up to the mask noise off the stored outline.
+        touch_tol = 0.5 + cfg.mask_noise_mm
+        patches = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=broken, report=rep,
+                                      touch_tol_mm=touch_tol)
+        touched = touched_outline(contour, patches, touch_tol)
         lo, hi = frag.mesh_table.bounds[:, 2]
         rep.update({"fragment": fid, "patches": len(patches), "seconds": round(time.perf_counter() - t, 2),
                     "thickness_mm": round(float(hi - lo) * 1000.0, 3),  # measured at the station (its depth camera)
