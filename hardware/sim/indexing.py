@@ -39,6 +39,7 @@ class IndexConfig:
     mm_per_px: float = 0.25  # the indexing image's scale (exp5's)
     mask_noise_mm: float = 0.0  # boundary noise of the indexing image (0: exact silhouette)
     presses: Any = None  # simworld.face_presses.FacePressConfig (None: its defaults)
+    fuse_touch: bool = True  # store the outline with its broken part moved onto the touched edge
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
@@ -114,6 +115,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
     from reassembly.database import FragmentDB, FragmentRecord, SamplingInfo
     from reassembly.face_match import touched_outline
     from reassembly.face_store import EdgeProfile, FaceStore
+    from reassembly.touch_outline import TouchOutlineConfig, fuse_touched_edge
     from simworld.face_presses import FacePressConfig, sample_face_presses
 
     cfg = cfg or IndexConfig()
@@ -137,6 +139,11 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         touch_tol = 0.5 + cfg.mask_noise_mm
         patches = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=broken, report=rep,
                                       touch_tol_mm=touch_tol)
+        if cfg.fuse_touch:  # the broken outline redrawn where the presses touched it (touch_outline.py)
+            vision_sigma = max(cfg.mask_noise_mm, 0.5 * cfg.mm_per_px)
+            contour, moved = fuse_touched_edge(contour, broken, patches,
+                                               TouchOutlineConfig(vision_sigma_mm=vision_sigma))
+            rep["outline_points_moved_by_touch"] = int(moved.sum())
         touched = touched_outline(contour, patches, touch_tol)
         lo, hi = frag.mesh_table.bounds[:, 2]
         rep.update({"fragment": fid, "patches": len(patches), "seconds": round(time.perf_counter() - t, 2),
