@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from core import validate as core
 from core.validate import finite_positive, mask_2d, points_2d
 
@@ -59,3 +61,15 @@ def weights_sum_to_one(owner: object, *names: str, tol: float = 1e-6) -> None:
 def one_of(owner: object, name: str, allowed: tuple[str, ...]) -> None:
     core.one_of(_field(owner, name), getattr(owner, name), allowed, reason=f"must be one of {allowed}",
                 error=ValueError)
+
+
+def outline_with_flags(where: str, contour: Any, flags: Any, min_points: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """A closed outline (N >= ``min_points``, 2) and one bool flag per point, or a one-line ValueError
+    naming ``where.contour_mm`` / ``where.broken``."""
+    pts = np.asarray(contour, dtype=np.float64)
+    marks = np.asarray(flags, dtype=bool)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < min_points:
+        raise ValueError(f"{where}.contour_mm: expected (N >= {min_points}, 2), got {pts.shape}")
+    if marks.shape != (len(pts),):
+        raise ValueError(f"{where}.broken: shape {marks.shape} != ({len(pts)},)")
+    return pts, marks

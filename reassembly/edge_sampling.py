@@ -101,12 +101,7 @@ def plan_edge_sampling(contour_mm: np.ndarray, broken: np.ndarray, config: EdgeS
                        spacing_mm: float | None = None) -> SidePressPlan:
     """Presses covering ``broken`` (bool per point of the closed CCW ``contour_mm``) and their grasps."""
     cfg = config or EdgeSamplingConfig()
-    pts = np.asarray(contour_mm, dtype=float)
-    flags = np.asarray(broken, dtype=bool)
-    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3:
-        raise ValueError(f"plan_edge_sampling.contour_mm: expected (N >= 3, 2), got {pts.shape}")
-    if flags.shape != (len(pts),):
-        raise ValueError(f"plan_edge_sampling.broken: shape {flags.shape} != ({len(pts)},)")
+    pts, flags = v.outline_with_flags("plan_edge_sampling", contour_mm, broken)
     length = vertex_lengths(pts)
     total = float(length[flags].sum())
     spacing = float(np.median(np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)))  # typical vertex spacing

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from reassembly import _validate as v
 from reassembly.face_match import FacePatch
 from reassembly.geometry import tangents_and_inward_normals
 
@@ -70,12 +71,7 @@ def fuse_touched_edge(contour_mm: np.ndarray, broken: np.ndarray, patches: Seque
     """The closed CCW outline with its broken points moved onto the touched edge; also the flags of the
     points that moved. Raises on mismatched shapes (one line, naming the argument)."""
     cfg = config or TouchOutlineConfig()
-    pts = np.asarray(contour_mm, dtype=np.float64)
-    flags = np.asarray(broken, dtype=bool)
-    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 8:
-        raise ValueError(f"fuse_touched_edge.contour_mm: expected (N >= 8, 2), got {pts.shape}")
-    if flags.shape != (len(pts),):
-        raise ValueError(f"fuse_touched_edge.broken: shape {flags.shape} != ({len(pts)},)")
+    pts, flags = v.outline_with_flags("fuse_touched_edge", contour_mm, broken, min_points=8)
     touch = touched_edge_points(patches)
     moved = np.zeros(len(pts), dtype=bool)
     if not len(touch):
