@@ -399,8 +399,41 @@ def record_frame_errors(plan: dict[str, Any], indexed: list[Any]) -> dict[str, A
                          "within_tol": bool(tr < 1.0 and rot < 2.0)})
     n_expected = max(len(indexed) - len({r.frag.parent for r in indexed}), 0)
     ok = sum(r["within_tol"] for r in rows)
+    placeable = placeable_records(indexed)
     return {"placed": len(rows), "expected": n_expected, "within_1mm_2deg": ok,
-            "share_within_1mm_2deg": round(ok / n_expected, 4) if n_expected else None, "per_record": rows}
+            "share_within_1mm_2deg": round(ok / n_expected, 4) if n_expected else None,
+            # A piece none of whose mates is on the table cannot be placed by anyone (the generator drops
+            # pieces under its 20 mm minimum): the largest group of true mates, less its anchor, per object.
+            "placeable": placeable, "share_within_1mm_2deg_of_placeable": round(ok / placeable, 4) if placeable
+            else None, "per_record": rows}
+
+
+def placeable_records(indexed: list[Any]) -> int:
+    """Per parent object, the largest connected group of records that share a break (truth), less one."""
+    from simworld.scenes import true_neighbours
+
+    total = 0
+    for parent in sorted({str(r.frag.parent) for r in indexed}):
+        frags = [r.frag for r in indexed if str(r.frag.parent) == parent]
+        links: dict[str, set[str]] = {f.id: set() for f in frags}
+        for a, b in true_neighbours(frags):
+            links[a].add(b)
+            links[b].add(a)
+        seen: set[str] = set()
+        best = 0
+        for start in links:
+            if start in seen:
+                continue
+            group, todo = set(), [start]
+            while todo:
+                i = todo.pop()
+                if i not in group:
+                    group.add(i)
+                    todo.extend(links[i] - group)
+            seen |= group
+            best = max(best, len(group))
+        total += max(best - 1, 0)
+    return total
 
 
 def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: dict[str, Any],
@@ -496,9 +529,10 @@ def format_summary(r: dict[str, Any]) -> str:
                          f" -> {'within' if row['within_tol'] else 'miss'}")
         mi = r.get("matching_in_index_frame")
         if mi:
+            per = ", ".join(f"{x['record'][-3:]} {x['translation_mm']:.2f} mm {x['rotation_deg']:.2f} deg"
+                            for x in mi["per_record"])
             lines.append(f"  matching alone (stored records vs truth): {mi['within_1mm_2deg']}/{mi['expected']} within "
-                         f"1 mm & 2 deg, " + ", ".join(f"{x['record'][-3:]} {x['translation_mm']:.2f} mm "
-                                                       f"{x['rotation_deg']:.2f} deg" for x in mi["per_record"]))
+                         f"1 mm & 2 deg ({mi.get('placeable')} placeable: a mate on the table), {per}")
         e = r["execution"]
         lines.append(f"execution (rig vs its own plan): median RMS {e['median_rms_mm']} mm over {e['n']} placements")
         c = r.get("contour", {})

@@ -213,6 +213,12 @@ def patch_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, config: Face
         return None
     zsign = -1.0 if flip else 1.0
     min_n = int(cfg.min_overlap_mm2 / pa.step_mm**2)
+    # A patch with fewer touched cells than the minimum overlap agrees at no slide: A's is the test
+    # below (spec.n_valid); B resampled on A's grid (same step) keeps at most its own touched cells (a
+    # bilinear sample next to a NaN is NaN). The same None, without A's FFTs or B's resampling (the
+    # narrow frames the tilted retouch leaves beside its own are many).
+    if _n_valid(pa) < min_n or (pb.step_mm == pa.step_mm and _n_valid(pb) < min_n):
+        return None
     rng_s = cfg.search_s_mm if search_s_mm is None else search_s_mm
     k_max = int(np.ceil(rng_s / pa.step_mm))
     k_z = int(np.floor(cfg.search_z_mm / pa.step_mm + 1e-9))
@@ -295,6 +301,13 @@ class _ASide:
     fa: np.ndarray  # conj FFTs of A's mask, relief and relief squared
     n_valid: int
     recess: np.ndarray | None = None  # A's recess on the crop, rows as rel_a's
+
+
+def _n_valid(p: FacePatch) -> int:
+    n = p._fft_cache.get("n_valid")
+    if n is None:
+        n = p._fft_cache["n_valid"] = int(p.valid.sum())
+    return n
 
 
 def _a_side(pa: FacePatch, flip: bool, k_max: int, k_z: int) -> _ASide | None:
