@@ -78,9 +78,9 @@ def generator_args(out: Path, seed: int, resolution: tuple[int, int], samples: i
             f"render.samples={samples}", f"fragments.per_image=[{fragments[0]},{fragments[1]}]",
             "objects.per_scene=[1,1]", f"objects.kinds={{{weights}}}",
             "fracture.mode_weights={complete:1.0,partial:0.0}", "camera.mode_weights={overhead:1.0,oblique:0.0}",
-            # Room for every piece of one broken object: on the dataset's 0.2 x 0.15 m, 4 of 10 demo
+            # Room for the pieces of one broken object: on the dataset's 0.2 x 0.15 m, 4 of 10 demo
             # tuning scenes (seeds 100-109) left 1-2 pieces off the table ("no free spot"), and their
-            # mates could not be placed. The camera backs off to keep the scatter in view.
+            # mates could not be placed; here 2 of 10 lose one. The camera backs off to keep it in view.
             "placement.area=[0.26,0.2]",
             f"output_dir={out}", "prefetch=0"]
 
