@@ -410,29 +410,19 @@ def record_frame_errors(plan: dict[str, Any], indexed: list[Any]) -> dict[str, A
 
 def placeable_records(indexed: list[Any]) -> int:
     """Per parent object, the largest connected group of records that share a break (truth), less one."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     from simworld.scenes import true_neighbours
 
     total = 0
     for parent in sorted({str(r.frag.parent) for r in indexed}):
         frags = [r.frag for r in indexed if str(r.frag.parent) == parent]
-        links: dict[str, set[str]] = {f.id: set() for f in frags}
-        for a, b in true_neighbours(frags):
-            links[a].add(b)
-            links[b].add(a)
-        seen: set[str] = set()
-        best = 0
-        for start in links:
-            if start in seen:
-                continue
-            group, todo = set(), [start]
-            while todo:
-                i = todo.pop()
-                if i not in group:
-                    group.add(i)
-                    todo.extend(links[i] - group)
-            seen |= group
-            best = max(best, len(group))
-        total += max(best - 1, 0)
+        at = {f.id: k for k, f in enumerate(frags)}
+        pairs = np.array([(at[a], at[b]) for a, b in true_neighbours(frags)], dtype=int).reshape(-1, 2)
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(frags), len(frags)))
+        _, label = connected_components(graph, directed=False)
+        total += int(np.bincount(label).max()) - 1
     return total
 
 

@@ -105,8 +105,10 @@ def plan_edge_sampling(contour_mm: np.ndarray, broken: np.ndarray, config: EdgeS
     length = vertex_lengths(pts)
     total = float(length[flags].sum())
     spacing = float(np.median(np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)))  # typical vertex spacing
-    window = max(int(round(cfg.normal_window_mm / max(spacing, 1e-9))), 4) if cfg.normal_window_mm > 0 else 4
-    _, inward = tangents_and_inward_normals(pts, window=min(window, max(len(pts) // 4, 1)))
+    window = 4
+    if cfg.normal_window_mm > 0:
+        window = min(max(int(round(cfg.normal_window_mm / max(spacing, 1e-9))), 4), max(len(pts) // 4, 1))
+    _, inward = tangents_and_inward_normals(pts, window=window)
     touched = np.zeros(len(pts), dtype=bool)
     chosen: list[int] = []
     stride = max(int(round(cfg.candidate_step_mm / max(spacing, 1e-9))), 1)

@@ -39,10 +39,7 @@ class TouchOutlineConfig:
     touch_sigma_mm: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("search_mm", "along_mm", "vision_sigma_mm", "touch_sigma_mm"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"TouchOutlineConfig.{name}: must be a finite number > 0, got {value!r}")
+        v.positive(self, "search_mm", "along_mm", "vision_sigma_mm", "touch_sigma_mm")
 
     @property
     def touch_weight(self) -> float:
@@ -56,11 +53,10 @@ def touched_edge_points(patches: Sequence[FacePatch]) -> np.ndarray:
     for p in patches:
         if p.recess is None:
             continue
-        valid = np.isfinite(p.recess)
-        cols = np.flatnonzero(valid.any(axis=0))
+        cols = np.flatnonzero(np.isfinite(p.recess).any(axis=0))
         if not len(cols):
             continue
-        r = np.nanmin(np.where(valid[:, cols], p.recess[:, cols], np.nan), axis=0)
+        r = np.nanmin(p.recess[:, cols], axis=0)  # NaN off the contact
         s = p.s0_mm + cols * p.step_mm
         out.append(p.centre_mm[None, :] + s[:, None] * p.axis[None, :] + r[:, None] * p.normal[None, :])
     return np.vstack(out) if out else np.zeros((0, 2))

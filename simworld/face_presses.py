@@ -46,8 +46,8 @@ class FacePressConfig:
     # edge, too narrow for a usable patch (demo panes: faces 45-55 deg off vertical kept 0 mm2 after the
     # erosion). The first frame shows the slant: the indentation falls off across the thickness at
     # tan(slant) mm per mm. A press whose patch keeps less than ``tilt_min_area_mm2`` is made again with
-    # the gel tilted by that slant (up to ``max_tilt_deg``: the wrist's reach with the fingers level), and
-    # the larger patch is kept. 0 passes: vertical presses only.
+    # the gel tilted by that slant (up to ``max_tilt_deg``: the wrist's reach with the fingers level); the
+    # tilted frame is added beside the narrow one. 0 passes: vertical presses only.
     tilt_passes: int = 1
     tilt_min_area_mm2: float = 30.0
     max_tilt_deg: float = 40.0

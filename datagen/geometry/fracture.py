@@ -172,17 +172,18 @@ def _size(mesh: trimesh.Trimesh) -> float:
 def _draw_seeds(solid: manifold3d.Manifold, count: int, noise: float, rng: np.random.Generator,
                 mid_wall: bool = False) -> np.ndarray:
     mesh, _ = to_trimesh_with_origin(solid)
+    size = _size(mesh)
     pts, faces = _sample_surface_faces(mesh, count, rng)
-    jitter = rng.normal(0.0, noise * _size(mesh), pts.shape)
+    jitter = rng.normal(0.0, noise * size, pts.shape)
     if mid_wall:  # FractureConfig.seeds_mid_wall: same draws, the seed put in the wall and moved along it
         normal = np.asarray(mesh.face_normals)[faces]
         depth = _wall_depth(mesh, pts, -normal)
-        wall = depth <= _WALL_MAX_SHARE * _size(mesh)
+        wall = depth <= _WALL_MAX_SHARE * size
         across = (jitter * normal).sum(axis=1, keepdims=True)
         # Across the wall the seed stays inside it: tanh of the jitter's normal part (in units of its
         # spread) places it between the faces, so neighbouring cuts lean by up to ~atan(t / spacing)
         # (a 5.6 mm pane cut every 30 mm: 0-11 deg), as bending tilts real cuts.
-        inside = 0.5 * np.where(wall, depth, 0.0)[:, None] * (np.tanh(across / max(noise * _size(mesh), 1e-12)) - 1.0)
+        inside = 0.5 * np.where(wall, depth, 0.0)[:, None] * (np.tanh(across / max(noise * size, 1e-12)) - 1.0)
         pts = np.where(wall[:, None], pts + inside * normal, pts)
         jitter = np.where(wall[:, None], jitter - across * normal, jitter)
     pts = pts + jitter
