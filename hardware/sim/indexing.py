@@ -150,7 +150,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
                     "thickness_mm": round(float(hi - lo) * 1000.0, 3),  # measured at the station (its depth camera)
                     "broken_points": int(broken.sum()), "touched_broken_points": int((touched & broken).sum())})
         profile = EdgeProfile(contour, broken, touched, rep)
-        rep["measured_coverage"] = profile.coverage()  # of the stored outline (face_presses: the same 0.5 mm rule)
+        rep["measured_coverage"] = profile.coverage()  # of the stored outline, the same touch tolerance
         with FragmentDB(db_path) as db:
             if fid in db:
                 raise ValueError(f"indexing: fragment {fid} is already in {db_path}; index into a fresh database")
