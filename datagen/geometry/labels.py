@@ -31,6 +31,7 @@ import trimesh
 from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError
 
 PLANAR = "planar"
 CURVED = "curved"
@@ -41,6 +42,9 @@ DEFAULT_CURVED_RMSE = 0.0005  # metres, see module docstring
 _MAX_CURVED_RADIUS = 1.0  # metres; flatter than this is treated as a plane
 _MAX_AXIS_ANGLE_DEG = 20.0
 _MAX_FIT_POINTS = 300
+# trimesh.convex.QHULL_DEFAULT, and the digits its merge_vertices rounds to (tol.merge 1e-8).
+_QHULL_OPTIONS = "Qt QbB Pp"
+_MERGE_DIGITS = 8
 
 
 def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
@@ -50,7 +54,8 @@ def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
     convex hull's face normals, merged to 0.1 rad; per direction the minimum-area rectangle of
     the hull's silhouette). Its per-direction Python loop was most of the fragment time, so the
     search runs batched over all directions here (`_obb_extents_batched`) and picks the same
-    direction; any case the batch does not handle goes through trimesh itself.
+    direction; the hull is built from qhull directly (`_hull_arrays`), the same hull trimesh
+    builds without its Trimesh bookkeeping. Any case these do not handle goes through trimesh.
 
     Falls back to the principal-axes box when trimesh's exact search fails (it can on
     near-degenerate hulls of slivers).
@@ -71,14 +76,15 @@ def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
 def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
     """trimesh's oriented-bounds search with all candidate directions at once; None where the
     batch does not apply (degenerate hull, a direction without silhouette): trimesh decides."""
-    try:
-        hull = mesh.convex_hull
-    except Exception:  # qhull failure (flat input): trimesh has its own coplanar path
-        return None
-    vertices = np.asarray(hull.vertices, dtype=np.float64)
-    adj = np.asarray(hull.face_adjacency)
-    edge = np.asarray(hull.face_adjacency_edges)
-    hull_normals = np.asarray(hull.face_normals)
+    arrays = _hull_arrays(np.asarray(mesh.vertices, dtype=np.float64))
+    if arrays is None:
+        try:
+            hull = mesh.convex_hull
+        except Exception:  # qhull failure (flat input): trimesh has its own coplanar path
+            return None
+        arrays = (np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.face_adjacency),
+                  np.asarray(hull.face_adjacency_edges), np.asarray(hull.face_normals))
+    vertices, adj, edge, hull_normals = arrays
     if len(adj) == 0 or len(vertices) < 4:
         return None
     sph = trimesh.util.vector_to_spherical(trimesh.util.vector_hemisphere(hull_normals))
@@ -102,24 +108,12 @@ def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
     n_good = np.bincount(cand[good], minlength=len(sph))
     if np.any(n_good[live] == 0):
         return None
-    # Pad every direction's silhouette to the longest by repeating its first point and first
-    # non-degenerate edge: repeats change no minimum or maximum, so no masks are needed.
-    first = np.cumsum(counts) - counts
-    slot = np.arange(len(cand)) - np.repeat(first, counts)
-    width = int(counts.max())
-    pts = np.repeat(p0[np.minimum(first, len(cand) - 1)][:, None, :], width, axis=1)
-    pts[cand, slot] = p0
-    gi = np.flatnonzero(good)
-    gfirst = np.cumsum(n_good) - n_good
-    gslot = np.arange(len(gi)) - np.repeat(gfirst, n_good)
-    unit = vec[gi] / length[gi, None]
-    dirs = np.repeat(unit[np.minimum(gfirst, len(gi) - 1)][:, None, :], width, axis=1)
-    dirs[cand[gi], gslot] = unit
-    axes = np.concatenate([dirs, np.stack([-dirs[..., 1], dirs[..., 0]], axis=-1)], axis=1)  # edge, perp
-    proj = np.matmul(axes, np.swapaxes(pts, 1, 2))  # (C, 2W, W): every point on every axis
-    span = proj.max(axis=2) - proj.min(axis=2)
-    area = (span[:, :width] * span[:, width:]).min(axis=1)
-    volume = np.where(live, area * np.ptp(projected[:, 2, :], axis=1), np.inf)
+    height = np.ptp(projected[:, 2, :], axis=1)
+    volume = np.full(len(sph), np.inf)
+    # (No cheap lower bound prunes this search: like trimesh, the box per direction holds only the
+    # first vertex of each silhouette edge, so its area can be below the silhouette's.)
+    live_idx = np.flatnonzero(live)
+    volume[live_idx] = _box_volumes(live_idx, cand, good, p0, vec, length, height)
     best = int(np.argmin(volume))  # first minimum, as trimesh's loop keeps the first
     # The chosen direction's box, computed the way trimesh does it.
     to_2d = trimesh.transformations.spherical_matrix(*sph[best]).T
@@ -127,6 +121,102 @@ def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
     flat = np.dot(to_2d, ones).T[:, :3]
     _, box = trimesh.bounds.oriented_bounds_2D(flat[:, :2])
     return np.sort(np.append(box, np.ptp(flat[:, 2])))
+
+
+def _box_volumes(sub: np.ndarray, cand: np.ndarray, good: np.ndarray, p0: np.ndarray, vec: np.ndarray,
+                 length: np.ndarray, height: np.ndarray) -> np.ndarray:
+    """trimesh's box volume for the candidate directions `sub`: the smallest rectangle with a side
+    along a silhouette edge around the first vertex of every silhouette edge, times the height."""
+    asked = sub
+    sub = np.sort(sub)  # rows in candidate order, as np.nonzero lists the silhouette edges
+    member = np.zeros(len(height), dtype=bool)
+    member[sub] = True
+    row = np.full(len(height), -1)
+    row[sub] = np.arange(len(sub))
+    take = member[cand]
+    c_row, q0 = row[cand[take]], p0[take]
+    counts = np.bincount(c_row, minlength=len(sub))
+    # Pad every direction's silhouette to the longest by repeating its first point and first
+    # non-degenerate edge: repeats change no minimum or maximum, so no masks are needed.
+    first = np.cumsum(counts) - counts
+    slot = np.arange(len(c_row)) - np.repeat(first, counts)
+    width = int(counts.max())
+    pts = np.repeat(q0[np.minimum(first, len(c_row) - 1)][:, None, :], width, axis=1)
+    pts[c_row, slot] = q0
+    gtake = take & good
+    g_row = row[cand[gtake]]
+    n_good = np.bincount(g_row, minlength=len(sub))
+    gfirst = np.cumsum(n_good) - n_good
+    gslot = np.arange(len(g_row)) - np.repeat(gfirst, n_good)
+    unit = vec[gtake] / length[gtake, None]
+    dirs = np.repeat(unit[np.minimum(gfirst, len(g_row) - 1)][:, None, :], width, axis=1)
+    dirs[g_row, gslot] = unit
+    axes = np.concatenate([dirs, np.stack([-dirs[..., 1], dirs[..., 0]], axis=-1)], axis=1)  # edge, perp
+    proj = np.matmul(axes, np.swapaxes(pts, 1, 2))  # (S, 2W, W): every point on every axis
+    span = proj.max(axis=2) - proj.min(axis=2)
+    area = (span[:, :width] * span[:, width:]).min(axis=1)
+    return (area * height[sub])[np.searchsorted(sub, asked)]
+
+
+def _hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The convex hull trimesh's ``mesh.convex_hull`` gives -- vertices, face adjacency, the
+    adjacent faces' shared (sorted) edges, outward unit face normals -- from qhull directly.
+
+    Building the hull Trimesh (vertex merging, winding repair, cached adjacency) was about half
+    of ``obb_extents``. The same qhull call and the same steps are done here on plain arrays, so
+    the vertices, faces and normals are trimesh's; None wherever trimesh would do more than
+    these steps (a qhull retry, vertices it would merge, a winding it would repair), and the
+    caller asks trimesh.
+    """
+    try:
+        hull = ConvexHull(points, qhull_options=_QHULL_OPTIONS)
+    except QhullError:
+        return None
+    vid = np.sort(hull.vertices)
+    remap = np.zeros(len(hull.points), dtype=np.int64)
+    remap[vid] = np.arange(len(vid))
+    faces = remap[hull.simplices]
+    vertices = hull.points[vid]
+    n_v = len(vertices)
+    if n_v < 4:
+        return None
+    scaled = (vertices * 10.0**_MERGE_DIGITS).round().astype(np.int64)
+    if len(np.unique(scaled, axis=0)) != n_v:
+        return None  # trimesh's merge_vertices would change the hull
+    tri = vertices[faces]
+    crosses = trimesh.triangles.cross(tri)
+    normals, valid = trimesh.util.unitize(crosses, check_valid=True)
+    faces, crosses, tri = faces[valid], crosses[valid], tri[valid]
+    area = trimesh.triangles.area(crosses=crosses)
+    centre = tri.mean(axis=1)
+    if not area.sum() > 0.0:
+        return None
+    centroid = np.average(centre, weights=area, axis=0)
+    backwards = ((centre - centroid) * normals).sum(axis=1) < 0.0
+    faces[backwards] = faces[backwards][:, ::-1]
+    normals[backwards] *= -1.0
+    # Adjacency from directed edges: with outward winding every edge (a, b) of one face is (b, a)
+    # of exactly one other; anything else is a winding trimesh would repair.
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    owner = np.repeat(np.arange(len(faces)), 3)
+    key = directed[:, 0] * n_v + directed[:, 1]
+    order = np.argsort(key)
+    sorted_key = key[order]
+    if len(sorted_key) > 1 and np.any(sorted_key[1:] == sorted_key[:-1]):
+        return None
+    reverse = directed[:, 1] * n_v + directed[:, 0]
+    pos = np.minimum(np.searchsorted(sorted_key, reverse), len(key) - 1)
+    if not np.array_equal(sorted_key[pos], reverse):
+        return None
+    mate = owner[order[pos]]
+    once = directed[:, 0] < directed[:, 1]
+    adj = np.sort(np.column_stack([owner[once], mate[once]]), axis=1)
+    edge = np.sort(directed[once], axis=1)
+    # trimesh would invert a hull whose signed volume came out negative.
+    out = vertices[faces]
+    if np.einsum("ij,ij->", out[:, 0], np.cross(out[:, 1], out[:, 2])) <= 0.0:
+        return None
+    return vertices, adj, edge, normals
 
 
 def _to_plane(sph: np.ndarray) -> np.ndarray:
