@@ -26,13 +26,54 @@ from collections import OrderedDict
 
 import cv2
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from reassembly.database import CandidateRow, FragmentDB
 from reassembly.descriptors import ShapeDescriptor
-from reassembly.geometry import apply_transform, chamfer, make_transform
+from reassembly.geometry import apply_transform, make_transform, rotation_deg
+from reassembly.icp import _point_to_line_step, point_normals
 from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate, combined_score
 
 _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
+
+
+def _fill_stack(polygons: list[np.ndarray] | np.ndarray, size: int, origin: np.ndarray, px: float) -> np.ndarray:
+    """``batch_rasterize`` as a (k, size, size) uint8 stack of 0/1 (callers that want counts or float32 skip bool).
+
+    ``polygons`` may be a (k, n, 2) array: equal-length polygons (every template and every posed query)
+    need no concatenation or split.
+    """
+    k = len(polygons)
+    out = np.zeros((k, size + 2, size), np.uint8)
+    if k == 0:
+        return out[:, :size]
+    if isinstance(polygons, np.ndarray):
+        n = polygons.shape[1]
+        lengths = np.full(k, n)
+        pts = polygons.reshape(-1, 2).astype(float, copy=False)
+    else:
+        lengths = np.array([len(p) for p in polygons])
+        pts = np.concatenate([np.asarray(p, dtype=float) for p in polygons])
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    pix = np.round((pts - np.asarray(origin, dtype=float)) / px * (1 << _SHIFT)).astype(np.int32)
+    y_lo, y_hi = np.minimum.reduceat(pix[:, 1], starts), np.maximum.reduceat(pix[:, 1], starts)
+    inside = (y_lo >= 0) & (y_hi <= (size - 1) << _SHIFT)
+    shifted = pix.copy()
+    # Whole pixels in fixed point: moving a polygon down by tile rows does not change its fill.
+    shifted[:, 1] += np.repeat(np.arange(k, dtype=np.int32) * ((size + 2) << _SHIFT), lengths)
+    if isinstance(polygons, np.ndarray):
+        parts = list(shifted.reshape(k, -1, 1, 2))
+    else:
+        parts = [q.reshape(-1, 1, 2) for q in np.split(shifted, starts[1:])]
+    batch = [parts[i] for i in np.flatnonzero(inside)]
+    if batch:
+        cv2.fillPoly(out.reshape(-1, size), batch, 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    for i in np.flatnonzero(~inside):
+        tile = np.zeros((size, size), np.uint8)
+        cv2.fillPoly(tile, [pix[starts[i]:starts[i] + lengths[i]].reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8,
+                     shift=_SHIFT)
+        out[i, :size] = tile
+    return out[:, :size]
 
 
 def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, px: float) -> np.ndarray:
@@ -44,121 +85,232 @@ def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, p
     leave its tile is filled on its own tile instead: on the canvas it would spill into its
     neighbour where the per-polygon call clips it.
     """
-    k = len(polygons)
-    out = np.zeros((k, size + 2, size), np.uint8)
-    if k == 0:
-        return out[:, :size].astype(bool)
-    lengths = np.array([len(p) for p in polygons])
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    pts = np.concatenate([np.asarray(p, dtype=float) for p in polygons])
-    pix = np.round((pts - np.asarray(origin, dtype=float)) / px * (1 << _SHIFT)).astype(np.int32)
-    y_lo, y_hi = np.minimum.reduceat(pix[:, 1], starts), np.maximum.reduceat(pix[:, 1], starts)
-    inside = (y_lo >= 0) & (y_hi <= (size - 1) << _SHIFT)
-    shifted = pix.copy()
-    # Whole pixels in fixed point: moving a polygon down by tile rows does not change its fill.
-    shifted[:, 1] += np.repeat(np.arange(k, dtype=np.int32) * ((size + 2) << _SHIFT), lengths)
-    parts = np.split(shifted, starts[1:])
-    batch = [parts[i].reshape(-1, 1, 2) for i in np.flatnonzero(inside)]
-    if batch:
-        cv2.fillPoly(out.reshape(-1, size), batch, 1, lineType=cv2.LINE_8, shift=_SHIFT)
-    for i in np.flatnonzero(~inside):
-        tile = np.zeros((size, size), np.uint8)
-        cv2.fillPoly(tile, [pix[starts[i]:starts[i] + lengths[i]].reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8,
-                     shift=_SHIFT)
-        out[i, :size] = tile
-    return out[:, :size].astype(bool)
+    return _fill_stack(polygons, size, origin, px).astype(bool)
+
+
+def pose_all(transforms: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``apply_transform(T, points)`` for every T of a (m, 3, 3) stack, as (m, n, 2).
+
+    One stacked ``matmul``: numpy multiplies each slice with the same 2-D product ``apply_transform``
+    uses, so the floats are the same (an einsum would not be: it sums in another order).
+    """
+    pts = np.asarray(points, dtype=float)
+    return np.matmul(pts, transforms[:, :2, :2].transpose(0, 2, 1)) + transforms[:, None, :2, 2]
+
+
+def sq_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared distances between the rows of ``a`` and of ``b``, (len(a), len(b)).
+
+    ``cdist``'s squared Euclidean sums dx*dx + dy*dy as cKDTree does, so the square root of a row
+    minimum is the float ``cKDTree.query`` returns (``test_reasm_retrieval_index`` checks it). For
+    160-point contours one such matrix costs less than building a tree and querying it twice.
+    """
+    return cdist(a, b, "sqeuclidean")
+
+
+def chamfer_dense(a: np.ndarray, b: np.ndarray) -> float:
+    """``geometry.chamfer(a, b)``, the same float, from one distance matrix instead of two tree queries."""
+    d2 = sq_distances(a, b)
+    return float(0.5 * (np.sqrt(d2.min(axis=1)).mean() + np.sqrt(d2.min(axis=0)).mean()))
+
+
+def _template_normals(target: ShapeTemplate) -> np.ndarray:
+    """``icp.point_normals`` of a template's tree data, kept on the template (it depends on the template alone)."""
+    normals = getattr(target, "_retrieval_normals", None)
+    if normals is None:
+        tree = target.tree()
+        normals = point_normals(tree.data, tree)
+        target._retrieval_normals = normals  # type: ignore[attr-defined]
+    return normals
+
+
+def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dist: float, max_iter: int = 30,
+               tol: float = 1e-7) -> np.ndarray:
+    """The transform of ``icp.icp_2d(src, target.points, init, max_iter, tol, max_dist, target_tree=target.tree())``.
+
+    The same point-to-line iterations (``icp._point_to_line_step``) on the same correspondences: a
+    dense distance matrix replaces the bounded tree query (a point within ``max_dist`` has the same
+    nearest neighbour and distance either way; those beyond are dropped by both). Only exact ties
+    between two distinct nearest target points could pick another index; duplicated points carry
+    the same position and normal, so they give the same step.
+    """
+    tgt = target.tree().data
+    normals = _template_normals(target)
+    T = np.asarray(init, dtype=float).copy()
+    rows = np.arange(len(src))
+    prev = np.inf
+    for _ in range(max_iter):
+        moved = apply_transform(T, src)
+        d2 = sq_distances(moved, tgt)
+        idx = d2.argmin(axis=1)
+        d = np.sqrt(d2[rows, idx])
+        keep = d <= max_dist
+        n_in = int(np.count_nonzero(keep))
+        if n_in < 3:
+            break
+        if n_in == len(d):  # the common case: no masking copies (the same values either way)
+            step = _point_to_line_step(moved, tgt[idx], normals[idx])
+            rmse = float(np.sqrt(np.mean(d ** 2)))
+        else:
+            k = idx[keep]
+            step = _point_to_line_step(moved[keep], tgt[k], normals[k])
+            rmse = float(np.sqrt(np.mean(d[keep] ** 2)))
+        T = step @ T
+        if abs(prev - rmse) < tol and np.abs(step[:2, 2]).max() < 1e-6 and abs(step[1, 0]) < 1e-7:
+            break
+        prev = rmse
+    return T
 
 
 @functools.lru_cache(maxsize=8)
-def _sweep_transforms(angle_step_deg: float, allow_mirror: bool) -> tuple[np.ndarray, ...]:
-    """The coarse sweep's transforms, in RotationSweep's order (they depend on the config alone)."""
+def _sweep_transforms(angle_step_deg: float, allow_mirror: bool) -> np.ndarray:
+    """The coarse sweep's transforms, (m, 3, 3) in RotationSweep's order (they depend on the config alone)."""
     angles = np.radians(np.arange(0.0, 360.0, angle_step_deg))
-    out = tuple(make_transform(a, mirror=m) for m in ((False, True) if allow_mirror else (False,)) for a in angles)
-    for T in out:
-        T.flags.writeable = False  # shared between queries
+    out = np.stack([make_transform(a, mirror=m) for m in ((False, True) if allow_mirror else (False,))
+                    for a in angles])
+    out.flags.writeable = False  # shared between queries
     return out
 
 
 class IndexedSweep(RotationSweep):
     """``RotationSweep`` with batched rasterisation and a coarse IoU restricted to the query's support.
 
-    ``align`` runs the parent's search with batched rasters and ends in the parent's ``_finish``. The
-    attributes set here are the parent's, with identical values
-    (``tests/reassembly/test_reasm_retrieval_index.py`` compares them).
+    ``coarse_iou`` keeps its target rasters and intersection counts; ``align`` of one of those targets
+    reuses them, and the fine-angle query poses and rasters are shared between the targets of one
+    query. The attributes set here are the parent's, with identical values, and every alignment is
+    the parent's, bit for bit (``tests/reassembly/test_reasm_retrieval_index.py`` compares both).
     """
 
     def __init__(self, query: ShapeTemplate, cfg: AlignConfig) -> None:
         self._set_grid(query, cfg)
         g = cfg.grid_size
-        posed = [apply_transform(T, query.points) for T in _sweep_transforms(cfg.angle_step_deg, cfg.allow_mirror)]
-        self.Q = batch_rasterize(posed, g, self.origin, self.px).reshape(len(posed), -1).astype(np.float32)
-        self.q_area = self.Q.sum(axis=1)
+        posed = pose_all(_sweep_transforms(cfg.angle_step_deg, cfg.allow_mirror), query.points)
+        rasters = _fill_stack(posed, g, self.origin, self.px)
+        self._q_rasters = rasters
+        # Exact integer counts, as float32 like the parent's Q.sum(axis=1).
+        self.q_area = np.count_nonzero(rasters.reshape(len(rasters), -1), axis=1).astype(np.float32)
         # Cells no query raster covers contribute exact zeros to every intersection: only the bounding
         # box of the covered cells enters the product (a slice, cheaper to take than the exact set).
-        rows, cols = np.nonzero(self.Q.reshape(-1, g, g).any(axis=0))
+        rows, cols = np.nonzero(rasters.any(axis=0))
         self._box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)) if len(rows) else \
             (slice(0, 0), slice(0, 0))
-        self._Q_box = np.ascontiguousarray(self.Q.reshape(-1, g, g)[:, self._box[0], self._box[1]]) \
-            .reshape(len(self.Q), -1)
+        self._Q_box = rasters[:, self._box[0], self._box[1]].reshape(len(rasters), -1).astype(np.float32)
+        # Fine-angle poses and rasters, shared by the targets of this query (their peaks often coincide).
+        self._fine_pose_cache: dict[tuple[bool, int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._fine_raster: dict[tuple[bool, int, int], tuple[np.ndarray, float]] = {}
+        self._last: tuple[dict[int, int], list[ShapeTemplate], np.ndarray, np.ndarray] | None = None
+        self._offsets = np.radians(np.arange(-cfg.angle_step_deg, cfg.angle_step_deg + 1e-9, cfg.fine_step_deg))
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802 - the parent's name
+        """The parent's (n_poses, g*g) float32 query rasters (built on demand: the sweep uses only their box)."""
+        return self._q_rasters.reshape(len(self._q_rasters), -1).astype(np.float32)
 
     def coarse_iou(self, targets: list[ShapeTemplate]) -> np.ndarray:
         """Best coarse-sweep IoU per target; the same values as ``RotationSweep.coarse_iou``."""
         if not targets:
             return np.zeros(0)
         g = self.cfg.grid_size
-        R = batch_rasterize([t.points for t in targets], g, self.origin, self.px)
+        pts = [t.points for t in targets]
+        same = all(len(p) == len(pts[0]) for p in pts)
+        R = _fill_stack(np.stack(pts) if same else pts, g, self.origin, self.px)
         # Intersections are integer counts below 2**24: exact in float32 whatever the summation order.
         box = R[:, self._box[0], self._box[1]].reshape(len(targets), -1)
         inter = self._Q_box @ box.T.astype(np.float32)
-        counts = R.reshape(len(targets), -1).sum(axis=1).astype(np.float32)
+        counts = np.count_nonzero(R.reshape(len(targets), -1), axis=1).astype(np.float32)
         areas = np.maximum(np.array([t.area for t in targets]) / self.px**2, counts)
         ious = inter / np.maximum(self.q_area[:, None] + areas[None, :] - inter, 1e-9)
+        # Kept for align(): the same target raster and the same coarse intersection counts.
+        self._last = ({id(t): i for i, t in enumerate(targets)}, targets, R, inter)
         return ious.max(axis=0)
 
+    def _fine_pose(self, mirror: bool, k: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """(T, posed query) at fine angle j around coarse angle k, computed once per query."""
+        key = (mirror, k, j)
+        hit = self._fine_pose_cache.get(key)
+        if hit is None:
+            # The parent's fine angle: the coarse angle plus the offset, one float addition.
+            T = make_transform(self.angles[k] + self._offsets[j], mirror=mirror)
+            hit = (T, apply_transform(T, self.query.points))
+            self._fine_pose_cache[key] = hit
+        return hit
 
     def align(self, target: ShapeTemplate) -> Alignment:
-        """``RotationSweep.align``, step for step, with its query rasters filled in batches.
+        """``RotationSweep.align`` and ``_finish``, step for step, with shared rasters and dense distances.
 
-        The coarse product covers the support box only; the fine-angle rasters of all peaks are
-        filled by one ``batch_rasterize`` call, and the IoU at the chosen fine angle is the one
-        already computed for it (the parent rasterises that angle a second time). Chamfer, ICP and
-        the choice rules are the parent's calls in the parent's order, so the result is the same
-        Alignment, bit for bit (``test_reasm_retrieval_index.py`` compares both on every query it
-        runs: a change to the parent's ``align`` must be mirrored here).
+        The target raster and coarse intersections come from ``coarse_iou`` when it saw this target;
+        the fine-angle rasters missing from this query's cache are filled by one ``batch_rasterize``
+        call, and the IoU at the chosen fine angle is the one already computed for it (the parent
+        rasterises that angle a second time). Chamfer distances come from one dense distance matrix
+        (``chamfer_dense``) and the ICP polish from ``icp_refine``: the parent's floats, in the
+        parent's order. ``test_reasm_retrieval_index.py`` compares both on every query it runs: a
+        change to the parent's ``align``, ``_finish`` or to ``icp_2d`` must be mirrored here.
         """
         cfg = self.cfg
         g = cfg.grid_size
-        t_raster = self._target_raster(target)
-        t_area_px = max(target.area / self.px**2, float(t_raster.sum()))
-        inter = self._Q_box @ t_raster[self._box[0], self._box[1]].ravel().astype(np.float32)
+        last = self._last
+        i_last = None if last is None else last[0].get(id(target))
+        if i_last is not None and last[1][i_last] is target:
+            t_raster = last[2][i_last]
+            inter = last[3][:, i_last]
+        else:
+            t_raster = _fill_stack([target.points], g, self.origin, self.px)[0]
+            inter = self._Q_box @ t_raster[self._box[0], self._box[1]].ravel().astype(np.float32)
+        t_area_px = max(target.area / self.px**2, float(np.count_nonzero(t_raster)))
         ious = inter / np.maximum(self.q_area + t_area_px - inter, 1e-9)
         na = len(self.angles)
-        offsets = np.radians(np.arange(-cfg.angle_step_deg, cfg.angle_step_deg + 1e-9, cfg.fine_step_deg))
-        peaks: list[tuple[bool, np.ndarray]] = []  # (mirror, fine angles), in the parent's visiting order
+        peaks: list[list[tuple[bool, int, int]]] = []  # the fine angles of each peak, in the parent's order
         for mi, mirror in enumerate(self.mirrors):
             row = ious[mi * na:(mi + 1) * na]
             k = np.nonzero((row >= np.roll(row, 1)) & (row >= np.roll(row, -1)))[0]
             for kk in k[np.argsort(-row[k])][: cfg.refine_top]:
-                peaks.append((mirror, self.angles[kk] + offsets))
-        transforms = [make_transform(a, mirror=m) for m, fine in peaks for a in fine]
-        q = batch_rasterize([apply_transform(T, self.query.points) for T in transforms], g, self.origin, self.px)
+                peaks.append([(mirror, int(kk), j) for j in range(len(self._offsets))])
+        keys = [key for peak in peaks for key in peak]
+        todo = [key for key in keys if key not in self._fine_raster]
+        if todo:
+            filled = _fill_stack(np.stack([self._fine_pose(*key)[1] for key in todo]), g, self.origin, self.px)
+            counts = np.count_nonzero(filled.reshape(len(todo), -1), axis=1)
+            for key, raster, c in zip(todo, filled, counts, strict=True):
+                self._fine_raster[key] = (raster, float(c))
+        q = np.stack([self._fine_raster[key][0] for key in keys])
         # The parent's _iou_at, as float64 array arithmetic on the same integer counts.
-        inter_f = np.logical_and(q, t_raster).sum(axis=(1, 2)).astype(np.float64)
-        union = q.sum(axis=(1, 2)).astype(np.float64) + t_area_px - inter_f
+        inter_f = np.count_nonzero(q & t_raster, axis=(1, 2)).astype(np.float64)
+        union = np.array([self._fine_raster[key][1] for key in keys]) + t_area_px - inter_f
         fine_iou = np.where(union > 0, inter_f / np.where(union > 0, union, 1.0), 0.0)
         best: tuple[float, float, float, np.ndarray] | None = None
         start = 0
-        for mirror, fine in peaks:
-            j = int(np.argmax(fine_iou[start:start + len(fine)]))
-            T = make_transform(fine[j], mirror=mirror)
+        for peak in peaks:
+            j = int(np.argmax(fine_iou[start:start + len(peak)]))
+            T, posed = self._fine_pose(*peak[j])
             i = float(fine_iou[start + j])
-            start += len(fine)
-            ch = chamfer(apply_transform(T, self.query.points), target.points, tree_b=target.tree())
+            start += len(peak)
+            ch = chamfer_dense(posed, target.points)
             sc = combined_score(i, ch, cfg)
             if best is None or sc > best[0]:
                 best = (sc, i, ch, T)
         assert best is not None
-        return self._finish(best, target, t_raster, t_area_px)
+        return self._finish_dense(best, target, t_raster, t_area_px)
+
+    def _finish_dense(self, best: tuple[float, float, float, np.ndarray], target: ShapeTemplate,
+                      t_raster: np.ndarray, t_area_px: float) -> Alignment:
+        """``RotationSweep._finish`` with ``icp_refine`` and ``chamfer_dense`` (the same floats)."""
+        s, i, ch, T = best
+        if self.cfg.icp_refine:
+            T2 = icp_refine(self.query.points, target, T, max(4.0 * ch, 1e-6))
+            posed = apply_transform(T2, self.query.points)
+            ch2 = chamfer_dense(posed, target.points)
+            q = _fill_stack([posed], self.cfg.grid_size, self.origin, self.px)[0]
+            inter = float(np.count_nonzero(q & t_raster))
+            union = float(np.count_nonzero(q)) + t_area_px - inter
+            i2 = inter / union if union > 0 else 0.0
+            s2 = combined_score(i2, ch2, self.cfg)
+            if s2 >= s:
+                s, i, ch, T = s2, i2, ch2, T2
+        to_origin = make_transform(0.0, *(-self.query.centroid))
+        from_origin = make_transform(0.0, *target.centroid)
+        full = from_origin @ T @ to_origin
+        return Alignment(score=s, iou=i, chamfer=ch, transform=full, angle_deg=rotation_deg(full),
+                         mirrored=bool(np.linalg.det(T[:2, :2]) < 0))
 
 
 class RetrievalIndex:
