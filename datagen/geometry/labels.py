@@ -24,11 +24,12 @@ Interpretation used here, because a glass shard is a thin slab with two faces:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from scipy.optimize import least_squares
+from scipy.optimize import leastsq
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
@@ -244,6 +245,23 @@ def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return c, n, rmse
 
 
+def _levenberg_marquardt(resid: Callable[[np.ndarray], np.ndarray], jac: Callable[[np.ndarray], np.ndarray],
+                         x0: np.ndarray, max_nfev: int) -> tuple[np.ndarray, np.ndarray]:
+    """MINPACK's lmder as ``least_squares(method="lm", max_nfev=...)`` runs it -- tolerances 1e-8,
+    factor 100, Jacobian scaling -- through ``leastsq``: the same iterations and solution, without
+    least_squares' per-call setup (about half of each fit). Returns (x, residuals at x)."""
+    x0 = np.asarray(x0, dtype=np.float64)
+    f0 = resid(x0)
+    # least_squares' own checks, so that fit_sheet's ValueError handling sees the same cases.
+    if not np.all(np.isfinite(f0)):
+        raise ValueError("Residuals are not finite in the initial point.")
+    if f0.size < x0.size:
+        raise ValueError("Method 'lm' doesn't work when the number of residuals is less than the number of variables.")
+    x, _, info, _, _ = leastsq(resid, x0, Dfun=jac, full_output=True, col_deriv=False, ftol=1e-8, xtol=1e-8,
+                               gtol=1e-8, maxfev=max_nfev, factor=100.0, diag=None)
+    return x, info["fvec"]
+
+
 def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Algebraic least-squares sphere refined geometrically: (centre, radius, RMSE)."""
     pts = np.asarray(points, dtype=np.float64)
@@ -261,9 +279,9 @@ def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
         dist = np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
         return np.hstack([-d / dist, -np.ones((len(pts), 1))])
 
-    res = least_squares(resid, np.append(c0, r0), jac=jac, method="lm", max_nfev=100)
-    rmse = float(np.sqrt(np.mean(res.fun**2)))
-    return res.x[:3], float(abs(res.x[3])), rmse
+    x, fun = _levenberg_marquardt(resid, jac, np.append(c0, r0), 100)
+    rmse = float(np.sqrt(np.mean(fun**2)))
+    return x[:3], float(abs(x[3])), rmse
 
 
 def _perp_basis(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -329,45 +347,109 @@ def fit_cylinder(
         return np.column_stack([scale * u1, scale * u2, -u1, -u2, -np.ones(len(pts))])
 
     x0 = np.array([0.0, 0.0, 0.0, 0.0, max(r0, 1e-6)])
-    res = least_squares(resid, x0, jac=jac, method="lm", max_nfev=200)
-    c, axis = unpack(res.x)
-    rmse = float(np.sqrt(np.mean(res.fun**2)))
-    return c, axis, float(abs(res.x[4])), rmse
+    x, fun = _levenberg_marquardt(resid, jac, x0, 200)
+    c, axis = unpack(x)
+    rmse = float(np.sqrt(np.mean(fun**2)))
+    return c, axis, float(abs(x[4])), rmse
 
 
 # --------------------------------------------------------------------------- surface sheets
 
 
+@dataclass
+class _Surface:
+    """The per-face arrays the classification reads, fetched from the trimesh once.
+
+    Every trimesh property access re-hashes the mesh to validate its cache; the classification
+    reads them dozens of times per fragment. The values are trimesh's own.
+    """
+
+    faces: np.ndarray
+    triangles: np.ndarray
+    normals: np.ndarray
+    area: np.ndarray
+    mesh: trimesh.Trimesh
+    _adjacency: np.ndarray | None = None
+
+    @staticmethod
+    def of(mesh: trimesh.Trimesh) -> _Surface:
+        return _Surface(np.asarray(mesh.faces), np.asarray(mesh.triangles), np.asarray(mesh.face_normals),
+                        np.asarray(mesh.area_faces), mesh)
+
+    def adjacency(self) -> np.ndarray:
+        """Pairs of faces sharing an edge: the pairs trimesh's ``face_adjacency`` lists (in another
+        order, which nothing here depends on)."""
+        if self._adjacency is None:
+            self._adjacency = _edge_mates(self.faces)
+            if self._adjacency is None:  # not a closed oriented manifold: trimesh's grouping decides
+                self._adjacency = np.asarray(self.mesh.face_adjacency)
+        return self._adjacency
+
+
+def _edge_mates(faces: np.ndarray) -> np.ndarray | None:
+    """Face pairs across every edge of a closed, consistently wound mesh (each directed edge
+    (a, b) has exactly one reverse (b, a)); None for any other mesh."""
+    if len(faces) == 0:
+        return None
+    n_v = int(faces.max()) + 1
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+    key = directed[:, 0] * n_v + directed[:, 1]
+    order = np.argsort(key)
+    sorted_key = key[order]
+    if np.any(sorted_key[1:] == sorted_key[:-1]) or np.any(directed[:, 0] == directed[:, 1]):
+        return None
+    reverse = directed[:, 1] * n_v + directed[:, 0]
+    pos = np.minimum(np.searchsorted(sorted_key, reverse), len(key) - 1)
+    if not np.array_equal(sorted_key[pos], reverse):
+        return None
+    owner = np.repeat(np.arange(len(faces)), 3)
+    once = directed[:, 0] < directed[:, 1]
+    pairs = np.column_stack([owner[once], owner[order[pos]][once]])
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return np.sort(pairs, axis=1)
+
+
 def smooth_sheets(mesh: trimesh.Trimesh, face_mask: np.ndarray, max_angle_deg: float = 30.0) -> list[np.ndarray]:
     """Group the masked faces into smooth connected sheets (face index arrays, largest first)."""
+    return _smooth_sheets(_Surface.of(mesh), face_mask, max_angle_deg)
+
+
+def _smooth_sheets(surf: _Surface, face_mask: np.ndarray, max_angle_deg: float) -> list[np.ndarray]:
     mask = np.asarray(face_mask, dtype=bool)
     idx = np.flatnonzero(mask)
     if len(idx) == 0:
         return []
-    adj = mesh.face_adjacency
-    keep = (mesh.face_adjacency_angles < np.radians(max_angle_deg)) & mask[adj[:, 0]] & mask[adj[:, 1]]
-    adj = adj[keep]
-    n = len(mesh.faces)
+    adj = surf.adjacency()
+    adj = adj[mask[adj[:, 0]] & mask[adj[:, 1]]]
+    # trimesh's face_adjacency_angles: arccos of the clipped dot of the two unit normals.
+    angles = trimesh.geometry.vector_angle(surf.normals[adj]) if len(adj) else np.zeros(0)
+    adj = adj[angles < np.radians(max_angle_deg)]
+    n = len(surf.faces)
     graph = coo_matrix((np.ones(len(adj)), (adj[:, 0], adj[:, 1])), shape=(n, n))
     _, comp = connected_components(graph, directed=False)
-    groups: dict[int, list[int]] = {}
-    for f in idx:
-        groups.setdefault(int(comp[f]), []).append(int(f))
-    area = mesh.area_faces
-    sheets = [np.array(g) for g in groups.values()]
-    sheets.sort(key=lambda g: -float(area[g].sum()))
-    return sheets
+    # Sheets keyed by component in order of their first masked face, then sorted by area
+    # (stable, so equal areas keep that order).
+    labels = comp[idx]
+    uniq, first = np.unique(labels, return_index=True)
+    by_first = uniq[np.argsort(first)]
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], by_first)
+    ends = np.searchsorted(labels[order], by_first, side="right")
+    sheets = [idx[order[b:e]] for b, e in zip(bounds, ends, strict=True)]
+    sheet_area = [float(surf.area[g].sum()) for g in sheets]
+    rank = sorted(range(len(sheets)), key=lambda i: -sheet_area[i])
+    return [sheets[i] for i in rank]
 
 
-def _sheet_points(mesh: trimesh.Trimesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _sheet_points(surf: _Surface, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Deterministic samples of a sheet: face centroids and edge midpoints, with face normals.
 
     Vertices alone sit only on the sheet's boundary for long revolved facets; centroids and
     midpoints spread the samples over the patch without any random state.
     """
-    tri = mesh.triangles[faces]
-    nrm = mesh.face_normals[faces]
-    area = mesh.area_faces[faces]
+    tri = surf.triangles[faces]
+    nrm = surf.normals[faces]
+    area = surf.area[faces]
     mids = [tri.mean(axis=1), 0.5 * (tri[:, 0] + tri[:, 1]), 0.5 * (tri[:, 1] + tri[:, 2]),
             0.5 * (tri[:, 2] + tri[:, 0])]
     pts = np.vstack(mids)
@@ -391,12 +473,38 @@ class SheetFit:
 
 def fit_sheet(mesh: trimesh.Trimesh, faces: np.ndarray, curved_rmse: float) -> SheetFit:
     """Classify one sheet as flat, cylinder, sphere or free-form by least-squares fits."""
-    pts, nrm, w = _sheet_points(mesh, faces)
-    area = float(mesh.area_faces[faces].sum())
+    return _fit_sheet(_Surface.of(mesh), faces, curved_rmse, defer_sphere=False)[0]
+
+
+class _PendingSphere:
+    """A sheet whose cylinder fit already makes it curved: the sphere fit, run only if the
+    sphere-or-cylinder question can change the answer (see classify_shape)."""
+
+    def __init__(self, pts: np.ndarray, cylinder: SheetFit) -> None:
+        self.pts, self.cylinder = pts, cylinder
+
+    def resolve(self) -> SheetFit:
+        best = self.cylinder
+        try:
+            _, r_sph, sph_rmse = fit_sphere(self.pts)
+            if r_sph <= _MAX_CURVED_RADIUS and sph_rmse < best.rmse:
+                best = SheetFit("sphere", best.area, sph_rmse)
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+        return best
+
+
+def _fit_sheet(surf: _Surface, faces: np.ndarray, curved_rmse: float, defer_sphere: bool
+               ) -> tuple[SheetFit, _PendingSphere | None]:
+    """fit_sheet's fit; with `defer_sphere`, a sheet the cylinder already makes curved comes back
+    as that cylinder fit plus the sphere fit still to run (which can only turn it into a sphere,
+    still curved)."""
+    pts, nrm, w = _sheet_points(surf, faces)
+    area = float(surf.area[faces].sum())
     _, _, plane_rmse = fit_plane(pts)
     if plane_rmse <= 0.1 * curved_rmse:
         # Flat to well within the tolerance: no curved model can be "clearly better".
-        return SheetFit("flat", area, plane_rmse)
+        return SheetFit("flat", area, plane_rmse), None
     best = SheetFit("free", area, np.inf)
     if len(faces) >= 3:
         try:
@@ -405,18 +513,20 @@ def fit_sheet(mesh: trimesh.Trimesh, faces: np.ndarray, curved_rmse: float) -> S
                 best = SheetFit("cylinder", area, cyl_rmse, axis)
         except (np.linalg.LinAlgError, ValueError):
             pass
-        try:
-            _, r_sph, sph_rmse = fit_sphere(pts)
-            if r_sph <= _MAX_CURVED_RADIUS and sph_rmse < best.rmse:
-                best = SheetFit("sphere", area, sph_rmse)
-        except (np.linalg.LinAlgError, ValueError):
-            pass
+        pending = _PendingSphere(pts, best)
+        if defer_sphere and _is_curved(best, plane_rmse, curved_rmse):
+            return best, pending
+        best = pending.resolve()
     # Curved only if curvature explains the sheet clearly better than a plane does.
-    if best.rmse <= curved_rmse and best.rmse < 0.5 * plane_rmse:
-        return best
+    if _is_curved(best, plane_rmse, curved_rmse):
+        return best, None
     if plane_rmse <= curved_rmse:
-        return SheetFit("flat", area, plane_rmse)
-    return SheetFit("free", area, min(plane_rmse, best.rmse))
+        return SheetFit("flat", area, plane_rmse), None
+    return SheetFit("free", area, min(plane_rmse, best.rmse)), None
+
+
+def _is_curved(best: SheetFit, plane_rmse: float, curved_rmse: float) -> bool:
+    return best.rmse <= curved_rmse and best.rmse < 0.5 * plane_rmse
 
 
 # --------------------------------------------------------------------------- planar test
@@ -426,16 +536,20 @@ def planar_area_fraction(
     mesh: trimesh.Trimesh, tol: float = 0.001, face_mask: np.ndarray | None = None, iterations: int = 3
 ) -> float:
     """Fraction of the (masked) area lying within `tol` of the slab's front or back plane."""
-    mask = np.ones(len(mesh.faces), bool) if face_mask is None else np.asarray(face_mask, bool)
-    area = mesh.area_faces
+    return _planar_area_fraction(_Surface.of(mesh), tol, face_mask, iterations)
+
+
+def _planar_area_fraction(surf: _Surface, tol: float, face_mask: np.ndarray | None, iterations: int) -> float:
+    mask = np.ones(len(surf.faces), bool) if face_mask is None else np.asarray(face_mask, bool)
+    area = surf.area
     total = float(area[mask].sum())
     if total <= 0.0:
         return 0.0
-    normals = mesh.face_normals
+    normals = surf.normals
     # Dominant normal direction of the slab (front and back normals are +-n, both count).
     scatter = (normals[mask] * area[mask, None]).T @ normals[mask]
     n_dom = np.linalg.eigh(scatter)[1][:, -1]
-    tri = mesh.triangles
+    tri = surf.triangles
     fitted = 0.0
     for sign in (1.0, -1.0):
         side = mask & (sign * (normals @ n_dom) > np.cos(np.radians(30.0)))
@@ -475,23 +589,35 @@ def classify_shape(
         raise ValueError(f"area_basis: expected 'intact' or 'total', got {area_basis!r}")
     if not intact.any():
         return IRREGULAR
+    surf = _Surface.of(mesh)
     basis = intact if area_basis == "intact" else None
-    if planar_area_fraction(mesh, planar_tol, basis) >= planar_fraction:
+    if _planar_area_fraction(surf, planar_tol, basis, 3) >= planar_fraction:
         return PLANAR
-    sheets = smooth_sheets(mesh, intact, sheet_angle_deg)
-    intact_area = float(mesh.area_faces[intact].sum())
-    fits: list[SheetFit] = []
+    sheets = _smooth_sheets(surf, intact, sheet_angle_deg)
+    intact_area = float(surf.area[intact].sum())
+    fits: list[tuple[SheetFit, _PendingSphere | None]] = []
     for s in sheets:
-        if mesh.area_faces[s].sum() < min_sheet_fraction * intact_area:
+        if surf.area[s].sum() < min_sheet_fraction * intact_area:
             continue
-        fit = fit_sheet(mesh, s, curved_rmse)
+        fit, pending = _fit_sheet(surf, s, curved_rmse, defer_sphere=True)
         if fit.kind not in ("cylinder", "sphere"):
             return IRREGULAR  # one sheet that is not curved settles it; skip fitting the rest
-        fits.append(fit)
+        fits.append((fit, pending))
     if not fits:
         return IRREGULAR
-    axes = [f.axis for f in fits if f.kind == "cylinder" and f.axis is not None]
+    # A deferred sheet is a cylinder unless its sphere fit is better; that only matters for the
+    # axis test below. If every axis that may take part is within the limit of every other, any
+    # subset passes and no sphere fit is needed; otherwise run them and test as before.
+    maybe = [f.axis for f, _ in fits if f.kind == "cylinder" and f.axis is not None]
+    if any(p is not None for _, p in fits) and not all(
+            _axis_angle_deg(a, b) <= _MAX_AXIS_ANGLE_DEG for i, a in enumerate(maybe) for b in maybe[:i]):
+        fits = [(p.resolve() if p is not None else f, None) for f, p in fits]
+    axes = [f.axis for f, _ in fits if f.kind == "cylinder" and f.axis is not None]
     for a in axes[1:]:
-        if np.degrees(np.arccos(min(1.0, abs(float(a @ axes[0]))))) > _MAX_AXIS_ANGLE_DEG:
+        if _axis_angle_deg(a, axes[0]) > _MAX_AXIS_ANGLE_DEG:
             return IRREGULAR
     return CURVED
+
+
+def _axis_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(min(1.0, abs(float(a @ b))))))
