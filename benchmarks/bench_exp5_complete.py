@@ -52,7 +52,7 @@ from simworld.scenes import (  # noqa: E402
     gt_pair_transform,
     pose_error,
     sample_edge_profiles,
-    true_neighbours,
+    shared_outline_mm,
     vision_contour,
 )
 
@@ -62,6 +62,11 @@ PAPER = {"total_range": [0.852, 0.892],
                   "plastic": [0.846, 0.870, 0.936, 0.869], "colorless_crystal": [0.887, 0.884, 0.906, 0.890]},
          "columns": ["edge", "gradient", "height", "total"]}
 ROT_TOL, TRANS_TOL = 2.0, 1.0
+# Pairs by the outline they share in the intact object: mates share a break of at least MATE_MM (the
+# pairs the matcher must find); strangers under STRANGER_MM (at most a point at a corner). Between the
+# two lie near-mates, which meet over a few mm, across a dish's wall or a corner: they do have
+# complementary faces there, so counting them as false pairs would charge the score for finding them.
+MATE_MM, STRANGER_MM = 8.0, 1.0
 
 
 def _mean(xs: list[float | None]) -> float | None:
@@ -96,17 +101,17 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dic
     t0 = time.perf_counter()
     pairs = compute_pair_matches(contours, None, None, use, faces)
     pair_s = (time.perf_counter() - t0) / max(len(pairs), 1)
-    neighbours = set(true_neighbours(obj.fragments))
+    shared = shared_outline_mm(obj.fragments)
     rows, false_totals, false_terms = [], [], []
     for (a, b), m in sorted(pairs.items()):
-        if (a, b) not in neighbours:
+        if shared[(a, b)] < MATE_MM:
             false_totals.append(m.scores.total if m.accepted else 0.0)
-            false_terms.append(_terms(m))
+            false_terms.append({**_terms(m), "shared_mm": shared[(a, b)]})
             continue
         r, t = pose_error(m.transform, gt_pair_transform(frags[a], frags[b]), frags[b])
         rows.append({"a": a, "b": b, "accepted": m.accepted, "edge": m.scores.edge, "gradient": m.scores.grad,
                      "height": m.scores.height, "total": m.scores.total, "coverage": m.scores.coverage,
-                     "face": m.scores.face, "terms": _terms(m),
+                     "face": m.scores.face, "terms": _terms(m), "shared_mm": shared[(a, b)],
                      "rot_err_deg": r, "trans_err_mm": t, "correct": bool(r <= ROT_TOL and t <= TRANS_TOL)})
     plan = plan_assembly(contours, pairs, None, None, use)
     gt = {f.id: f.gt_pose for f in obj.fragments}
@@ -136,6 +141,34 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dic
     }, plan, best
 
 
+def _run_blocks(entry: dict) -> list[dict]:
+    """The per-run result blocks of an object's entry, clean and noisy masks."""
+    blocks = [entry[r] for r in ALL_RUNS if r in entry]
+    return blocks + [entry["degraded_masks"][r] for r in ALL_RUNS if r in entry.get("degraded_masks", {})]
+
+
+def _needs_labels(entry: dict) -> bool:
+    return any("shared_mm" not in row for b in _run_blocks(entry) for row in b["pairs"] + b["false_pair_terms"])
+
+
+def _label_resumed(entry: dict, obj: SimObject) -> None:
+    """Add the shared outline length to each pair of a checkpoint written before pairs carried it.
+
+    Geometry only (the object is rebuilt from its own seeded stream): the matches are the checkpoint's.
+    False pairs were stored in sorted pair order, which is the order of the non-mates here.
+    """
+    shared = shared_outline_mm(obj.fragments)
+    others = [mm for mm in shared.values() if mm < MATE_MM]
+    for block in _run_blocks(entry):
+        if len(block["false_pair_terms"]) != len(others):
+            raise SystemExit(f"error: checkpoint of {obj.name}: {len(block['false_pair_terms'])} false pairs, "
+                             f"the object has {len(others)}; delete the checkpoint to recompute it")
+        for row in block["pairs"]:
+            row["shared_mm"] = shared[(row["a"], row["b"])]
+        for t, mm in zip(block["false_pair_terms"], others, strict=True):
+            t["shared_mm"] = mm
+
+
 def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.random.Generator,
                   faces: dict | None = None, wanted: list[str] | tuple[str, ...] = ALL_RUNS) -> dict:
     """The runs again with segmentation-like visual masks; the presses (and their pose errors) are kept."""
@@ -159,20 +192,37 @@ def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.rando
     return out
 
 
-def _auc_block(results: list[tuple[int, dict]]) -> dict:
+def _auc_block(results: list[tuple[int, dict]], positives: str = "mates", negatives: str = "false") -> dict:
     """ROC AUC of true pairs against false pairs, per score term, pooled over objects (bootstrap by object).
 
     True pairs are scored at the transform the matcher returned for them, false pairs at theirs: the
-    question is whether the score the planner sees tells a mate from a stranger.
+    question is whether the score the planner sees tells a mate from a stranger. ``positives``:
+    "mates" (every pair sharing >= MATE_MM) or "right_mates" (those the matcher also put within
+    tolerance: the score's separation where the search found the pose). ``negatives``: "false" (every
+    other pair, near-mates included) or "strangers" (pairs sharing < STRANGER_MM).
     """
     rng = np.random.default_rng(0)
     out = {}
     for term in TERMS:
-        pos = [(oi, r["terms"][term]) for oi, res in results for r in res["pairs"] if r["terms"][term] is not None]
-        neg = [(oi, t[term]) for oi, res in results for t in res["false_pair_terms"] if t[term] is not None]
+        pos = [(oi, r["terms"][term]) for oi, res in results for r in res["pairs"]
+               if r["terms"][term] is not None and (positives == "mates" or r["correct"])]
+        neg = [(oi, t[term]) for oi, res in results for t in res["false_pair_terms"]
+               if t[term] is not None and (negatives == "false" or t["shared_mm"] < STRANGER_MM)]
         if pos and neg:
             out[term] = bootstrap_auc(pos, neg, rng)
     return out
+
+
+def _auc_summary(rows: list[dict]) -> dict:
+    """The AUC blocks of one run: against every other pair (as before), against strangers only, and for
+    the mates the matcher placed right against strangers; with the near-mates' count and mean score."""
+    res = list(enumerate(rows))
+    near = [t["total"] for r in rows for t in r["false_pair_terms"] if t["shared_mm"] >= STRANGER_MM]
+    return {"auc_true_vs_false_pairs": _auc_block(res),
+            "auc_mates_vs_strangers": _auc_block(res, negatives="strangers"),
+            "auc_right_mates_vs_strangers": _auc_block(res, positives="right_mates", negatives="strangers"),
+            "near_mates": {"n": len(near), "mean_total": _mean(near),
+                           "definition": f"{STRANGER_MM} <= shared outline < {MATE_MM} mm"}}
 
 
 def _run_summary(rows: list[dict]) -> dict:
@@ -255,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
         done = parts.load(k)
         if done is not None:  # finished by an earlier, interrupted run with the same settings
             per_object[name], tile = done
+            if _needs_labels(per_object[name]):
+                _label_resumed(per_object[name], break_object(name, kind, material, np.random.default_rng(
+                    [args.seed, k]), "complete", args.mm_per_px, pieces))
             if tile is not None and len(tiles) < 10:
                 tiles.append(tile)
             print(f"[{k + 1}/{n_obj}] {name}: resumed", flush=True)
@@ -339,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
     for run in runs:
         rows = [o[run] for o in objs]
         summary[run] = _run_summary(rows)
-        summary[run]["auc_true_vs_false_pairs"] = _auc_block(list(enumerate(rows)))
+        summary[run].update(_auc_summary(rows))
         summary[run]["placements_on_consistent_loops"] = _pool_verification(
             [r["placements_on_consistent_loops"] for r in rows])
     if args.mask_noise_mm > 0:
@@ -347,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
         for run in runs:
             rows = [o["degraded_masks"][run] for o in objs]
             summary["degraded_masks"][run] = _run_summary(rows)
-            summary["degraded_masks"][run]["auc_true_vs_false_pairs"] = _auc_block(list(enumerate(rows)))
+            summary["degraded_masks"][run].update(_auc_summary(rows))
     figures = {
         "seed": args.seed, "mask_noise_mm": args.mask_noise_mm, "quick": args.quick, "mm_per_px": args.mm_per_px,
         "objects": n_obj, "kinds": kinds,

@@ -450,21 +450,30 @@ def vision_contour(frag: SimFragment, spacing_mm: float = 0.5) -> tuple[FusedCon
     return FusedContour.from_points(pts), frag.fracture_flags(pts)
 
 
-def true_neighbours(frags: Sequence[SimFragment], tol_mm: float = 1.0,
-                    min_shared_mm: float = 8.0) -> list[tuple[str, str]]:
-    """Pairs of fragments (ids sorted) whose outlines touch in the object frame over >= min_shared_mm."""
+def shared_outline_mm(frags: Sequence[SimFragment], tol_mm: float = 1.0) -> dict[tuple[str, str], float]:
+    """Every pair of fragments (ids sorted) with the length of outline they share in the object frame (mm).
+
+    A point of one outline within ``tol_mm`` of the other's counts, on a 0.5 mm resampling; 0 for pairs
+    that do not touch. The length grades the pair: long shared breaks make mates, a few mm a pair that
+    meets across a thin wall or at a corner, none strangers.
+    """
     from scipy.spatial import cKDTree
 
     world = {f.id: apply_transform(f.gt_pose, f.contour_mm(0.5)) for f in frags}
     ids = sorted(world)
-    out = []
+    out = {}
     for i, a in enumerate(ids):
         tree = cKDTree(world[a])
         for b in ids[i + 1:]:
             d, _ = tree.query(world[b], k=1)
-            if (d < tol_mm).sum() * 0.5 >= min_shared_mm:
-                out.append((a, b))
+            out[(a, b)] = float((d < tol_mm).sum() * 0.5)
     return out
+
+
+def true_neighbours(frags: Sequence[SimFragment], tol_mm: float = 1.0,
+                    min_shared_mm: float = 8.0) -> list[tuple[str, str]]:
+    """Pairs of fragments (ids sorted) whose outlines touch in the object frame over >= min_shared_mm."""
+    return [pair for pair, mm in shared_outline_mm(frags, tol_mm).items() if mm >= min_shared_mm]
 
 
 def gt_pair_transform(a: SimFragment, b: SimFragment) -> np.ndarray:
@@ -484,4 +493,4 @@ def pose_error(T_est: np.ndarray, T_true: np.ndarray, frag: SimFragment) -> tupl
 __all__ = ["FLAT_RANGES", "MATERIAL_MODELS", "MaterialModel", "SimFragment", "SimObject", "TactileSampling",
            "gt_pair_transform", "pose_error",
            "break_object", "choose_rest", "degrade_mask", "fused_contour", "place_fragment", "render_silhouette",
-           "replace_on_table", "sample_edge_profiles", "true_neighbours", "vision_contour"]
+           "replace_on_table", "sample_edge_profiles", "shared_outline_mm", "true_neighbours", "vision_contour"]

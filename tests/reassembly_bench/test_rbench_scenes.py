@@ -13,6 +13,7 @@ from simworld.scenes import (
     render_silhouette,
     replace_on_table,
     sample_edge_profiles,
+    shared_outline_mm,
     true_neighbours,
 )
 
@@ -47,6 +48,23 @@ def test_neighbours_and_pair_transform(pane) -> None:
     a, b = frags[nb[0][0]], frags[nb[0][1]]
     T = gt_pair_transform(a, b)
     assert np.allclose(a.gt_pose @ T, b.gt_pose)
+
+
+def test_shared_outline_grades_every_pair(pane) -> None:
+    shared = shared_outline_mm(pane.fragments)
+    ids = sorted(f.id for f in pane.fragments)
+    assert list(shared) == [(a, b) for i, a in enumerate(ids) for b in ids[i + 1:]]  # every pair, sorted
+    assert true_neighbours(pane.fragments) == [p for p, mm in shared.items() if mm >= 8.0]
+    # A mate's shared length is about its break: at most the shorter outline, well above the 8 mm floor here.
+    lengths = {f.id: len(f.contour_mm(0.5)) * 0.5 for f in pane.fragments}
+    for (a, b), mm in shared.items():
+        assert 0.0 <= mm <= min(lengths[a], lengths[b]) + 1.0
+    # Moving one fragment far away leaves it sharing nothing with anyone.
+    from dataclasses import replace
+    far = pane.fragments[0]
+    moved = replace(far, gt_pose=np.array([[1, 0, 1e4], [0, 1, 0], [0, 0, 1]], float) @ far.gt_pose)
+    apart = shared_outline_mm([moved, *pane.fragments[1:]])
+    assert all(mm == 0.0 for pair, mm in apart.items() if far.id in pair)
 
 
 def test_replace_on_table_keeps_ground_truth(pane) -> None:
