@@ -326,22 +326,30 @@ def fit_cylinder(
         axis /= np.linalg.norm(axis)
         return c0 + x[2] * e1 + x[3] * e2, axis
 
+    memo: dict[str, object] = {}
+
+    def geometry(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, radial vectors, radial distances) at x. MINPACK asks for the Jacobian at the point
+        whose residuals it has just taken, so the two share this work."""
+        key = x.tobytes()
+        if memo.get("key") != key:
+            c, axis = unpack(x)
+            d = pts - c
+            t = d @ axis
+            radial = d - np.outer(t, axis)
+            memo.update(key=key, value=(t, radial, np.linalg.norm(radial, axis=1)))
+        return memo["value"]  # type: ignore[return-value]
+
     def resid(x: np.ndarray) -> np.ndarray:
-        c, axis = unpack(x)
-        d = pts - c
-        radial = d - np.outer(d @ axis, axis)
-        return np.linalg.norm(radial, axis=1) - x[4]
+        return geometry(x)[2] - x[4]
 
     def jac(x: np.ndarray) -> np.ndarray:
         # Analytic: with rho the radial vector (perpendicular to the axis), t = d.axis and
         # raw = a0 + x0 e1 + x1 e2, dr/dx0 = -t (rho^.e1)/|raw|, dr/dx2 = -(rho^.e1), dr/dx4 = -1
         # (finite differences cost five residual calls per step and were most of the fit).
         raw = a0 + x[0] * e1 + x[1] * e2
-        c, axis = unpack(x)
-        d = pts - c
-        t = d @ axis
-        radial = d - np.outer(t, axis)
-        unit = radial / np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-12)
+        t, radial, dist = geometry(x)
+        unit = radial / np.maximum(dist[:, None], 1e-12)
         u1, u2 = unit @ e1, unit @ e2
         scale = -t / np.linalg.norm(raw)
         return np.column_stack([scale * u1, scale * u2, -u1, -u2, -np.ones(len(pts))])
