@@ -37,16 +37,19 @@ from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeT
 _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
 
 
-def _fill_stack(polygons: list[np.ndarray] | np.ndarray, size: int, origin: np.ndarray, px: float) -> np.ndarray:
-    """``batch_rasterize`` as a (k, size, size) uint8 stack of 0/1 (callers that want counts or float32 skip bool).
+def _fill_stack(polygons: list[np.ndarray] | np.ndarray, size: int, origin: np.ndarray,
+                px: float) -> tuple[np.ndarray, np.ndarray]:
+    """``batch_rasterize`` as a (k, size, size) uint8 stack of 0/1, and each raster's cell count.
 
-    ``polygons`` may be a (k, n, 2) array: equal-length polygons (every template and every posed query)
-    need no concatenation or split.
+    uint8, not bool: the callers want counts and float32 products. ``polygons`` may be a (k, n, 2)
+    array: equal-length polygons (every template and every posed query) need no concatenation or split.
+    The counts come from the whole contiguous canvas (its two pad rows per tile are empty): counting
+    on the (k, size, size) view would copy it first.
     """
     k = len(polygons)
     out = np.zeros((k, size + 2, size), np.uint8)
     if k == 0:
-        return out[:, :size]
+        return out[:, :size], np.zeros(0, np.int64)
     if isinstance(polygons, np.ndarray):
         n = polygons.shape[1]
         lengths = np.full(k, n)
@@ -73,7 +76,7 @@ def _fill_stack(polygons: list[np.ndarray] | np.ndarray, size: int, origin: np.n
         cv2.fillPoly(tile, [pix[starts[i]:starts[i] + lengths[i]].reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8,
                      shift=_SHIFT)
         out[i, :size] = tile
-    return out[:, :size]
+    return out[:, :size], out.reshape(k, -1).sum(axis=1, dtype=np.int64)
 
 
 def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, px: float) -> np.ndarray:
@@ -85,7 +88,7 @@ def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, p
     leave its tile is filled on its own tile instead: on the canvas it would spill into its
     neighbour where the per-polygon call clips it.
     """
-    return _fill_stack(polygons, size, origin, px).astype(bool)
+    return _fill_stack(polygons, size, origin, px)[0].astype(bool)
 
 
 def pose_all(transforms: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -185,20 +188,20 @@ class IndexedSweep(RotationSweep):
         self._set_grid(query, cfg)
         g = cfg.grid_size
         posed = pose_all(_sweep_transforms(cfg.angle_step_deg, cfg.allow_mirror), query.points)
-        rasters = _fill_stack(posed, g, self.origin, self.px)
+        rasters, counts = _fill_stack(posed, g, self.origin, self.px)
         self._q_rasters = rasters
         # Exact integer counts, as float32 like the parent's Q.sum(axis=1).
-        self.q_area = np.count_nonzero(rasters.reshape(len(rasters), -1), axis=1).astype(np.float32)
+        self.q_area = counts.astype(np.float32)
         # Cells no query raster covers contribute exact zeros to every intersection: only the bounding
         # box of the covered cells enters the product (a slice, cheaper to take than the exact set).
-        rows, cols = np.nonzero(rasters.any(axis=0))
+        rows, cols = np.nonzero(rasters.max(axis=0))
         self._box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)) if len(rows) else \
             (slice(0, 0), slice(0, 0))
-        self._Q_box = rasters[:, self._box[0], self._box[1]].reshape(len(rasters), -1).astype(np.float32)
+        self._Q_box = rasters[:, self._box[0], self._box[1]].astype(np.float32).reshape(len(rasters), -1)
         # Fine-angle poses and rasters, shared by the targets of this query (their peaks often coincide).
         self._fine_pose_cache: dict[tuple[bool, int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._fine_raster: dict[tuple[bool, int, int], tuple[np.ndarray, float]] = {}
-        self._last: tuple[dict[int, int], list[ShapeTemplate], np.ndarray, np.ndarray] | None = None
+        self._last: tuple[dict[int, int], list[ShapeTemplate], np.ndarray, np.ndarray, np.ndarray] | None = None
         self._offsets = np.radians(np.arange(-cfg.angle_step_deg, cfg.angle_step_deg + 1e-9, cfg.fine_step_deg))
 
     @property
@@ -213,15 +216,14 @@ class IndexedSweep(RotationSweep):
         g = self.cfg.grid_size
         pts = [t.points for t in targets]
         same = all(len(p) == len(pts[0]) for p in pts)
-        R = _fill_stack(np.stack(pts) if same else pts, g, self.origin, self.px)
+        R, counts = _fill_stack(np.stack(pts) if same else pts, g, self.origin, self.px)
         # Intersections are integer counts below 2**24: exact in float32 whatever the summation order.
-        box = R[:, self._box[0], self._box[1]].reshape(len(targets), -1)
-        inter = self._Q_box @ box.T.astype(np.float32)
-        counts = np.count_nonzero(R.reshape(len(targets), -1), axis=1).astype(np.float32)
-        areas = np.maximum(np.array([t.area for t in targets]) / self.px**2, counts)
+        box = R[:, self._box[0], self._box[1]].astype(np.float32).reshape(len(targets), -1)
+        inter = self._Q_box @ box.T
+        areas = np.maximum(np.array([t.area for t in targets]) / self.px**2, counts.astype(np.float32))
         ious = inter / np.maximum(self.q_area[:, None] + areas[None, :] - inter, 1e-9)
-        # Kept for align(): the same target raster and the same coarse intersection counts.
-        self._last = ({id(t): i for i, t in enumerate(targets)}, targets, R, inter)
+        # Kept for align(): the same target raster, cell count and coarse intersection counts.
+        self._last = ({id(t): i for i, t in enumerate(targets)}, targets, R, counts, inter)
         return ious.max(axis=0)
 
     def _fine_pose(self, mirror: bool, k: int, j: int) -> tuple[np.ndarray, np.ndarray]:
@@ -251,12 +253,12 @@ class IndexedSweep(RotationSweep):
         last = self._last
         i_last = None if last is None else last[0].get(id(target))
         if i_last is not None and last[1][i_last] is target:
-            t_raster = last[2][i_last]
-            inter = last[3][:, i_last]
+            t_raster, t_count, inter = last[2][i_last], last[3][i_last], last[4][:, i_last]
         else:
-            t_raster = _fill_stack([target.points], g, self.origin, self.px)[0]
+            rasters, counts = _fill_stack([target.points], g, self.origin, self.px)
+            t_raster, t_count = rasters[0], counts[0]
             inter = self._Q_box @ t_raster[self._box[0], self._box[1]].ravel().astype(np.float32)
-        t_area_px = max(target.area / self.px**2, float(np.count_nonzero(t_raster)))
+        t_area_px = max(target.area / self.px**2, float(t_count))
         ious = inter / np.maximum(self.q_area + t_area_px - inter, 1e-9)
         na = len(self.angles)
         peaks: list[list[tuple[bool, int, int]]] = []  # the fine angles of each peak, in the parent's order
@@ -268,8 +270,7 @@ class IndexedSweep(RotationSweep):
         keys = [key for peak in peaks for key in peak]
         todo = [key for key in keys if key not in self._fine_raster]
         if todo:
-            filled = _fill_stack(np.stack([self._fine_pose(*key)[1] for key in todo]), g, self.origin, self.px)
-            counts = np.count_nonzero(filled.reshape(len(todo), -1), axis=1)
+            filled, counts = _fill_stack(np.stack([self._fine_pose(*key)[1] for key in todo]), g, self.origin, self.px)
             for key, raster, c in zip(todo, filled, counts, strict=True):
                 self._fine_raster[key] = (raster, float(c))
         q = np.stack([self._fine_raster[key][0] for key in keys])
@@ -299,9 +300,9 @@ class IndexedSweep(RotationSweep):
             T2 = icp_refine(self.query.points, target, T, max(4.0 * ch, 1e-6))
             posed = apply_transform(T2, self.query.points)
             ch2 = chamfer_dense(posed, target.points)
-            q = _fill_stack([posed], self.cfg.grid_size, self.origin, self.px)[0]
-            inter = float(np.count_nonzero(q & t_raster))
-            union = float(np.count_nonzero(q)) + t_area_px - inter
+            rasters, counts = _fill_stack([posed], self.cfg.grid_size, self.origin, self.px)
+            inter = float(np.count_nonzero(rasters[0] & t_raster))
+            union = float(counts[0]) + t_area_px - inter
             i2 = inter / union if union > 0 else 0.0
             s2 = combined_score(i2, ch2, self.cfg)
             if s2 >= s:
