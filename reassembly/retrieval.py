@@ -21,7 +21,7 @@ from reassembly import _validate as v
 from reassembly.database import FragmentDB
 from reassembly.descriptors import contour_descriptor
 from reassembly.geometry import mask_to_contour
-from reassembly.retrieval_index import IndexedSweep, index_for
+from reassembly.retrieval_index import IndexedSweep, index_for, single_threaded_blas
 from reassembly.shape_align import AlignConfig, RotationSweep, ShapeTemplate
 from reassembly.types import MATERIALS
 
@@ -111,6 +111,12 @@ class Retriever:
         return self.query_contour(outline * mm_per_px, material)
 
     def query_contour(self, contour_mm: np.ndarray, material: str | None = None) -> RetrievalResult:
+        if not self.use_index:
+            return self._query_contour(contour_mm, material)
+        with single_threaded_blas():  # see there: spinning BLAS workers cost more than they save here
+            return self._query_contour(contour_mm, material)
+
+    def _query_contour(self, contour_mm: np.ndarray, material: str | None) -> RetrievalResult:
         cfg = self.cfg
         if material is not None and material not in MATERIALS:
             raise ValueError(f"Retriever.query: material must be one of {MATERIALS}, got {material!r}")

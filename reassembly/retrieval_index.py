@@ -20,9 +20,14 @@ and by SQLite's scan order there; nothing else may differ, and the tests check t
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import functools
+import threading
 import weakref
 from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -35,6 +40,64 @@ from reassembly.icp import _point_to_line_step, point_normals
 from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate, combined_score
 
 _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
+
+
+def _find_openblas() -> tuple[Callable[[], int], Callable[[int], None]] | None:
+    """(get, set) of the thread count of the OpenBLAS numpy links against, or None where there is none.
+
+    Looked up in the libraries numpy's wheel bundles (``numpy.libs``) and, failing that, the process's
+    global symbols; the 64-bit-integer builds suffix their symbols with ``64_``.
+    """
+    candidates = [str(p) for p in (Path(np.__file__).parent.parent / "numpy.libs").glob("libopenblas*")]
+    for path in [*candidates, None]:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for suffix in ("64_", ""):
+            get = getattr(lib, f"openblas_get_num_threads{suffix}", None)
+            put = getattr(lib, f"openblas_set_num_threads{suffix}", None)
+            if get is not None and put is not None:
+                get.restype, put.argtypes = ctypes.c_int, [ctypes.c_int]
+                return get, put
+    return None
+
+
+_BLAS: tuple[Callable[[], int], Callable[[int], None]] | None | bool = False  # False: not looked up yet
+_BLAS_LOCK = threading.Lock()
+_BLAS_DEPTH = 0
+_BLAS_SAVED = 0
+
+
+@contextlib.contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """Run the block with numpy's OpenBLAS on one thread, restoring its count afterwards (nesting and
+    threads allowed: the outermost block restores).
+
+    Why: a query's only large product (the coarse IoU, ~3 ms) gains little from a second thread, and
+    OpenBLAS's idle workers spin after each call: on a busy two-core machine they take the core the
+    rest of the query needs (about twice the wall time per query measured under load, and twice the
+    CPU time when idle). The counts are integers, so the thread count cannot change a result.
+    """
+    global _BLAS, _BLAS_DEPTH, _BLAS_SAVED
+    with _BLAS_LOCK:
+        if _BLAS is False:
+            _BLAS = _find_openblas()
+        blas = _BLAS
+        if blas:
+            if _BLAS_DEPTH == 0:
+                _BLAS_SAVED = blas[0]()
+                if _BLAS_SAVED > 1:
+                    blas[1](1)
+            _BLAS_DEPTH += 1
+    try:
+        yield
+    finally:
+        if blas:
+            with _BLAS_LOCK:
+                _BLAS_DEPTH -= 1
+                if _BLAS_DEPTH == 0 and _BLAS_SAVED > 1:
+                    blas[1](_BLAS_SAVED)
 
 
 def _fill_stack(polygons: list[np.ndarray] | np.ndarray, size: int, origin: np.ndarray,
