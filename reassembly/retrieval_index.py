@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import functools
+import math
 import threading
 import weakref
 from collections import OrderedDict
@@ -36,7 +37,7 @@ from scipy.spatial.distance import cdist
 from reassembly.database import CandidateRow, FragmentDB
 from reassembly.descriptors import ShapeDescriptor
 from reassembly.geometry import apply_transform, make_transform, rotation_deg
-from reassembly.icp import _point_to_line_step, point_normals
+from reassembly.icp import point_normals
 from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate, combined_score
 
 _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
@@ -190,20 +191,38 @@ def _template_normals(target: ShapeTemplate) -> np.ndarray:
     return normals
 
 
+_RIDGE = 1e-9 * np.eye(3)  # icp._point_to_line_step's ridge, the same floats
+
+
+def _line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """``icp._point_to_line_step(src, dst, normals)``: the same operations on the same arrays, less overhead.
+
+    J is laid out as ``np.column_stack`` lays it out (C order), so ``J.T @ J`` is the same BLAS call.
+    """
+    J = np.empty((len(src), 3))
+    J[:, 0] = src[:, 0] * normals[:, 1] - src[:, 1] * normals[:, 0]
+    J[:, 1:] = normals
+    r = np.sum((dst - src) * normals, axis=1)
+    x = np.linalg.solve(J.T @ J + _RIDGE, J.T @ r)
+    cth, sth = np.cos(x[0]), np.sin(x[0])
+    return np.array([[cth, -sth, x[1]], [sth, cth, x[2]], [0.0, 0.0, 1.0]])
+
+
 def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dist: float, max_iter: int = 30,
                tol: float = 1e-7) -> np.ndarray:
     """The transform of ``icp.icp_2d(src, target.points, init, max_iter, tol, max_dist, target_tree=target.tree())``.
 
-    The same point-to-line iterations (``icp._point_to_line_step``) on the same correspondences: a
-    dense distance matrix replaces the bounded tree query (a point within ``max_dist`` has the same
-    nearest neighbour and distance either way; those beyond are dropped by both). Only exact ties
-    between two distinct nearest target points could pick another index; duplicated points carry
-    the same position and normal, so they give the same step.
+    The same point-to-line iterations on the same correspondences: a dense distance matrix replaces
+    the bounded tree query (a point within ``max_dist`` has the same nearest neighbour and distance
+    either way; those beyond are dropped by both). Only exact ties between two distinct nearest
+    target points could pick another index; duplicated points carry the same position and normal,
+    so they give the same step. ``_line_step`` mirrors ``icp._point_to_line_step``.
     """
     tgt = target.tree().data
     normals = _template_normals(target)
     T = np.asarray(init, dtype=float).copy()
-    rows = np.arange(len(src))
+    n = len(src)
+    rows = np.arange(n)
     prev = np.inf
     for _ in range(max_iter):
         moved = apply_transform(T, src)
@@ -214,13 +233,14 @@ def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dis
         n_in = int(np.count_nonzero(keep))
         if n_in < 3:
             break
-        if n_in == len(d):  # the common case: no masking copies (the same values either way)
-            step = _point_to_line_step(moved, tgt[idx], normals[idx])
-            rmse = float(np.sqrt(np.mean(d ** 2)))
+        if n_in == n:  # the common case: no masking copies (the same values either way)
+            step = _line_step(moved, tgt[idx], normals[idx])
         else:
+            d = d[keep]
             k = idx[keep]
-            step = _point_to_line_step(moved[keep], tgt[k], normals[k])
-            rmse = float(np.sqrt(np.mean(d[keep] ** 2)))
+            step = _line_step(moved[keep], tgt[k], normals[k])
+        # np.mean(d ** 2) is this pairwise sum divided by the count; both square roots are IEEE sqrt.
+        rmse = math.sqrt(float(np.add.reduce(d * d)) / n_in)
         T = step @ T
         if abs(prev - rmse) < tol and np.abs(step[:2, 2]).max() < 1e-6 and abs(step[1, 0]) < 1e-7:
             break
