@@ -106,51 +106,37 @@ def _fill_stack(polygons: list[np.ndarray] | np.ndarray, size: int, origin: np.n
     """``batch_rasterize`` as a (k, size, size) uint8 stack of 0/1, and each raster's cell count.
 
     uint8, not bool: the callers want counts and float32 products. ``polygons`` may be a (k, n, 2)
-    array: equal-length polygons (every template and every posed query) need no concatenation or split.
-    The counts come from the whole contiguous canvas (its two pad rows per tile are empty): counting
-    on the (k, size, size) view would copy it first.
+    array: equal-length polygons (every template and every posed query) need no concatenation.
     """
     k = len(polygons)
-    out = np.zeros((k, size + 2, size), np.uint8)
+    out = np.zeros((k, size, size), np.uint8)
     if k == 0:
-        return out[:, :size], np.zeros(0, np.int64)
+        return out, np.zeros(0, np.int64)
     if isinstance(polygons, np.ndarray):
-        n = polygons.shape[1]
-        lengths = np.full(k, n)
         pts = polygons.reshape(-1, 2).astype(float, copy=False)
     else:
-        lengths = np.array([len(p) for p in polygons])
         pts = np.concatenate([np.asarray(p, dtype=float) for p in polygons])
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    # rasterize's fixed-point vertices, for all polygons in one array operation (the same operations).
     pix = np.round((pts - np.asarray(origin, dtype=float)) / px * (1 << _SHIFT)).astype(np.int32)
-    y_lo, y_hi = np.minimum.reduceat(pix[:, 1], starts), np.maximum.reduceat(pix[:, 1], starts)
-    inside = (y_lo >= 0) & (y_hi <= (size - 1) << _SHIFT)
-    shifted = pix.copy()
-    # Whole pixels in fixed point: moving a polygon down by tile rows does not change its fill.
-    shifted[:, 1] += np.repeat(np.arange(k, dtype=np.int32) * ((size + 2) << _SHIFT), lengths)
     if isinstance(polygons, np.ndarray):
-        parts = list(shifted.reshape(k, -1, 1, 2))
+        parts = pix.reshape(k, -1, 1, 2)
     else:
-        parts = [q.reshape(-1, 1, 2) for q in np.split(shifted, starts[1:])]
-    batch = [parts[i] for i in np.flatnonzero(inside)]
-    if batch:
-        cv2.fillPoly(out.reshape(-1, size), batch, 1, lineType=cv2.LINE_8, shift=_SHIFT)
-    for i in np.flatnonzero(~inside):
-        tile = np.zeros((size, size), np.uint8)
-        cv2.fillPoly(tile, [pix[starts[i]:starts[i] + lengths[i]].reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8,
-                     shift=_SHIFT)
-        out[i, :size] = tile
-    return out[:, :size], out.reshape(k, -1).sum(axis=1, dtype=np.int64)
+        parts = np.split(pix.reshape(-1, 1, 2), np.cumsum([len(p) for p in polygons])[:-1])
+    # One fillPoly per tile, as rasterize calls it on its own grid (so the same clipping): per-tile calls
+    # cost less than one call over a tall canvas of all tiles, whose edge table grows with every polygon.
+    counts = np.empty(k, np.int64)
+    for i, (tile, p) in enumerate(zip(out, parts, strict=True)):
+        cv2.fillPoly(tile, [p], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+        counts[i] = cv2.countNonZero(tile)
+    return out, counts
 
 
 def batch_rasterize(polygons: list[np.ndarray], size: int, origin: np.ndarray, px: float) -> np.ndarray:
     """``geometry.rasterize(p, (size, size), origin, px)`` for every polygon, as a (k, size, size) bool stack.
 
     The fixed-point vertices of all polygons are computed in one array operation (the same
-    operations, in the same order, as ``rasterize``), and the polygons, stacked vertically on one
-    canvas ``size + 2`` rows apart, are filled by a single ``cv2.fillPoly``. A polygon whose rows
-    leave its tile is filled on its own tile instead: on the canvas it would spill into its
-    neighbour where the per-polygon call clips it.
+    operations, in the same order, as ``rasterize``); each polygon is then filled on its own tile of
+    the stack by the call ``rasterize`` makes.
     """
     return _fill_stack(polygons, size, origin, px)[0].astype(bool)
 
