@@ -268,8 +268,12 @@ class IndexedSweep(RotationSweep):
             (slice(0, 0), slice(0, 0))
         self._Q_box = rasters[:, self._box[0], self._box[1]].astype(np.float32).reshape(len(rasters), -1)
         # Fine-angle poses and rasters, shared by the targets of this query (their peaks often coincide).
-        self._fine_pose_cache: dict[tuple[bool, int, int], tuple[np.ndarray, np.ndarray]] = {}
-        self._fine_raster: dict[tuple[bool, int, int], tuple[np.ndarray, float]] = {}
+        # Keyed by (mirror, angle): a fine angle equal to a coarse one (every peak's centre) reuses its raster.
+        self._fine_pose_cache: dict[tuple[bool, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._fine_raster: dict[tuple[bool, float], tuple[np.ndarray, float]] = {}
+        self._coarse_at = {(m, float(a)): i for i, (m, a) in enumerate((m, a) for m in self.mirrors
+                                                                        for a in self.angles)}
+        self._q_counts = counts
         self._last: tuple[dict[int, int], list[ShapeTemplate], np.ndarray, np.ndarray, np.ndarray] | None = None
         self._offsets = np.radians(np.arange(-cfg.angle_step_deg, cfg.angle_step_deg + 1e-9, cfg.fine_step_deg))
 
@@ -295,13 +299,12 @@ class IndexedSweep(RotationSweep):
         self._last = ({id(t): i for i, t in enumerate(targets)}, targets, R, counts, inter)
         return ious.max(axis=0)
 
-    def _fine_pose(self, mirror: bool, k: int, j: int) -> tuple[np.ndarray, np.ndarray]:
-        """(T, posed query) at fine angle j around coarse angle k, computed once per query."""
-        key = (mirror, k, j)
+    def _fine_pose(self, mirror: bool, angle: float) -> tuple[np.ndarray, np.ndarray]:
+        """(T, posed query) at this fine angle, computed once per query."""
+        key = (mirror, angle)
         hit = self._fine_pose_cache.get(key)
         if hit is None:
-            # The parent's fine angle: the coarse angle plus the offset, one float addition.
-            T = make_transform(self.angles[k] + self._offsets[j], mirror=mirror)
+            T = make_transform(angle, mirror=mirror)
             hit = (T, apply_transform(T, self.query.points))
             self._fine_pose_cache[key] = hit
         return hit
@@ -330,14 +333,19 @@ class IndexedSweep(RotationSweep):
         t_area_px = max(target.area / self.px**2, float(t_count))
         ious = inter / np.maximum(self.q_area + t_area_px - inter, 1e-9)
         na = len(self.angles)
-        peaks: list[list[tuple[bool, int, int]]] = []  # the fine angles of each peak, in the parent's order
+        peaks: list[list[tuple[bool, float]]] = []  # the fine angles of each peak, in the parent's order
         for mi, mirror in enumerate(self.mirrors):
             row = ious[mi * na:(mi + 1) * na]
             k = np.nonzero((row >= np.roll(row, 1)) & (row >= np.roll(row, -1)))[0]
             for kk in k[np.argsort(-row[k])][: cfg.refine_top]:
-                peaks.append([(mirror, int(kk), j) for j in range(len(self._offsets))])
+                # The parent's fine angles: the coarse angle plus each offset, one float addition each.
+                peaks.append([(mirror, float(a)) for a in self.angles[kk] + self._offsets])
         keys = [key for peak in peaks for key in peak]
-        todo = [key for key in keys if key not in self._fine_raster]
+        for key in keys:
+            i = self._coarse_at.get(key)
+            if i is not None and key not in self._fine_raster:  # same angle, same transform, same raster
+                self._fine_raster[key] = (self._q_rasters[i], float(self._q_counts[i]))
+        todo = list(dict.fromkeys(key for key in keys if key not in self._fine_raster))
         if todo:
             filled, counts = _fill_stack(np.stack([self._fine_pose(*key)[1] for key in todo]), g, self.origin, self.px)
             for key, raster, c in zip(todo, filled, counts, strict=True):
