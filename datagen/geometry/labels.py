@@ -46,6 +46,8 @@ _MAX_FIT_POINTS = 300
 # trimesh.convex.QHULL_DEFAULT, and the digits its merge_vertices rounds to (tol.merge 1e-8).
 _QHULL_OPTIONS = "Qt QbB Pp"
 _MERGE_DIGITS = 8
+# Directions whose box is searched before the lower bounds prune the rest (obb_extents).
+_OBB_FIRST = 8
 
 
 def obb_extents(mesh: trimesh.Trimesh) -> np.ndarray:
@@ -84,14 +86,16 @@ def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
         except Exception:  # qhull failure (flat input): trimesh has its own coplanar path
             return None
         arrays = (np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.face_adjacency),
-                  np.asarray(hull.face_adjacency_edges), np.asarray(hull.face_normals))
-    vertices, adj, edge, hull_normals = arrays
+                  np.asarray(hull.face_adjacency_edges), np.asarray(hull.face_normals),
+                  np.asarray(hull.area_faces))
+    vertices, adj, edge, hull_normals, hull_area = arrays
     if len(adj) == 0 or len(vertices) < 4:
         return None
     sph = trimesh.util.vector_to_spherical(trimesh.util.vector_hemisphere(hull_normals))
     sph = sph[trimesh.grouping.unique_rows(sph, digits=1)[0]]
     normals = trimesh.util.spherical_to_vector(sph)
-    visible = (hull_normals @ normals.T).T > -1e-10  # (C, F)
+    dots = hull_normals @ normals.T  # (F, C)
+    visible = dots.T > -1e-10  # (C, F)
     live = visible.any(axis=1)
     if not live.any():
         return None
@@ -110,11 +114,17 @@ def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
     if np.any(n_good[live] == 0):
         return None
     height = np.ptp(projected[:, 2, :], axis=1)
+    # Only the smallest box matters, so the O(W^2) box search runs first on the directions with the
+    # smallest lower bounds on their volume, then on every direction whose bound does not exceed
+    # the best volume found: no other direction can win or tie.
+    lower = _box_volume_bounds(cand, edge[which], p0, p1, dots, hull_area, height, len(vertices))
+    order = np.flatnonzero(live)[np.argsort(lower[live], kind="stable")]
     volume = np.full(len(sph), np.inf)
-    # (No cheap lower bound prunes this search: like trimesh, the box per direction holds only the
-    # first vertex of each silhouette edge, so its area can be below the silhouette's.)
-    live_idx = np.flatnonzero(live)
-    volume[live_idx] = _box_volumes(live_idx, cand, good, p0, vec, length, height)
+    head, rest = order[:_OBB_FIRST], order[_OBB_FIRST:]
+    volume[head] = _box_volumes(head, cand, good, p0, vec, length, height)
+    rest = rest[lower[rest] <= volume[head].min()]
+    if len(rest):
+        volume[rest] = _box_volumes(rest, cand, good, p0, vec, length, height)
     best = int(np.argmin(volume))  # first minimum, as trimesh's loop keeps the first
     # The chosen direction's box, computed the way trimesh does it.
     to_2d = trimesh.transformations.spherical_matrix(*sph[best]).T
@@ -122,6 +132,39 @@ def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
     flat = np.dot(to_2d, ones).T[:, :3]
     _, box = trimesh.bounds.oriented_bounds_2D(flat[:, :2])
     return np.sort(np.append(box, np.ptp(flat[:, 2])))
+
+
+def _box_volume_bounds(cand: np.ndarray, edges: np.ndarray, p0: np.ndarray, p1: np.ndarray, dots: np.ndarray,
+                       face_area: np.ndarray, height: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Per direction a lower bound on the box volume `_box_volumes` gives (0 where none is known).
+
+    That box holds the point set S = the first (smaller) vertex of every silhouette edge, so its
+    base is at least the area of S's hull. The silhouette is a closed loop around the projected
+    hull (area: half the hull's area weighted by |n.d|); S drops exactly the loop vertices whose
+    index exceeds both neighbours' (no two of them adjacent), and dropping a vertex from the loop
+    takes away the triangle it makes with its neighbours. Directions whose silhouette is not a
+    simple loop (a vertex not on exactly two silhouette edges) get no bound.
+    """
+    n_cand = len(height)
+    key_a = cand * n_vertices + edges[:, 0]
+    key_b = cand * n_vertices + edges[:, 1]
+    keys, degree = np.unique(np.concatenate([key_a, key_b]), return_counts=True)
+    bad = np.zeros(n_cand, dtype=bool)
+    bad[keys[degree != 2] // n_vertices] = True
+    dropped = np.flatnonzero(~np.isin(key_b, key_a) & ~bad[cand])
+    dropped = dropped[np.argsort(key_b[dropped], kind="stable")]
+    first, second = dropped[0::2], dropped[1::2]
+    if len(first) != len(second) or not np.array_equal(key_b[first], key_b[second]):
+        return np.zeros(n_cand)
+    apex = p1[first]
+    u, w = p0[first] - apex, p0[second] - apex
+    cut = np.bincount(cand[first], weights=0.5 * np.abs(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]), minlength=n_cand)
+    silhouette = 0.5 * (np.abs(dots).T @ face_area)
+    # Slack for rounding and for faces within the visibility threshold (|n.d| <= 1e-10).
+    base = silhouette - cut - 1e-9 * face_area.sum()
+    lower = np.maximum(base, 0.0) * height * (1.0 - 1e-6)
+    lower[bad] = 0.0
+    return lower
 
 
 def _box_volumes(sub: np.ndarray, cand: np.ndarray, good: np.ndarray, p0: np.ndarray, vec: np.ndarray,
@@ -159,9 +202,10 @@ def _box_volumes(sub: np.ndarray, cand: np.ndarray, good: np.ndarray, p0: np.nda
     return (area * height[sub])[np.searchsorted(sub, asked)]
 
 
-def _hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+def _hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """The convex hull trimesh's ``mesh.convex_hull`` gives -- vertices, face adjacency, the
-    adjacent faces' shared (sorted) edges, outward unit face normals -- from qhull directly.
+    adjacent faces' shared (sorted) edges, outward unit face normals, face areas -- from qhull
+    directly.
 
     Building the hull Trimesh (vertex merging, winding repair, cached adjacency) was about half
     of ``obb_extents``. The same qhull call and the same steps are done here on plain arrays, so
@@ -182,7 +226,8 @@ def _hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if n_v < 4:
         return None
     scaled = (vertices * 10.0**_MERGE_DIGITS).round().astype(np.int64)
-    if len(np.unique(scaled, axis=0)) != n_v:
+    rows = scaled[np.lexsort(scaled.T)]
+    if np.any(np.all(rows[1:] == rows[:-1], axis=1)):
         return None  # trimesh's merge_vertices would change the hull
     tri = vertices[faces]
     crosses = trimesh.triangles.cross(tri)
@@ -217,7 +262,7 @@ def _hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     out = vertices[faces]
     if np.einsum("ij,ij->", out[:, 0], np.cross(out[:, 1], out[:, 2])) <= 0.0:
         return None
-    return vertices, adj, edge, normals
+    return vertices, adj, edge, normals, area
 
 
 def _to_plane(sph: np.ndarray) -> np.ndarray:
