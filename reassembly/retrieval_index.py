@@ -220,7 +220,7 @@ def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dis
         if n_in < 3:
             break
         if n_in == n:  # the common case: no masking copies (the same values either way)
-            step = _line_step(moved, tgt[idx], normals[idx])
+            step = _line_step(moved, np.take(tgt, idx, axis=0), np.take(normals, idx, axis=0))
         else:
             d = d[keep]
             k = idx[keep]
@@ -406,6 +406,10 @@ class RetrievalIndex:
         self.area = t.area_mm2
         self.perimeter = t.perimeter_mm
         self.hu = t.hu
+        # The same values as Python objects, so a prefilter answer is built without per-row conversions.
+        self._area_list = t.area_mm2.tolist()
+        self._perimeter_list = t.perimeter_mm.tolist()
+        self._hu_tuples = [tuple(h) for h in t.hu.tolist()]
         self._templates: OrderedDict[tuple[str, int], ShapeTemplate] = OrderedDict()
 
     def __len__(self) -> int:
@@ -433,9 +437,8 @@ class RetrievalIndex:
         if limit is not None:
             order = order[:limit]
         return [CandidateRow(self.ids[i], self.material[i], self.parent_object[i],
-                             ShapeDescriptor(float(self.area[i]), float(self.perimeter[i]),
-                                             tuple(float(h) for h in self.hu[i])))
-                for i in order]
+                             ShapeDescriptor(self._area_list[i], self._perimeter_list[i], self._hu_tuples[i]))
+                for i in order.tolist()]
 
     def templates(self, fragment_ids: list[str], n_points: int) -> list[ShapeTemplate]:
         """Templates in the order asked: cached, else stored, else built from the stored contour."""
