@@ -9,9 +9,20 @@ import pytest
 
 from reassembly.database import TEMPLATE_POINTS, FragmentDB, FragmentDBError, FragmentRecord
 from reassembly.descriptors import contour_descriptor
-from reassembly.geometry import make_transform, mask_to_contour, rasterize
+from reassembly.geometry import apply_transform, chamfer, make_transform, mask_to_contour, rasterize, resample_polyline
+from reassembly.icp import icp_2d
 from reassembly.retrieval import RetrievalConfig, RetrievalResult, Retriever
-from reassembly.retrieval_index import IndexedSweep, RetrievalIndex, batch_rasterize, index_for
+from reassembly.retrieval_index import (
+    IndexedSweep,
+    RetrievalIndex,
+    batch_rasterize,
+    chamfer_dense,
+    icp_refine,
+    index_for,
+    pose_all,
+    single_threaded_blas,
+    sq_distances,
+)
 from reassembly.shape_align import AlignConfig, RotationSweep, ShapeTemplate
 from reassembly.synth import polygon_mask, random_polygon
 from reassembly.types import MATERIALS
@@ -68,6 +79,69 @@ def test_indexed_sweep_matches_rotation_sweep(rng: np.random.Generator, allow_mi
     targets = [ShapeTemplate.from_contour(random_polygon(rng, r)) for r in (6.0, 11.0, 12.0, 13.0, 20.0, 30.0)]
     assert np.array_equal(fast.coarse_iou(targets), slow.coarse_iou(targets))
     assert fast.coarse_iou([]).shape == (0,)
+
+
+def test_pose_all_equals_apply_transform(rng: np.random.Generator) -> None:
+    pts = random_polygon(rng, 12.0) + rng.normal(size=2)
+    Ts = np.stack([make_transform(rng.uniform(-np.pi, np.pi), *rng.normal(size=2), mirror=bool(m)) for m in
+                   rng.integers(0, 2, 50)])
+    got = pose_all(Ts, pts)
+    for T, p in zip(Ts, got, strict=True):
+        assert np.array_equal(p, apply_transform(T, pts))
+
+
+def test_dense_distances_are_the_tree_floats(rng: np.random.Generator) -> None:
+    """chamfer_dense and the ICP correspondences rely on cdist giving cKDTree's floats exactly."""
+    from scipy.spatial import cKDTree
+    for _ in range(30):
+        a = resample_polyline(random_polygon(rng, rng.uniform(3, 30)), n=160)
+        b = apply_transform(make_transform(rng.uniform(-3, 3), *rng.normal(size=2)), a) + rng.normal(0, 0.2, a.shape)
+        d_tree, i_tree = cKDTree(a).query(b, k=1)
+        d2 = sq_distances(b, a)
+        assert np.array_equal(np.sqrt(d2.min(axis=1)), d_tree)
+        assert np.array_equal(d2.argmin(axis=1), i_tree)
+        assert chamfer_dense(b, a) == chamfer(b, a)
+
+
+def test_icp_refine_equals_icp_2d(rng: np.random.Generator) -> None:
+    for k in range(20):
+        target = ShapeTemplate.from_contour(random_polygon(rng, rng.uniform(6, 20)))
+        src = target.points[rng.permutation(len(target.points))] + rng.normal(0, 0.05, target.points.shape)
+        init = make_transform(rng.normal(0, 0.1), *rng.normal(0, 0.5, 2), mirror=bool(k % 2))
+        max_dist = rng.uniform(0.3, 3.0)  # small ones drop correspondences
+        want = icp_2d(src, target.points, init=init, max_iter=30, max_dist=max_dist, target_tree=target.tree())
+        assert np.array_equal(icp_refine(src, target, init, max_dist), want.transform)
+
+
+def test_indexed_align_equals_parent_align(rng: np.random.Generator) -> None:
+    """Bit for bit, with and without the coarse pass first (its rasters are reused), mirrors on and off."""
+    for allow_mirror in (True, False):
+        cfg = AlignConfig(allow_mirror=allow_mirror)
+        query = ShapeTemplate.from_contour(random_polygon(rng, 12.0))
+        targets = [ShapeTemplate.from_contour(random_polygon(rng, r)) for r in (6.0, 11.0, 12.0, 13.0, 30.0)]
+        targets.append(ShapeTemplate.from_contour(apply_transform(make_transform(0.4, mirror=True), query.points)))
+        slow = RotationSweep(query, cfg)
+        for coarse_first in (False, True):
+            fast = IndexedSweep(query, cfg)
+            if coarse_first:
+                fast.coarse_iou(targets)
+            for t in targets:
+                a, b = slow.align(t), fast.align(t)
+                assert (a.score, a.iou, a.chamfer, a.angle_deg, a.mirrored) == \
+                    (b.score, b.iou, b.chamfer, b.angle_deg, b.mirrored)
+                assert np.array_equal(a.transform, b.transform)
+
+
+def test_single_threaded_blas_restores() -> None:
+    from reassembly import retrieval_index as ri
+    with single_threaded_blas():
+        with single_threaded_blas():  # nested: the outer block restores
+            pass
+        blas = ri._BLAS
+        if blas:
+            assert blas[0]() == 1
+    if blas:
+        assert blas[0]() == ri._BLAS_SAVED
 
 
 def test_stored_templates_are_bit_identical(library) -> None:
