@@ -446,6 +446,8 @@ def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: 
     plan_res = steps.get("plan", {}).get("result", {})
     if indexed and plan_res.get("planner") == "stored":
         res["matching_in_index_frame"] = record_frame_errors(plan_res, indexed)
+        res["alignment"] = rep.alignment_metrics(steps, det_to_gt, scene, initial,
+                                                 {r.id: np.asarray(r.frag.gt_pose) for r in indexed})
     rgb = cv2.cvtColor(cv2.imread(str(out / "rig" / "images" / "observe_rgb.png")), cv2.COLOR_BGR2RGB)
     anchors = res["placement"]["anchors"]
     p = res["placement"]
@@ -523,6 +525,12 @@ def format_summary(r: dict[str, Any]) -> str:
                             for x in mi["per_record"])
             lines.append(f"  matching alone (stored records vs truth): {mi['within_1mm_2deg']}/{mi['expected']} within "
                          f"1 mm & 2 deg ({mi.get('placeable')} placeable: a mate on the table), {per}")
+        al = r.get("alignment")
+        if al and al["n"]:
+            per = ", ".join(f"{x['record'][-3:]} {x['rms_mm']:.2f} mm {x['rotation_deg']:.2f} deg"
+                            for x in al["per_fragment"])
+            lines.append(f"  finding each piece from its record (camera + grasp centring vs truth): median RMS "
+                         f"{al['median_rms_mm']} mm, {al['median_rotation_deg']} deg; {per}")
         e = r["execution"]
         lines.append(f"execution (rig vs its own plan): median RMS {e['median_rms_mm']} mm over {e['n']} placements")
         c = r.get("contour", {})

@@ -211,6 +211,46 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
             else None, "per_fragment": rows}
 
 
+def alignment_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene,
+                      initial_poses: dict[str, np.ndarray], index_to_object_mm: dict[str, np.ndarray]
+                      ) -> dict[str, Any]:
+    """How well the stored-data planner found each piece on the table from its record, before any move.
+
+    The planner maps record mm to table mm (``alignment.record_to_table``: the camera outline fitted onto
+    the record, then the sampling grasp's centring). The truth takes the fragment's vertices into the
+    record's frame (``index_to_object_mm``, stage 1's truth, inverted) and onto the table where the piece
+    lay before the run, shifted by the same centring. The RMS distance of the two, and the rotation
+    between them, is the alignment error that every placement carries, the anchor's included."""
+    from reassembly.geometry import invert_transform
+
+    plan = steps.get("plan", {}).get("result", {})
+    shifts = plan.get("centring_shift_mm", {})
+    rows = []
+    for did, a in sorted(plan.get("alignment", {}).items()):
+        gid = det_to_gt.get(did)
+        G = index_to_object_mm.get(a["record"])
+        if gid is None or G is None or gid not in initial_poses:
+            continue
+        f = scene.fragments[gid]
+        v = np.asarray(f.mesh.vertices)[:: max(1, len(f.mesh.vertices) // 200)]
+        obj_mm = (v @ f.to_parent[:3, :3].T + f.to_parent[:3, 3])[:, :2] * 1000.0
+        rec = obj_mm @ invert_transform(G)[:2, :2].T + invert_transform(G)[:2, 2]
+        T0 = initial_poses[gid]
+        truth = (v @ T0[:3, :3].T + T0[:3, 3])[:, :2] * 1000.0 + np.asarray(shifts.get(did, [0.0, 0.0]))
+        A = np.asarray(a["record_to_table"])
+        est = rec @ A[:2, :2].T + A[:2, 2]
+        d = np.linalg.norm(est - truth, axis=1)
+        # The rotation between the two point sets about their centroid (Kabsch, reflection kept out).
+        e, t = est - est.mean(axis=0), truth - truth.mean(axis=0)
+        ang = float(np.degrees(np.arctan2((e[:, 0] * t[:, 1] - e[:, 1] * t[:, 0]).sum(), (e * t).sum())))
+        rows.append({"id": did, "record": a["record"], "rms_mm": round(float(np.sqrt(np.mean(d ** 2))), 3),
+                     "centroid_mm": round(float(np.linalg.norm(est.mean(axis=0) - truth.mean(axis=0))), 3),
+                     "rotation_deg": round(abs(ang), 3), "icp_rms_mm": a.get("icp_rms_mm")})
+    return {"n": len(rows), "median_rms_mm": round(float(np.median([r["rms_mm"] for r in rows])), 3) if rows
+            else None, "median_rotation_deg": round(float(np.median([r["rotation_deg"] for r in rows])), 3)
+            if rows else None, "per_fragment": rows}
+
+
 def true_outline_mm(f: Any, pose: np.ndarray, mm_per_px: float = 0.05) -> np.ndarray:
     """The fragment's top-down footprint outline (table mm) at ``pose``: the silhouette of every
     triangle projected on the table, rasterised at ``mm_per_px``."""

@@ -48,6 +48,11 @@ def test_demo_four_stages_on_the_toy_scene(asym_toy: Path, tmp_path: Path, capsy
     assert mi["expected"] == 2 and mi["within_1mm_2deg"] == 2
     p = r["placement"]
     assert p["placed"] == 2 and p["max_translation_mm"] < 3.0 and p["max_rotation_deg"] < 2.0
+    # Each piece found from its record against the truth: every detection has a row, each within what
+    # a 0.64 mm/px camera allows (a wrong record or a mirrored fit would be tens of mm off).
+    al = r["alignment"]
+    assert al["n"] == 3 and all(0.0 <= a["rms_mm"] < 1.5 and a["rotation_deg"] < 2.0 for a in al["per_fragment"])
+    assert "finding each piece from its record" in text
     # The picture carries the touched-arcs panel under the camera / assembly views.
     assert cv2.imread(str(out / "report.png")).shape[0] > 480
 
