@@ -153,7 +153,9 @@ _LAST_CPU_MS = 0.0
 
 def measure_size(path: Path, n: int, queries: list[tuple[str, np.ndarray]], repeats: int,
                  brute: bool) -> dict[str, Any]:
-    row: dict[str, Any] = {"n_fragments": n, "db_mb": round(path.stat().st_size / 2**20, 1)}
+    # The machine may be shared: the load when this size starts, next to its timings.
+    row: dict[str, Any] = {"n_fragments": n, "db_mb": round(path.stat().st_size / 2**20, 1),
+                           "load_average_at_start": list(os.getloadavg())}
     # Cold start: what a fresh process pays before its first answer.
     db, open_ms = _timed(FragmentDB, path)
     index, index_ms = _timed(RetrievalIndex, db)
@@ -258,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     if min(sizes) < 1:
         return report(f"--sizes must be positive, got {sizes}")
     rows = []
+    load_at_start = list(os.getloadavg())
     for n in sorted(set(sizes)):
         path, insert_ms = cached_database(args.cache_dir, args.seed, n)
         row = measure_size(path, n, _queries(args.seed, n, args.queries), args.repeats, brute=n <= 1000)
@@ -270,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         pair_t.append(_timed(match_pair, scene.fragments["p0"], scene.fragments["p1"])[1])
     result = {"benchmark": "retrieval_scaling", "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
               "command": " ".join([Path(sys.executable).name, *sys.argv]), "machine": machine(),
-              "load_average_at_end": list(os.getloadavg()), "seed": args.seed, "mm_per_px": MPP,
+              "load_average_at_start": load_at_start, "load_average_at_end": list(os.getloadavg()),
+              "seed": args.seed, "mm_per_px": MPP,
               "queries_per_size": args.queries, "repeats": args.repeats,
               "paths": {"old": "Retriever(use_index=False): SQL prefilter, per-candidate npz decode, per-target raster",
                         "new": "Retriever(use_index=True): reassembly.retrieval_index"},
