@@ -10,7 +10,8 @@ shape classes and OBB filter: the whole call the pipeline makes). The older comm
 no copy of old code lives in the tree. Each repeat runs baseline-commit and this tree one after
 the other (min / median over repeats; the machine is shared). The baseline "plain" split is one
 boolean per convex Voronoi cell (box trimmed by the bisector planes), on the same seeds.
-The run also checks that both trees give the same fragments (volumes, label counts, classes).
+The run also checks that both trees give the same fragments (label counts and classes exactly,
+volumes and OBB extents to a relative 1e-9).
 
 Writes benchmarks/results/fracture.json.
 """
@@ -43,6 +44,24 @@ def _fragment_summary(res: Any) -> list[list]:
         out.append([float(f.volume), n_frac, int(len(f.fractured_faces) - n_frac), f.shape_class,
                     [float(e) for e in f.extents]])
     return out
+
+
+# Volumes and OBB extents are compared to this relative tolerance: the boolean output's vertex
+# order can change with the cutter's triangle layout, which moves sums and the hull's face order
+# (trimesh's box search takes the first of near-equal face normals) by rounding only.
+FLOAT_REL_TOL = 1e-9
+
+
+def _same_fragments(old: list[list], new: list[list]) -> bool:
+    """Same fragments: counts, label counts and classes exactly; volumes and extents to FLOAT_REL_TOL."""
+    if len(old) != len(new):
+        return False
+    for (v0, f0, i0, c0, e0), (v1, f1, i1, c1, e1) in zip(old, new, strict=True):
+        if (f0, i0, c0) != (f1, i1, c1):
+            return False
+        if not np.allclose([v1, *e1], [v0, *e0], rtol=FLOAT_REL_TOL, atol=0.0):
+            return False
+    return True
 
 
 def _plain_voronoi(solid: Any, seeds: np.ndarray) -> list:
@@ -234,9 +253,14 @@ def main() -> None:
     }
     if "baseline_commit" in runs:
         old = runs["baseline_commit"][-1]["fragments"]
-        same = {k: old[k] == new["fragments"][k] for k in old}
+        same = {k: _same_fragments(old[k], new["fragments"][k]) for k in old}
+        rel = [abs(b / a - 1.0) for k in old if len(old[k]) == len(new["fragments"][k])
+               for fa, fb in zip(old[k], new["fragments"][k], strict=True)
+               for a, b in zip([fa[0], *fa[4]], [fb[0], *fb[4]], strict=True) if a != 0.0]
         figures["same_fragments_as_baseline_commit"] = {"cases": len(same), "identical": sum(same.values()),
-                                                        "differing": sorted(k for k, v in same.items() if not v)}
+                                                        "differing": sorted(k for k, v in same.items() if not v),
+                                                        "float_rel_tol": FLOAT_REL_TOL,
+                                                        "max_rel_difference": max(rel, default=0.0)}
     print(write_result(args.name, figures))
 
 

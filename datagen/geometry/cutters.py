@@ -95,13 +95,19 @@ def _cross(p: np.ndarray, q: np.ndarray | tuple[float, float, float]) -> np.ndar
     return np.array([p1 * q2 - p2 * q1, p2 * q0 - p0 * q2, p0 * q1 - p1 * q0])
 
 
-def halfspace(bis: Bisector, points: np.ndarray, offset: float = 0.0) -> str | manifold3d.Manifold:
+def halfspace(bis: Bisector, points: np.ndarray, offset: float = 0.0,
+              faces: np.ndarray | None = None) -> str | manifold3d.Manifold:
     """Solid for the side of `bis` facing away from its normal, covering the hull of `points`.
 
     The sheet is moved by `offset` along the normal (negative shrinks the solid; used for the
     fracture margin). Returns "all" if the points lie wholly inside the half-space (nothing to
     cut), "none" if wholly outside, else a closed manifold (a prism whose top is the sheet,
     just large enough to cover the points' footprint, so booleans with it stay cheap).
+
+    With `faces` (the triangles over `points`: the surface of the solid to be cut), a jagged
+    sheet keeps only the grid cells over the part of that solid within the sheet's band
+    (`_band_window`); the rest of the top is a fan from the kept grid's rim to the footprint's
+    corners, inside the band where the solid has no material, so the solid cut is the same.
     """
     rel = np.asarray(points, dtype=np.float64) - bis.point
     u, v, w = rel @ bis.e1, rel @ bis.e2, rel @ bis.normal
@@ -119,14 +125,106 @@ def halfspace(bis: Bisector, points: np.ndarray, offset: float = 0.0) -> str | m
     else:
         nu = int(np.clip(np.ceil((u1 - u0) / bis.resolution), 1, _MAX_GRID))
         nv = int(np.clip(np.ceil((v1 - v0) / bis.resolution), 1, _MAX_GRID))
-    verts_uvw, faces, n_top = _prism(np.linspace(u0, u1, nu + 1), np.linspace(v0, v1, nv + 1), bottom)
+    us, vs = np.linspace(u0, u1, nu + 1), np.linspace(v0, v1, nv + 1)
+    verts_uvw, prism_faces, n_top = _prism(us, vs, bottom)
     top = verts_uvw[:n_top]
     if bis.noise is not None:
         top[:, 2] = bis.noise(top[:, 0], top[:, 1])
     top[:, 2] += offset
     basis = np.vstack([bis.e1, bis.e2, bis.normal])
+    # The whole prism's vertices as always (the kept grid below takes its rows from these, so
+    # every sheet vertex is bit for bit where the full prism has it).
     verts = bis.point + verts_uvw @ basis
-    return to_manifold_arrays(verts, faces).as_original()
+    window = None
+    if bis.noise is not None and faces is not None:
+        window = _band_window(u, v, w, np.asarray(faces, dtype=np.int64).reshape(-1, 3), offset, reach, us, vs)
+    if window is None:
+        return to_manifold_arrays(verts, prism_faces).as_original()
+    i0, i1, j0, j1 = window
+    kept = (np.arange(i0, i1 + 1)[:, None] * (nv + 1) + np.arange(j0, j1 + 1)[None, :]).ravel()
+    grid_faces, ring = _prism_topology(i1 - i0, j1 - j0)
+    n_grid = len(kept)
+    n_sheet = 2 * (i1 - i0) * (j1 - j0)
+    # Corners of a rectangle `pad` outside the footprint, at the sheet's plane, then below them.
+    cu = np.array([u0 - pad, u1 + pad, u1 + pad, u0 - pad])
+    cv = np.array([v0 - pad, v0 - pad, v1 + pad, v1 + pad])
+    corners = np.column_stack([np.concatenate([cu, cu]), np.concatenate([cv, cv]),
+                               np.concatenate([np.full(4, offset), np.full(4, bottom)])])
+    out_verts = np.vstack([verts[kept], bis.point + corners @ basis])
+    c_top, c_bot = n_grid + np.arange(4), n_grid + 4 + np.arange(4)
+    out_faces = np.vstack([grid_faces[:n_sheet], _fan(ring, i1 - i0, j1 - j0, c_top),
+                           np.column_stack([c_top, c_bot, np.roll(c_bot, -1)]),
+                           np.column_stack([c_top, np.roll(c_bot, -1), np.roll(c_top, -1)]),
+                           [[c_bot[0], c_bot[2], c_bot[1]], [c_bot[0], c_bot[3], c_bot[2]]]])
+    return to_manifold_arrays(out_verts, out_faces).as_original()
+
+
+# Keep the full grid unless the window drops at least this share of its cells (the fan, walls
+# and bookkeeping are not free).
+_MIN_WINDOW_SAVING = 0.25
+
+
+def _band_window(u: np.ndarray, v: np.ndarray, w: np.ndarray, faces: np.ndarray, offset: float, reach: float,
+                 us: np.ndarray, vs: np.ndarray) -> tuple[int, int, int, int] | None:
+    """Grid index range (i0, i1, j0, j1) covering, one cell to spare, every (u, v) where the solid
+    (surface `faces` over vertices u, v, w) meets the band |w - offset| <= reach; None to keep
+    the whole grid.
+
+    The solid's part within the band projects inside the bounding box of its surface's part
+    within the band (each cross-section is bounded by the surface), and that lies within the
+    bounding box of the surface edges clipped to the band. Outside the window every column of
+    the solid is wholly above or below the band, so any top surface inside the band separates
+    the same material.
+    """
+    nu, nv = len(us) - 1, len(vs) - 1
+    if nu < 4 or nv < 4 or len(faces) == 0:
+        return None
+    lo, hi = offset - reach, offset + reach
+    a = faces.ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    wa, wb = w[a], w[b]
+    span = wb - wa
+    flat = np.abs(span) < 1e-300
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lo = np.where(flat, 0.0, (lo - wa) / span)
+        t_hi = np.where(flat, 1.0, (hi - wa) / span)
+    t0 = np.minimum(t_lo, t_hi)
+    t1 = np.maximum(t_lo, t_hi)
+    meets = np.where(flat, (wa >= lo) & (wa <= hi), (t1 >= 0.0) & (t0 <= 1.0))
+    if not meets.any():
+        return None
+    t0 = np.clip(t0[meets], 0.0, 1.0)
+    t1 = np.clip(t1[meets], 0.0, 1.0)
+    ua, ub, va, vb = u[a[meets]], u[b[meets]], v[a[meets]], v[b[meets]]
+    pu = np.concatenate([ua + t0 * (ub - ua), ua + t1 * (ub - ua)])
+    pv = np.concatenate([va + t0 * (vb - va), va + t1 * (vb - va)])
+    # One grid cell to spare on each side: rounding in the clipping stays far inside it.
+    i0 = max(int(np.searchsorted(us, pu.min(), side="right")) - 2, 0)
+    i1 = min(int(np.searchsorted(us, pu.max(), side="left")) + 1, nu)
+    j0 = max(int(np.searchsorted(vs, pv.min(), side="right")) - 2, 0)
+    j1 = min(int(np.searchsorted(vs, pv.max(), side="left")) + 1, nv)
+    if i1 - i0 < 1 or j1 - j0 < 1:
+        return None
+    if (i1 - i0) * (j1 - j0) > (1.0 - _MIN_WINDOW_SAVING) * nu * nv:
+        return None
+    return i0, i1, j0, j1
+
+
+def _fan(ring: np.ndarray, nu: int, nv: int, corners: np.ndarray) -> np.ndarray:
+    """Triangles from the (nu x nv) grid's boundary ring out to the four corners around it.
+
+    The ring runs counter-clockwise (seen from +w) along the sides v=0, u=max, v=max, u=0; side
+    k's segments fan to corner k, and one triangle per side closes the gap to corner k+1.
+    """
+    sides = (nu, nv, nu, nv)
+    tris = []
+    start = 0
+    for k, n in enumerate(sides):
+        seg = ring[np.arange(start, start + n + 1) % len(ring)]
+        tris.append(np.column_stack([seg[:-1], np.full(n, corners[k]), seg[1:]]))
+        tris.append([[seg[-1], corners[k], corners[(k + 1) % 4]]])
+        start += n
+    return np.vstack(tris)
 
 
 def _prism(us: np.ndarray, vs: np.ndarray, bottom: float) -> tuple[np.ndarray, np.ndarray, int]:

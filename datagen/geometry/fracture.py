@@ -226,13 +226,14 @@ def _cell(walls: list[Bisector], hull: manifold3d.Manifold, offset: float) -> ma
     (tests/geometry/test_geometry_fracture_pinned.py).
     """
     cell = hull
-    verts = None  # the cell's vertices, fetched again only after a cut changed it
+    verts = tris = None  # the cell's mesh, fetched again only after a cut changed it
     for wall in walls:
         if verts is None:
             if cell.is_empty():
                 break
-            verts = cell.to_mesh64().vert_properties[:, :3]
-        hs = halfspace(wall, verts, offset)
+            mesh = cell.to_mesh64()
+            verts, tris = mesh.vert_properties[:, :3], mesh.tri_verts
+        hs = halfspace(wall, verts, offset, tris)
         if isinstance(hs, str):
             if hs == "none":
                 return manifold3d.Manifold()
