@@ -11,12 +11,19 @@ the scores and the fallback decision do not change:
   same floating-point operations as ``FragmentDB.prefilter`` + ``ShapeDescriptor.distance``;
 * ``RetrievalIndex.templates``: stored templates (``retrieval_templates``, one SELECT per 500 ids),
   else built from the contour as before, held in a bounded LRU cache;
-* ``IndexedSweep``: a ``RotationSweep`` whose query rasters and coarse target rasters are filled
-  in one ``cv2.fillPoly`` call (``batch_rasterize``), and whose coarse IoU multiplies only the grid
-  cells some query raster covers (the others add exact zeros to every intersection count).
+* ``IndexedSweep``: a ``RotationSweep`` whose rasters are filled in batches (``batch_rasterize``: the
+  vertices in one array operation, then ``rasterize``'s own ``cv2.fillPoly`` call per tile), whose
+  coarse IoU multiplies only the grid cells some query raster covers (the others add exact zeros to
+  every intersection count), whose ``align`` reuses the coarse pass's rasters and a per-query cache
+  of fine-angle rasters, and whose Chamfer distances and ICP correspondences come from one dense
+  distance matrix (``sq_distances``: the floats cKDTree computes) instead of tree queries;
+* ``single_threaded_blas``: the index path's queries run with numpy's OpenBLAS on one thread (why:
+  see there).
 
 Exact ties in descriptor distance (two fragments with identical descriptors) are ordered by id here
-and by SQLite's scan order there; nothing else may differ, and the tests check that nothing does.
+and by SQLite's scan order there; an exact tie between two distinct nearest contour points could
+pick another ICP correspondence (see ``icp_refine``). Nothing else may differ, and the tests check
+that nothing does.
 """
 from __future__ import annotations
 
