@@ -88,9 +88,12 @@ def _stage_profile(F: Any, L: Any, objs: dict, cells: int, amp: float) -> dict[s
     """Mean ms per object per stage, from wrappers around the module functions (not cProfile,
     whose overhead distorts the many small numpy calls)."""
     acc: dict[str, float] = {}
+    # "mesh": the solid to a mesh (a Trimesh before, arrays now; the older name also counts the
+    # seeds' one call per object); "frame": centroid and principal axes.
+    mesh_fn = "mesh_arrays_with_origin" if hasattr(F, "mesh_arrays_with_origin") else "to_trimesh_with_origin"
     names = {"cells (seeds, cuts, booleans)": (F, "_complete"), "fragments total": (F, "_make_fragment"),
              "  shape class": (F, "classify_shape"), "  OBB extents": (F, "obb_extents"),
-             "  mesh + frame": (F, "to_trimesh_with_origin")}
+             "  mesh": (F, mesh_fn), "  frame": (F, "_local_frame")}
     saved = {}
     for label, (mod, name) in names.items():
         fn = getattr(mod, name)

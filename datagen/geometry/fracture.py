@@ -41,7 +41,7 @@ import trimesh
 
 from datagen.geometry.cutters import Bisector, halfspace, make_bisector
 from datagen.geometry.labels import classify_shape, obb_extents
-from datagen.geometry.meshio import to_manifold, to_trimesh_with_origin
+from datagen.geometry.meshio import mesh_arrays_with_origin, to_manifold, to_trimesh_with_origin
 from datagen.geometry.objects import ParametricObject
 
 _MODES = ("complete", "partial")
@@ -387,10 +387,19 @@ def _random_rotation(rng: np.random.Generator) -> np.ndarray:
 # --------------------------------------------------------------------------- fragments
 
 
-def _local_frame(mesh: trimesh.Trimesh) -> np.ndarray:
-    """4x4 local->parent transform: origin at the centroid, axes along principal inertia axes."""
-    c = np.asarray(mesh.center_mass, dtype=np.float64)
-    axes = np.array(mesh.principal_inertia_vectors, dtype=np.float64).T  # columns; copy (cached array is read-only)
+def _local_frame(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """4x4 local->parent transform: origin at the centroid, axes along principal inertia axes.
+
+    The mass properties and principal axes are trimesh's (``center_mass``,
+    ``principal_inertia_vectors``: the same functions on the same triangles), taken without
+    building a Trimesh for the parent-frame mesh.
+    """
+    tri = vertices[faces]
+    props = trimesh.triangles.mass_properties(triangles=tri, crosses=trimesh.triangles.cross(tri), density=None,
+                                              center_mass=None, skip_inertia=False)
+    c = np.asarray(props.center_mass, dtype=np.float64)
+    _, vectors = trimesh.inertia.principal_axis(props.inertia)
+    axes = np.array(vectors, dtype=np.float64).T  # columns
     if not np.all(np.isfinite(axes)) or abs(abs(np.linalg.det(axes)) - 1.0) > 1e-6:
         axes = np.eye(3)
     if np.linalg.det(axes) < 0:
@@ -404,11 +413,11 @@ def _local_frame(mesh: trimesh.Trimesh) -> np.ndarray:
 def _make_fragment(
     index: int, solid: manifold3d.Manifold, object_id: int, is_body: bool
 ) -> Fragment:
-    parent_mesh, origin = to_trimesh_with_origin(solid)
+    vertices, faces, origin = mesh_arrays_with_origin(solid)
     fractured = origin != object_id
-    to_parent = _local_frame(parent_mesh)
+    to_parent = _local_frame(vertices, faces)
     rot, t = to_parent[:3, :3], to_parent[:3, 3]
-    local = trimesh.Trimesh(vertices=(parent_mesh.vertices - t) @ rot, faces=parent_mesh.faces, process=False)
+    local = trimesh.Trimesh(vertices=(vertices - t) @ rot, faces=faces, process=False)
     return Fragment(
         index=index,
         mesh=local,

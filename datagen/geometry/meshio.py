@@ -45,13 +45,23 @@ def to_trimesh_with_origin(solid: manifold3d.Manifold) -> tuple[trimesh.Trimesh,
     taken from (triangle "runs" tagged with an originalID). That is how fracture tells intact
     surface from cut surface without any distance tolerance.
     """
+    vertices, faces, origin = mesh_arrays_with_origin(solid)
+    return trimesh.Trimesh(vertices=vertices, faces=faces, process=False), origin
+
+
+def mesh_arrays_with_origin(solid: manifold3d.Manifold) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``to_trimesh_with_origin`` as plain arrays: vertices (float64), faces (int64), and the
+    originalID per face (-1 where no run covers it), without building a Trimesh."""
     m = solid.to_mesh64()
     vertices = np.asarray(m.vert_properties, dtype=np.float64)[:, :3]
     faces = np.asarray(m.tri_verts, dtype=np.int64).reshape(-1, 3)
     # run_index counts triangle *vertices* (3 per triangle), not triangles.
     run_index = np.asarray(m.run_index, dtype=np.int64) // 3
     run_ids = np.asarray(m.run_original_id, dtype=np.int64)
+    if len(run_index) == len(run_ids) + 1 and len(run_ids) and run_index[0] == 0 and run_index[-1] == len(faces) \
+            and np.all(np.diff(run_index) >= 0):
+        return vertices, faces, np.repeat(run_ids, np.diff(run_index))
     origin = np.full(len(faces), -1, dtype=np.int64)
     for k, oid in enumerate(run_ids):
         origin[run_index[k] : run_index[k + 1]] = oid
-    return trimesh.Trimesh(vertices=vertices, faces=faces, process=False), origin
+    return vertices, faces, origin
