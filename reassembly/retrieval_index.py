@@ -170,8 +170,13 @@ def sq_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def chamfer_dense(a: np.ndarray, b: np.ndarray) -> float:
     """``geometry.chamfer(a, b)``, the same float, from one distance matrix instead of two tree queries."""
+    return _chamfer_d2(a, b)[0]
+
+
+def _chamfer_d2(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray]:
+    """``chamfer_dense(a, b)`` and its distance matrix (an ICP started at ``a`` onto ``b`` needs it first)."""
     d2 = sq_distances(a, b)
-    return float(0.5 * (np.sqrt(d2.min(axis=1)).mean() + np.sqrt(d2.min(axis=0)).mean()))
+    return float(0.5 * (np.sqrt(d2.min(axis=1)).mean() + np.sqrt(d2.min(axis=0)).mean())), d2
 
 
 def _template_normals(target: ShapeTemplate) -> np.ndarray:
@@ -202,14 +207,16 @@ def _line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndar
 
 
 def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dist: float, max_iter: int = 30,
-               tol: float = 1e-7) -> np.ndarray:
+               tol: float = 1e-7, first: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The transform of ``icp.icp_2d(src, target.points, init, max_iter, tol, max_dist, target_tree=target.tree())``.
 
     The same point-to-line iterations on the same correspondences: a dense distance matrix replaces
     the bounded tree query (a point within ``max_dist`` has the same nearest neighbour and distance
     either way; those beyond are dropped by both). Only exact ties between two distinct nearest
     target points could pick another index; duplicated points carry the same position and normal,
-    so they give the same step. ``_line_step`` mirrors ``icp._point_to_line_step``.
+    so they give the same step. ``_line_step`` mirrors ``icp._point_to_line_step``. ``first``: the
+    first iteration's ``(apply_transform(init, src), sq_distances(that, target.points))``, when the
+    caller has them already (the tree holds the same floats as ``target.points``).
     """
     tgt = target.tree().data
     normals = _template_normals(target)
@@ -217,9 +224,12 @@ def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dis
     n = len(src)
     rows = np.arange(n)
     prev = np.inf
-    for _ in range(max_iter):
-        moved = apply_transform(T, src)
-        d2 = sq_distances(moved, tgt)
+    for it in range(max_iter):
+        if it == 0 and first is not None:
+            moved, d2 = first
+        else:
+            moved = apply_transform(T, src)
+            d2 = sq_distances(moved, tgt)
         idx = d2.argmin(axis=1)
         d = np.sqrt(d2[rows, idx])
         keep = d <= max_dist
@@ -357,31 +367,34 @@ class IndexedSweep(RotationSweep):
             filled, counts = _fill_stack(np.stack([self._fine_pose(*key)[1] for key in todo]), g, self.origin, self.px)
             for key, raster, c in zip(todo, filled, counts, strict=True):
                 self._fine_raster[key] = (raster, float(c))
-        q = np.stack([self._fine_raster[key][0] for key in keys])
+        q = [self._fine_raster[key][0] for key in keys]
         # The parent's _iou_at, as float64 array arithmetic on the same integer counts.
-        inter_f = np.count_nonzero(q & t_raster, axis=(1, 2)).astype(np.float64)
+        inter_f = np.array([np.count_nonzero(r & t_raster) for r in q], dtype=np.float64)
         union = np.array([self._fine_raster[key][1] for key in keys]) + t_area_px - inter_f
         fine_iou = np.where(union > 0, inter_f / np.where(union > 0, union, 1.0), 0.0)
         best: tuple[float, float, float, np.ndarray] | None = None
+        first: tuple[np.ndarray, np.ndarray] | None = None  # the best pose and its distance matrix
         start = 0
         for peak in peaks:
             j = int(np.argmax(fine_iou[start:start + len(peak)]))
             T, posed = self._fine_pose(*peak[j])
             i = float(fine_iou[start + j])
             start += len(peak)
-            ch = chamfer_dense(posed, target.points)
+            ch, d2 = _chamfer_d2(posed, target.points)
             sc = combined_score(i, ch, cfg)
             if best is None or sc > best[0]:
                 best = (sc, i, ch, T)
+                first = (posed, d2)  # the ICP's first iteration starts at this pose
         assert best is not None
-        return self._finish_dense(best, target, t_raster, t_area_px)
+        return self._finish_dense(best, target, t_raster, t_area_px, first)
 
     def _finish_dense(self, best: tuple[float, float, float, np.ndarray], target: ShapeTemplate,
-                      t_raster: np.ndarray, t_area_px: float) -> Alignment:
+                      t_raster: np.ndarray, t_area_px: float,
+                      first: tuple[np.ndarray, np.ndarray] | None = None) -> Alignment:
         """``RotationSweep._finish`` with ``icp_refine`` and ``chamfer_dense`` (the same floats)."""
         s, i, ch, T = best
         if self.cfg.icp_refine:
-            T2 = icp_refine(self.query.points, target, T, max(4.0 * ch, 1e-6))
+            T2 = icp_refine(self.query.points, target, T, max(4.0 * ch, 1e-6), first=first)
             posed = apply_transform(T2, self.query.points)
             ch2 = chamfer_dense(posed, target.points)
             rasters, counts = _fill_stack([posed], self.cfg.grid_size, self.origin, self.px)
