@@ -200,7 +200,8 @@ def _line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndar
     J = np.empty((len(src), 3))
     J[:, 0] = src[:, 0] * normals[:, 1] - src[:, 1] * normals[:, 0]
     J[:, 1:] = normals
-    r = np.sum((dst - src) * normals, axis=1)
+    p = (dst - src) * normals
+    r = p[:, 0] + p[:, 1]  # np.sum(p, axis=1): a reduction over two elements is this one addition
     x = np.linalg.solve(J.T @ J + _RIDGE, J.T @ r)
     cth, sth = np.cos(x[0]), np.sin(x[0])
     return np.array([[cth, -sth, x[1]], [sth, cth, x[2]], [0.0, 0.0, 1.0]])
@@ -228,7 +229,7 @@ def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dis
         if it == 0 and first is not None:
             moved, d2 = first
         else:
-            moved = apply_transform(T, src)
+            moved = src @ T[:2, :2].T + T[:2, 2]  # apply_transform's expression
             d2 = sq_distances(moved, tgt)
         idx = d2.argmin(axis=1)
         d = np.sqrt(d2[rows, idx])
