@@ -180,6 +180,11 @@ def _band_window(u: np.ndarray, v: np.ndarray, w: np.ndarray, faces: np.ndarray,
     if nu < 4 or nv < 4 or len(faces) == 0:
         return None
     lo, hi = offset - reach, offset + reach
+    # Only triangles with a vertex in or across the band have edges that can meet it.
+    wt = w[faces]
+    faces = faces[(wt.max(axis=1) >= lo) & (wt.min(axis=1) <= hi)]
+    if len(faces) == 0:
+        return None
     a = faces.ravel()
     b = faces[:, [1, 2, 0]].ravel()
     wa, wb = w[a], w[b]
