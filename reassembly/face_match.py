@@ -408,6 +408,14 @@ def _may_face(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T:
     return opposed & (gap <= cfg.max_gap_mm + eps) & (along <= 0.5 * (wa[:, None] + wb[None, :]) - 1.0 + eps)
 
 
+def any_facing(patches_a: Sequence[FacePatch], patches_b: Sequence[FacePatch], T_ab: np.ndarray,
+               config: FaceConfig | None = None) -> bool:
+    """Whether any patch pair passes ``patch_agreement``'s geometric tests under ``T_ab`` (overlap aside)."""
+    if not patches_a or not patches_b:
+        return False
+    return bool(_may_face(patches_a, patches_b, np.asarray(T_ab, dtype=np.float64), config or FaceConfig()).any())
+
+
 def touched_outline(contour_mm: np.ndarray, patches: Sequence[FacePatch], tol_mm: float = 0.5) -> np.ndarray:
     """Flags of the outline points within ``tol_mm`` of a column some press actually touched."""
     from scipy.spatial import cKDTree

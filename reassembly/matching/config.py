@@ -77,6 +77,14 @@ class MatchConfig:
     face_choose_margin: float = 0.1
     face_choose_min: float = 0.5
     face_keep_pose: bool = True  # a face proposal is a candidate as ICP leaves it too, not only re-fitted
+    # A pose that puts two touched stretches of break together while no pressed face of one even faces a
+    # pressed face of the other (normals turned away, or too far apart) contradicts the touch: a mate's
+    # faces meet wherever both were pressed. Such a pose gets face score 0 when at least this share of
+    # the contact lies within face_touched_tol_mm of touched columns on both fragments (0: off, the
+    # missing face term is then ignored as before). Pairs whose faces face but overlap too little to
+    # compare (short breaks across a thin wall) are not penalised.
+    face_turned_away_min_touched: float = 0.0
+    face_touched_tol_mm: float = 1.0
 
     def term_weights(self) -> tuple[tuple[str, float], ...]:
         """(term name, weight) of every term S(T) averages: the paper's three, then the extra terms."""
@@ -106,9 +114,9 @@ class MatchConfig:
                    "window_len_mm", "window_stride_mm", "max_window_rms_mm", "angle_bin_deg", "translation_bin_mm",
                    "icp_max_dist_mm", "overlap_raster_mm", "junction_tol_mm", "junction_angle_deg",
                    "rim_radius_tol", "rim_max_rms_mm", "rim_slide_sigma_mm", "rim_centre_tol_mm", "rim_centre_weight",
-                   "band_mm", "line_angle_deg", "line_offset_mm", "line_gap_mm")
+                   "band_mm", "line_angle_deg", "line_offset_mm", "line_gap_mm", "face_touched_tol_mm")
         v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage", "min_band_coverage",
-                        "face_weight", "face_choose_margin", "face_choose_min")
+                        "face_weight", "face_choose_margin", "face_choose_min", "face_turned_away_min_touched")
         v.non_negative(self, "min_contact_mm")
         v.positive_int(self, "n_bins", "extrema_k", "window_points", "max_hypotheses", "refine_top", "icp_max_iter",
                        "line_top")

@@ -12,8 +12,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from reassembly.face_match import FaceConfig, FacePatch, FaceScore, face_score, facing_transform, patch_agreement
+from reassembly.face_match import (
+    FaceConfig,
+    FacePatch,
+    FaceScore,
+    any_facing,
+    face_score,
+    facing_transform,
+    patch_agreement,
+)
 
 
 @dataclass
@@ -43,6 +52,7 @@ class FaceEvidence:
     _hypotheses: list[np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
     # score() by transform: the winner's score is asked for again by ``refine`` (pairwise._face_refined).
     _scores: dict[bytes, FaceScore] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _touched: dict[str, cKDTree | None] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __bool__(self) -> bool:
         return bool(self.a) and bool(self.b)
@@ -52,6 +62,30 @@ class FaceEvidence:
         if key not in self._scores:
             self._scores[key] = face_score(self.a, self.b, T_ab, self.config)
         return self._scores[key]
+
+    def turned_away(self, T_ab: np.ndarray, contact_a: np.ndarray, contact_b: np.ndarray, min_touched: float,
+                    tol_mm: float) -> bool:
+        """Whether ``T_ab`` brings touched break together with no pressed face of A facing one of B's.
+
+        ``contact_a`` / ``contact_b``: the contact's points in A's and B's own frames. True when at least
+        ``min_touched`` of them lie within ``tol_mm`` of touched columns on both fragments while no patch
+        pair passes the facing tests (opposed normals, gap across, overlap along): both faces were
+        pressed there, so a mate's patches would face each other.
+        """
+        if len(contact_a) == 0 or any_facing(self.a, self.b, T_ab, self.config):
+            return False
+        for side, pts, patches in (("a", contact_a, self.a), ("b", contact_b, self.b)):
+            if side not in self._touched:
+                tp = [p.touched_points_mm() for p in patches]
+                tp = [q for q in tp if len(q)]
+                self._touched[side] = cKDTree(np.vstack(tp)) if tp else None
+            tree = self._touched[side]
+            if tree is None:
+                return False
+            d, _ = tree.query(np.asarray(pts, dtype=np.float64), k=1)
+            if float(np.mean(d <= tol_mm)) < min_touched:
+                return False
+        return True
 
     def hypotheses(self) -> list[np.ndarray]:
         """Pair transforms (B mm -> A mm) proposed by the faces: every patch pair of A and B put face to

@@ -106,12 +106,20 @@ def score_transform(A: EdgeSet, B: EdgeSet, T: np.ndarray, cfg: MatchConfig) -> 
                           contact_mm, overlap, n_contact, extra=extra)
 
 
-def _with_face(sb: ScoreBreakdown, T: np.ndarray, faces: FaceEvidence | None, cfg: MatchConfig) -> ScoreBreakdown:
-    """S(T) with the face term mixed in where both fragments' touched faces meet under T."""
+def _with_face(sb: ScoreBreakdown, T: np.ndarray, faces: FaceEvidence | None, cfg: MatchConfig,
+               A: EdgeSet | None = None, B: EdgeSet | None = None) -> ScoreBreakdown:
+    """S(T) with the face term mixed in where both fragments' touched faces meet under T (and, with
+    ``cfg.face_turned_away_min_touched`` and the edge sets given, 0 where touched faces turn away)."""
     if not faces:
         return sb
     fs = faces.score(T)
     if fs.n_pairs == 0 or not np.isfinite(fs.score):
+        if cfg.face_turned_away_min_touched > 0 and A is not None and sb.n_contact > 0:
+            d, j = cKDTree(apply_transform(T, B.points)).query(A.points, k=1)
+            contact = d < cfg.contact_tol_mm
+            if faces.turned_away(T, A.points[contact], B.points[j[contact]], cfg.face_turned_away_min_touched,
+                                 cfg.face_touched_tol_mm):
+                return replace(sb, total=float((1.0 - cfg.face_weight) * sb.total), face=0.0)
         return sb
     return replace(sb, total=float((1.0 - cfg.face_weight) * sb.total + cfg.face_weight * fs.score), face=fs.score)
 
@@ -122,7 +130,7 @@ def _face_refined(A: EdgeSet, B: EdgeSet, T: np.ndarray, sb: ScoreBreakdown, fac
     if not faces or not cfg.face_refine or sb.face is None:
         return T, sb
     T2 = faces.refine(T)
-    sb2 = _with_face(score_transform(A, B, T2, cfg), T2, faces, cfg)
+    sb2 = _with_face(score_transform(A, B, T2, cfg), T2, faces, cfg, A, B)
     if sb2.overlap > cfg.max_overlap or sb2.face is None or sb2.face < sb.face - 0.02:
         return T, sb
     return T2, replace(sb2, coverage=sb.coverage)
@@ -187,7 +195,7 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
         if bc < cfg.min_band_coverage:
             return
         outline_key = sb.total * bc
-        sb = _with_face(sb, T, faces, cfg)
+        sb = _with_face(sb, T, faces, cfg, A, B)
         # Coverage reports the band share here: the contact share of slanted silhouettes is not
         # a measure of how much edge the match explains.
         cands.append(_Candidate(sb.total * bc, outline_key, sb.face, (T, replace(sb, coverage=bc), jp)))
@@ -256,7 +264,7 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
             rejected_overlap += 1
             continue
         outline_key = sb.total * sb.coverage
-        sb = _with_face(sb, T, faces, cfg)
+        sb = _with_face(sb, T, faces, cfg, A, B)
         cands.append(_Candidate(sb.total * sb.coverage, outline_key, sb.face, (T, sb)))
     if not cands:
         return PairMatch(np.eye(3), ScoreBreakdown(0.0, None, None, 0.0, 0.0, 0.0, 1.0, 0), False,
@@ -266,7 +274,7 @@ def match_edge_sets(A: EdgeSet, B: EdgeSet, config: MatchConfig | None = None,
     res = icp_2d(B.points, A.points, init=T, max_iter=cfg.icp_max_iter, max_dist=0.5 * cfg.contact_tol_mm,
                  target_tree=tree)
     if res.n_inliers >= 3:
-        sb2 = _with_face(score_transform(A, B, res.transform, cfg), res.transform, faces, cfg)
+        sb2 = _with_face(score_transform(A, B, res.transform, cfg), res.transform, faces, cfg, A, B)
         if sb2.overlap <= cfg.max_overlap and sb2.total * sb2.coverage >= 0.98 * sb.total * sb.coverage:
             T, sb = res.transform, sb2
     T, sb = _face_refined(A, B, T, sb, faces, cfg)

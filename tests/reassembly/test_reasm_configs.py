@@ -18,6 +18,8 @@ from reassembly.shape_align import AlignConfig
     (lambda: MatchConfig(alpha=1.5), "alpha"),
     (lambda: MatchConfig(delta=float("nan")), "delta"),
     (lambda: MatchConfig(n_bins=0), "n_bins"),
+    (lambda: MatchConfig(face_turned_away_min_touched=1.5), "face_turned_away_min_touched"),
+    (lambda: MatchConfig(face_touched_tol_mm=0.0), "face_touched_tol_mm"),
     (lambda: AlignConfig(w_iou=0.9, w_chamfer=0.3), "w_chamfer"),
     (lambda: RetrievalConfig(min_iou=1.2), "min_iou"),
     (lambda: RetrievalConfig(top_k=0), "top_k"),

@@ -185,3 +185,47 @@ def test_face_score_prefilter_keeps_every_facing_pair() -> None:
         brute = [(i, j, ag.ncc) for i, a in enumerate(A) for j, b in enumerate(B)
                  if (ag := patch_agreement(a, b, Tk)) is not None]
         assert [(i, j, ag.ncc) for i, j, ag in fs.agreements] == brute
+
+
+def test_turned_away_flags_touched_faces_that_do_not_face() -> None:
+    from reassembly.matching.face import FaceEvidence
+
+    rng = np.random.default_rng(5)
+    T = make_transform(0.4, 10.0, 3.0)
+    pa, pb = _pair(rng, T)
+    ev = FaceEvidence([pa], [pb])
+    on_a, on_b = pa.touched_points_mm(), pb.touched_points_mm()
+    # At the mates' pose the pressed faces face each other: no contradiction.
+    assert not ev.turned_away(T, on_a, on_b, 0.5, 1.0)
+    # B turned a quarter turn about A's patch: both touched stretches still meet there, the faces do not.
+    turned = make_transform(np.pi / 2, 0.0, 0.0) @ T
+    assert ev.turned_away(turned, on_a, on_b, 0.5, 1.0)
+    # Negative control: the same pose, but the contact lies 20 mm off anything pressed: no evidence.
+    assert not ev.turned_away(turned, on_a + np.array([0.0, 20.0]), on_b, 0.5, 1.0)
+    # No contact, no contradiction.
+    assert not ev.turned_away(turned, np.zeros((0, 2)), np.zeros((0, 2)), 0.5, 1.0)
+
+
+def test_turned_away_faces_zero_the_face_term_only_when_enabled() -> None:
+    from reassembly.contour import FusedContour
+    from reassembly.matching.config import MatchConfig
+    from reassembly.matching.edgeset import edge_set_from_contour
+    from reassembly.matching.face import FaceEvidence
+    from reassembly.matching.pairwise import ScoreBreakdown, _with_face
+
+    rng = np.random.default_rng(6)
+    T = make_transform(0.4, 10.0, 3.0)
+    pa, pb = _pair(rng, T)
+    # Each fragment's break: a straight run of outline along its pressed face.
+    A = edge_set_from_contour(FusedContour.from_points(pa.touched_points_mm()))
+    B = edge_set_from_contour(FusedContour.from_points(pb.touched_points_mm()))
+    turned = make_transform(np.pi / 2, 0.0, 0.0) @ T  # the breaks cross where both were pressed
+    sb = ScoreBreakdown(0.8, 0.8, 0.8, 0.8, 0.5, 10.0, 0.0, 20)
+    off = _with_face(sb, turned, FaceEvidence([pa], [pb]), MatchConfig(), A, B)
+    assert off.face is None and off.total == 0.8  # default: a missing face term is ignored
+    cfg = MatchConfig(face_turned_away_min_touched=0.5)
+    on = _with_face(sb, turned, FaceEvidence([pa], [pb]), cfg, A, B)
+    assert on.face == 0.0 and abs(on.total - 0.4) < 1e-12
+    # At the mates' pose the faces meet and score as before.
+    right = _with_face(sb, T, FaceEvidence([pa], [pb]), cfg, A, B)
+    assert right.face is not None and right.face > 0.8
