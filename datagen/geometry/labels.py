@@ -80,6 +80,7 @@ def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
     """trimesh's oriented-bounds search with all candidate directions at once; None where the
     batch does not apply (degenerate hull, a direction without silhouette): trimesh decides."""
     arrays = _hull_arrays(np.asarray(mesh.vertices, dtype=np.float64))
+    closed_hull = arrays is not None  # checked closed and consistently wound: the bounds below hold
     if arrays is None:
         try:
             hull = mesh.convex_hull
@@ -117,7 +118,10 @@ def _obb_extents_batched(mesh: trimesh.Trimesh) -> np.ndarray | None:
     # Only the smallest box matters, so the O(W^2) box search runs first on the directions with the
     # smallest lower bounds on their volume, then on every direction whose bound does not exceed
     # the best volume found: no other direction can win or tie.
-    lower = _box_volume_bounds(cand, edge[which], p0, p1, dots, hull_area, height, len(vertices))
+    if closed_hull:
+        lower = _box_volume_bounds(cand, edge[which], p0, p1, dots, hull_area, height, len(vertices))
+    else:  # trimesh's hull, possibly open where it dropped faces: search every direction
+        lower = np.zeros(len(sph))
     order = np.flatnonzero(live)[np.argsort(lower[live], kind="stable")]
     volume = np.full(len(sph), np.inf)
     head, rest = order[:_OBB_FIRST], order[_OBB_FIRST:]
