@@ -22,6 +22,11 @@ def invert(T: np.ndarray) -> np.ndarray:
     return make_pose(R.T, -R.T @ t)
 
 
+def table_xy_mm(points_m: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(x, y) in mm of 3D points (m) moved by the 4x4 ``T``: a fragment's footprint on the table."""
+    return (np.asarray(points_m) @ T[:3, :3].T + T[:3, 3])[:, :2] * 1000.0
+
+
 def pose_to_vector(T: np.ndarray) -> list[float]:
     """4x4 -> UR pose vector [x, y, z, rx, ry, rz] (rotation vector in radians)."""
     T = np.asarray(T, dtype=np.float64)

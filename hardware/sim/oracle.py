@@ -118,7 +118,7 @@ class OraclePlanner:
     def __call__(self, detections: list[Any], K: np.ndarray, cam_in_base: np.ndarray,
                  grasps: dict[str, dict[str, Any]]) -> dict[str, Any]:
         from hardware.table import reflect_about_grasp
-        from hardware.transforms import invert
+        from hardware.transforms import invert, table_xy_mm
 
         gt = {d.id: self.truth_of(d.mask) for d in detections}
         dets = [d for d in sorted(detections, key=lambda d: -d.area) if gt[d.id] is not None]
@@ -132,13 +132,13 @@ class OraclePlanner:
             faces[d.id] = bool(rel[2, 2] < 0.0)
             v = np.asarray(f.mesh.vertices)
             G = A.pose @ invert(A.to_parent) @ f.to_parent
-            cur = (v @ f.pose[:3, :3].T + f.pose[:3, 3])[:, :2] * 1000.0
+            cur = table_xy_mm(v, f.pose)
             # The footprint as it lies now (its 2D hull), for placement_order's clearance check.
             hull = cv2.convexHull(cur.astype(np.float32)).reshape(-1, 2).astype(float)
             lying[d.id] = np.round(hull, 3).tolist()
             if faces[d.id]:
                 cur = reflect_about_grasp(cur, np.asarray(grasps[d.id]["pose"]), keep_order=True)
-            goal = (v @ G[:3, :3].T + G[:3, 3])[:, :2] * 1000.0
+            goal = table_xy_mm(v, G)
             P = np.eye(3) if order == 0 else rigid_fit_2d(cur, goal)
             placements.append({"id": d.id, "order": order, "attached_to": None if order == 0 else dets[0].id,
                                "score": 1.0, "transform": np.round(P, 6).tolist()})

@@ -27,7 +27,7 @@ import numpy as np
 from hardware.sim.evaluate import relative_pose_errors
 from hardware.sim.oracle import footprint
 from hardware.sim.scene import SimScene
-from hardware.transforms import invert
+from hardware.transforms import invert, table_xy_mm
 
 TOL_MM, TOL_DEG = 1.0, 2.0
 _COLOURS = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
@@ -175,6 +175,11 @@ def placement_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
             "mirrored_vs_anchor": int(sum(r["mirrored_vs_anchor"] for r in rows)), "per_fragment": rows}
 
 
+def _vertex_sample(f: Any) -> np.ndarray:
+    """About 200 of the fragment's mesh vertices (m, fragment frame): enough for an RMS in mm."""
+    return np.asarray(f.mesh.vertices)[:: max(1, len(f.mesh.vertices) // 200)]
+
+
 def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene,
                       initial_poses: dict[str, np.ndarray]) -> dict[str, Any]:
     """How faithfully the rig carried out the plan, separately from whether the plan was right.
@@ -195,13 +200,13 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
             if gid is None or p["id"] not in executed:
                 continue
             f = scene.fragments[gid]
-            v = np.asarray(f.mesh.vertices)[:: max(1, len(f.mesh.vertices) // 200)]
+            v = _vertex_sample(f)
             T0 = initial_poses[gid]
-            before = (v @ T0[:3, :3].T + T0[:3, 3])[:, :2] * 1000.0 + np.asarray(shifts.get(p["id"], [0.0, 0.0]))
+            before = table_xy_mm(v, T0) + np.asarray(shifts.get(p["id"], [0.0, 0.0]))
             if faces.get(p["id"]):
                 before = reflect_about_grasp(before, np.asarray(steps[f"grasp/{p['id']}"]["result"]["pose"]),
                                              keep_order=True)
-            after = (v @ f.pose[:3, :3].T + f.pose[:3, 3])[:, :2] * 1000.0
+            after = table_xy_mm(v, f.pose)
             P = np.asarray(p["transform"])
             planned = before @ P[:2, :2].T + P[:2, 2]
             d = np.linalg.norm(planned - after, axis=1)
@@ -232,11 +237,11 @@ def alignment_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
         if gid is None or G is None or gid not in initial_poses:
             continue
         f = scene.fragments[gid]
-        v = np.asarray(f.mesh.vertices)[:: max(1, len(f.mesh.vertices) // 200)]
-        obj_mm = (v @ f.to_parent[:3, :3].T + f.to_parent[:3, 3])[:, :2] * 1000.0
+        v = _vertex_sample(f)
+        obj_mm = table_xy_mm(v, f.to_parent)
         rec = obj_mm @ invert_transform(G)[:2, :2].T + invert_transform(G)[:2, 2]
         T0 = initial_poses[gid]
-        truth = (v @ T0[:3, :3].T + T0[:3, 3])[:, :2] * 1000.0 + np.asarray(shifts.get(did, [0.0, 0.0]))
+        truth = table_xy_mm(v, T0) + np.asarray(shifts.get(did, [0.0, 0.0]))
         A = np.asarray(a["record_to_table"])
         est = rec @ A[:2, :2].T + A[:2, 2]
         d = np.linalg.norm(est - truth, axis=1)
@@ -256,7 +261,7 @@ def alignment_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
 def true_outline_mm(f: Any, pose: np.ndarray, mm_per_px: float = 0.05) -> np.ndarray:
     """The fragment's top-down footprint outline (table mm) at ``pose``: the silhouette of every
     triangle projected on the table, rasterised at ``mm_per_px``."""
-    xy = (np.asarray(f.mesh.vertices) @ pose[:3, :3].T + pose[:3, 3])[:, :2] * 1000.0
+    xy = table_xy_mm(f.mesh.vertices, pose)
     off = xy.min(axis=0) - 1.0
     shape = tuple(int(v) for v in np.ceil((xy.max(axis=0) - off + 1.0) / mm_per_px)[::-1] + 1)
     m = footprint(xy, np.asarray(f.mesh.faces), mm_per_px, off, shape)
