@@ -43,6 +43,7 @@ from reassembly.assembly import assembly_errors, compute_pair_matches, plan_asse
 from reassembly.assembly_render import render_assembly  # noqa: E402
 from simworld.face_presses import FacePressConfig, sample_face_presses  # noqa: E402
 from simworld.scenes import (  # noqa: E402
+    MATE_MIN_SHARED_MM,
     MATERIAL_MODELS,
     SimObject,
     TactileSampling,
@@ -66,7 +67,7 @@ ROT_TOL, TRANS_TOL = 2.0, 1.0
 # pairs the matcher must find); strangers under STRANGER_MM (at most a point at a corner). Between the
 # two lie near-mates, which meet over a few mm, across a dish's wall or a corner: they do have
 # complementary faces there, so counting them as false pairs would charge the score for finding them.
-MATE_MM, STRANGER_MM = 8.0, 1.0
+MATE_MM, STRANGER_MM = MATE_MIN_SHARED_MM, 1.0
 
 
 def _mean(xs: list[float | None]) -> float | None:

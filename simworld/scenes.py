@@ -450,6 +450,10 @@ def vision_contour(frag: SimFragment, spacing_mm: float = 0.5) -> tuple[FusedCon
     return FusedContour.from_points(pts), frag.fracture_flags(pts)
 
 
+# Fragments sharing at least this much outline in the intact object are mates (``true_neighbours``).
+MATE_MIN_SHARED_MM = 8.0
+
+
 def shared_outline_mm(frags: Sequence[SimFragment], tol_mm: float = 1.0) -> dict[tuple[str, str], float]:
     """Every pair of fragments (ids sorted) with the length of outline they share in the object frame (mm).
 
@@ -471,7 +475,7 @@ def shared_outline_mm(frags: Sequence[SimFragment], tol_mm: float = 1.0) -> dict
 
 
 def true_neighbours(frags: Sequence[SimFragment], tol_mm: float = 1.0,
-                    min_shared_mm: float = 8.0) -> list[tuple[str, str]]:
+                    min_shared_mm: float = MATE_MIN_SHARED_MM) -> list[tuple[str, str]]:
     """Pairs of fragments (ids sorted) whose outlines touch in the object frame over >= min_shared_mm."""
     return [pair for pair, mm in shared_outline_mm(frags, tol_mm).items() if mm >= min_shared_mm]
 
@@ -490,7 +494,7 @@ def pose_error(T_est: np.ndarray, T_true: np.ndarray, frag: SimFragment) -> tupl
     return transform_error(T_est, T_true, at=frag.contour_mm(1.0).mean(axis=0))
 
 
-__all__ = ["FLAT_RANGES", "MATERIAL_MODELS", "MaterialModel", "SimFragment", "SimObject", "TactileSampling",
-           "gt_pair_transform", "pose_error",
+__all__ = ["FLAT_RANGES", "MATE_MIN_SHARED_MM", "MATERIAL_MODELS", "MaterialModel", "SimFragment", "SimObject",
+           "TactileSampling", "gt_pair_transform", "pose_error",
            "break_object", "choose_rest", "degrade_mask", "fused_contour", "place_fragment", "render_silhouette",
            "replace_on_table", "sample_edge_profiles", "shared_outline_mm", "true_neighbours", "vision_contour"]
