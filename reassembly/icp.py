@@ -67,18 +67,24 @@ def point_normals(points: np.ndarray, tree: cKDTree, k: int = 5) -> np.ndarray:
     return np.column_stack([-np.sin(theta), np.cos(theta)])
 
 
-def _point_to_line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """Linearised (small-angle) least-squares step minimising sum(((R p + t - q) . n)^2)."""
-    c = src[:, 0] * normals[:, 1] - src[:, 1] * normals[:, 0]
-    J = np.column_stack([c, normals])
-    r = np.sum((dst - src) * normals, axis=1)
-    # A tiny ridge keeps the step defined on straight edges, where sliding along them is free.
-    x = np.linalg.solve(J.T @ J + 1e-9 * np.eye(3), J.T @ r)
-    T = np.eye(3)
+_RIDGE = 1e-9 * np.eye(3)  # keeps the step defined on straight edges, where sliding along them is free
+
+
+def point_to_line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Linearised (small-angle) least-squares step minimising sum(((R p + t - q) . n)^2).
+
+    Written for speed (retrieval's ICP runs it thousands of times a query): J is filled in C order as
+    ``np.column_stack`` would lay it out, so ``J.T @ J`` is the same BLAS call, and the two-term row
+    sum is the one addition ``np.sum(axis=1)`` makes.
+    """
+    J = np.empty((len(src), 3))
+    J[:, 0] = src[:, 0] * normals[:, 1] - src[:, 1] * normals[:, 0]
+    J[:, 1:] = normals
+    p = (dst - src) * normals
+    r = p[:, 0] + p[:, 1]
+    x = np.linalg.solve(J.T @ J + _RIDGE, J.T @ r)
     cth, sth = np.cos(x[0]), np.sin(x[0])
-    T[:2, :2] = [[cth, -sth], [sth, cth]]
-    T[:2, 2] = x[1:]
-    return T
+    return np.array([[cth, -sth, x[1]], [sth, cth, x[2]], [0.0, 0.0, 1.0]])
 
 
 @dataclass
@@ -130,7 +136,7 @@ def icp_2d(source: np.ndarray, target: np.ndarray, init: np.ndarray | None = Non
         if normals is None:
             step = rigid_fit(moved[keep], tgt[idx[keep]])
         else:
-            step = _point_to_line_step(moved[keep], tgt[idx[keep]], normals[idx[keep]])
+            step = point_to_line_step(moved[keep], tgt[idx[keep]], normals[idx[keep]])
         T = step @ T
         rmse = float(np.sqrt(np.mean(d[keep] ** 2)))
         if abs(prev - rmse) < tol and np.abs(step[:2, 2]).max() < 1e-6 and abs(step[1, 0]) < 1e-7:

@@ -44,7 +44,7 @@ from scipy.spatial.distance import cdist
 from reassembly.database import CandidateRow, FragmentDB
 from reassembly.descriptors import ShapeDescriptor
 from reassembly.geometry import apply_transform, make_transform, rotation_deg
-from reassembly.icp import point_normals
+from reassembly.icp import point_normals, point_to_line_step
 from reassembly.shape_align import AlignConfig, Alignment, RotationSweep, ShapeTemplate, combined_score
 
 _SHIFT = 8  # the fixed-point shift of reassembly.geometry.rasterize
@@ -189,24 +189,6 @@ def _template_normals(target: ShapeTemplate) -> np.ndarray:
     return normals
 
 
-_RIDGE = 1e-9 * np.eye(3)  # icp._point_to_line_step's ridge, the same floats
-
-
-def _line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """``icp._point_to_line_step(src, dst, normals)``: the same operations on the same arrays, less overhead.
-
-    J is laid out as ``np.column_stack`` lays it out (C order), so ``J.T @ J`` is the same BLAS call.
-    """
-    J = np.empty((len(src), 3))
-    J[:, 0] = src[:, 0] * normals[:, 1] - src[:, 1] * normals[:, 0]
-    J[:, 1:] = normals
-    p = (dst - src) * normals
-    r = p[:, 0] + p[:, 1]  # np.sum(p, axis=1): a reduction over two elements is this one addition
-    x = np.linalg.solve(J.T @ J + _RIDGE, J.T @ r)
-    cth, sth = np.cos(x[0]), np.sin(x[0])
-    return np.array([[cth, -sth, x[1]], [sth, cth, x[2]], [0.0, 0.0, 1.0]])
-
-
 def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dist: float, max_iter: int = 30,
                tol: float = 1e-7, first: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The transform of ``icp.icp_2d(src, target.points, init, max_iter, tol, max_dist, target_tree=target.tree())``.
@@ -215,7 +197,7 @@ def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dis
     the bounded tree query (a point within ``max_dist`` has the same nearest neighbour and distance
     either way; those beyond are dropped by both). Only exact ties between two distinct nearest
     target points could pick another index; duplicated points carry the same position and normal,
-    so they give the same step. ``_line_step`` mirrors ``icp._point_to_line_step``. ``first``: the
+    so they give the same step; the step is ``icp.point_to_line_step`` itself. ``first``: the
     first iteration's ``(apply_transform(init, src), sq_distances(that, target.points))``, when the
     caller has them already (the tree holds the same floats as ``target.points``).
     """
@@ -238,11 +220,11 @@ def icp_refine(src: np.ndarray, target: ShapeTemplate, init: np.ndarray, max_dis
         if n_in < 3:
             break
         if n_in == n:  # the common case: no masking copies (the same values either way)
-            step = _line_step(moved, np.take(tgt, idx, axis=0), np.take(normals, idx, axis=0))
+            step = point_to_line_step(moved, np.take(tgt, idx, axis=0), np.take(normals, idx, axis=0))
         else:
             d = d[keep]
             k = idx[keep]
-            step = _line_step(moved[keep], tgt[k], normals[k])
+            step = point_to_line_step(moved[keep], tgt[k], normals[k])
         # np.mean(d ** 2) is this pairwise sum divided by the count; both square roots are IEEE sqrt.
         rmse = math.sqrt(float(np.add.reduce(d * d)) / n_in)
         T = step @ T
