@@ -10,3 +10,5 @@ model_checkpoint:
 learning_rate_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: epoch
+wall_clock:           # time/wall_min beside each validation metric (learning curves against the clock)
+  _target_: training.wall_clock.WallClock

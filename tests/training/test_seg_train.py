@@ -36,6 +36,7 @@ def test_fast_dev_run_both_layouts(train_cfg, ours_root: Path, k27_root: Path, l
     cfg = train_cfg(root, "trainer.fast_dev_run=true", layout_group=group)
     metrics = run(cfg)
     assert "val/iou" in metrics and 0.0 <= metrics["val/iou"] <= 1.0
+    assert metrics["time/wall_min"] > 0.0  # training.wall_clock.WallClock: learning curves against the clock
     meta = json.loads((Path(cfg.paths.output_dir) / "run_meta.json").read_text())
     assert meta["seed"] == cfg.seed and meta["data"]["layout"] == layout
 
