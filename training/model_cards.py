@@ -85,7 +85,9 @@ def card_markdown(card: dict[str, Any]) -> str:
               f"- command: `{rc['command']}`", "",
               "## Training", f"- wall time: {card['training']['wall_seconds']:.1f} s", "",
               "## Held-out metrics" + (f" ({ho['label']})" if ho.get("label") else ""),
-              *[f"- {k}: {_fmt(v)}" for k, v in ho.items() if k != "label" and not isinstance(v, dict | list)], "",
+              *[f"- {k}: {_fmt(v)}" for k, v in ho.items() if k != "label" and not isinstance(v, dict | list)],
+              *[f"- test set `{name}` ({t['n_images']} images, `{t['path']}`): mean IoU {_fmt(t['mean_iou'])}, "
+                f"corner error {_fmt(t['corner_px_mean'])} px" for name, t in (ho.get("test_sets") or {}).items()], "",
               "## I/O contract (read from the ONNX metadata)",
               *[f"- {k}: `{v}`" for k, v in card["contract"].items()], "",
               f"Export: {card['export']['exporter']} exporter, opset {card['export']['opset']}, parity max |dp| "

@@ -4,7 +4,9 @@
 A preset is plain YAML: ``name``, ``note`` (the label on every card; null for a real recipe), ``seed`` and one
 section per stage: ``dataset.generate`` and ``tactile.args`` (overrides of ``datagen.generate`` and
 ``datagen.tactile_dataset``), and per network ``experiment``, ``args`` (overrides of its training command),
-``checkpoint`` (best | last) and ``export`` (exporter, opset).
+``checkpoint`` (best | last) and ``export`` (exporter, opset). ``dataset.test_sets`` (optional) maps a name to
+the generator overrides of one held-out segmentation set, applied after ``dataset.generate`` (so a set names only
+what differs: catalogue sub-ranges, say); the chain gives each its own seed.
 """
 from __future__ import annotations
 
@@ -75,9 +77,19 @@ def load_preset(name_or_path: str) -> tuple[dict[str, Any], Path]:
     seed = doc.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
         raise TransFragInputError(f"{where}: seed: must be an integer in [0, 2**31), got {seed!r}")
-    _check_keys(doc["dataset"], {"generate": True}, f"{where}: dataset")
+    _check_keys(doc["dataset"], {"generate": True, "test_sets": False}, f"{where}: dataset")
     _check_reserved(_strings(doc["dataset"]["generate"], f"{where}: dataset.generate"), _RESERVED["dataset"],
                     f"{where}: dataset.generate")
+    test_sets = doc["dataset"].get("test_sets") or {}
+    if not isinstance(test_sets, dict):
+        raise TransFragInputError(f"{where}: dataset.test_sets: must be a mapping of name -> overrides, got "
+                                  f"{test_sets!r}")
+    for name, overrides in test_sets.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            raise TransFragInputError(f"{where}: dataset.test_sets: name must be a word, got {name!r}")
+        # num_images is allowed here (a test set is smaller), the seed is the chain's
+        _check_reserved(_strings(overrides, f"{where}: dataset.test_sets.{name}"), _RESERVED["dataset"],
+                        f"{where}: dataset.test_sets.{name}")
     _check_keys(doc["tactile"], {"args": True}, f"{where}: tactile")
     _check_reserved(_strings(doc["tactile"]["args"], f"{where}: tactile.args"), _RESERVED["tactile"],
                     f"{where}: tactile.args")

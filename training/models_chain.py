@@ -1,14 +1,17 @@
 """``make models``: render (or reuse) a dataset, simulate its touches, train, evaluate and export the three
 networks into ``models/`` with a card each and one ``models/manifest.yaml``.
 
-    python -m training.models_chain [--preset quick|cpu|FILE.yaml] [--dataset DIR] [--out models] [--seed N]
-                                    [--work DIR] [--force]
+    python -m training.models_chain [--preset quick|cpu|FILE.yaml] [--dataset DIR] [--test-set NAME=DIR ...]
+                                    [--out models] [--seed N] [--work DIR] [--force]
 
 Presets live in ``conf/models/`` (quick: minutes, not usable models; cpu: the hours-long CPU recipe),
 read and checked by ``training.model_presets``.
 Stages, in order: ``dataset`` (``datagen.generate``, or ``--dataset DIR`` as it is), ``tactile``
-(``datagen.tactile_dataset``), then per network (segmenter, contact_unet, material) ``train``, ``evaluate``
-on the held-out test split and ``export`` to ONNX; last the cards and the manifest (``training.model_cards``).
+(``datagen.tactile_dataset``), one ``test_set_<name>`` per held-out segmentation set of the preset's
+``dataset.test_sets`` (rendered with seed + 1, + 2, ... in the preset's order, or ``--test-set NAME=DIR`` as it
+is), then per network (segmenter, contact_unet, material) ``train``, ``evaluate``
+on the held-out test split (the segmenter on every test set too) and ``export`` to ONNX; last the cards and
+the manifest (``training.model_cards``).
 
 Resuming: each finished stage leaves a record ``<work>/stages/<stage>.json`` (written atomically, last)
 holding the hash of everything the stage depends on: its preset section, the seed, and the hashes of
@@ -133,10 +136,13 @@ class Chain:
     """One ``make models`` run: the preset, the paths, the stage records and their hashes."""
 
     def __init__(self, preset: dict[str, Any], preset_path: Path, out: Path, work: Path, seed: int,
-                 dataset: Path | None, command: str) -> None:
+                 dataset: Path | None, command: str, test_sets: dict[str, Path] | None = None) -> None:
         self.preset, self.preset_path, self.seed, self.command = preset, preset_path, seed, command
         self.out, self.work, self.given = out, work, dataset
         self.dataset = dataset if dataset is not None else work / "dataset"
+        # Held-out segmentation sets: the preset's (rendered here) and the given ones (--test-set, used as is).
+        self.given_tests = dict(test_sets or {})
+        self.test_names = list(dict.fromkeys([*(preset["dataset"].get("test_sets") or {}), *self.given_tests]))
         self.tactile = work / "tactile"
         self.hashes: dict[str, str] = {}
         self.results: dict[str, dict[str, Any]] = {}
@@ -200,6 +206,30 @@ class Chain:
             cmd = self._subprocess(["datagen.generate", *self.preset["dataset"]["generate"], f"seed={self.seed}",
                                     f"output_dir={self.dataset}"], "dataset")
         return {"path": str(self.dataset), "reused": self.given is not None, "images": count(self.dataset / "meta"),
+                "command": _shell(cmd) if cmd else None}
+
+    def test_set_dir(self, name: str) -> Path:
+        return self.given_tests.get(name) or self.work / f"test_{name}"
+
+    def test_set_seed(self, name: str) -> int:
+        """The chain's seed + 1, + 2, ... in the preset's order: never a training image's scene."""
+        return self.seed + 1 + self.test_names.index(name)
+
+    def test_set_overrides(self, name: str) -> list[str]:
+        return [*self.preset["dataset"]["generate"], *self.preset["dataset"]["test_sets"][name],
+                f"seed={self.test_set_seed(name)}", f"output_dir={self.test_set_dir(name)}"]
+
+    def test_set_config(self, name: str) -> dict[str, Any]:
+        if name in self.given_tests:
+            return {"reuse": str(self.given_tests[name]), "fingerprint": dataset_fingerprint(self.given_tests[name])}
+        return {"generate": self.test_set_overrides(name)[:-1]}  # not the output path: --work may move
+
+    def test_set_run(self, name: str) -> dict[str, Any]:
+        cmd = None
+        if name not in self.given_tests:
+            cmd = self._subprocess(["datagen.generate", *self.test_set_overrides(name)], f"test_{name}")
+        path = self.test_set_dir(name)
+        return {"path": str(path), "reused": name in self.given_tests, "images": count(path / "meta"),
                 "command": _shell(cmd) if cmd else None}
 
     def tactile_config(self) -> dict[str, Any]:
@@ -270,7 +300,13 @@ class Chain:
             res = evaluate_set(Predictor.from_checkpoint(train["checkpoint"]), str(self.dataset), "test",
                                str(meta["layout"]), int(meta["split_seed"]))
             res.pop("per_image")
-            return {"split": "test (held-out images, training.evaluate)", **finite_json(res)}
+            out = {"split": "test (held-out images, training.evaluate)", **finite_json(res)}
+            for name in self.test_names:  # whole held-out sets: scenes (and catalogue ranges) never trained on
+                one = evaluate_set(Predictor.from_checkpoint(train["checkpoint"]), str(self.test_set_dir(name)),
+                                   None, "ours", int(meta["split_seed"]))
+                one.pop("per_image")
+                out.setdefault("test_sets", {})[name] = {"path": str(self.test_set_dir(name)), **finite_json(one)}
+            return out
         if spec.name == "contact_unet":
             rep = _read_json_or_none(run_dir / "iou_per_material.json")
             return {"split": "test (held-out fragments)", "mean_iou": (rep or {}).get("mean_iou"),
@@ -308,16 +344,20 @@ class Chain:
         training.runner.validate_config (its data root, which may not exist yet, checked as the repo)."""
         from omegaconf import OmegaConf, open_dict
 
+        from datagen.config import preflight
+        from datagen.config import validate_config as validate_dataset
         from training.runner import validate_config
 
         if self.given is None:
-            from datagen.config import preflight
-            from datagen.config import validate_config as validate_dataset
-
             msg = preflight("dataset", [*self.preset["dataset"]["generate"], f"seed={self.seed}",
                                         f"output_dir={self.dataset}"], validate_dataset)
             if msg:
                 raise TransFragInputError(f"{self.preset_path}: dataset.generate: {msg}")
+        for name in self.test_names:
+            if name not in self.given_tests:
+                msg = preflight("dataset", self.test_set_overrides(name), validate_dataset)
+                if msg:
+                    raise TransFragInputError(f"{self.preset_path}: dataset.test_sets.{name}: {msg}")
         for spec in MODELS:
             cfg = compose(spec.config_name, [*self.overrides(spec), f"paths.output_dir={self.run_dir(spec)}"],
                           spec.name)
@@ -336,14 +376,24 @@ class Chain:
                         lambda: None if self.given else self.dataset),  # a given dataset is never removed
                   Stage("tactile", "tactile frames (datagen.tactile_dataset)", self.tactile_config, self.tactile_run,
                         lambda: [self.tactile / "dataset.json"], lambda: self.tactile)]
+        for name in self.test_names:
+            given = name in self.given_tests
+            stages.append(Stage(
+                f"test_set_{name}", f"test set {name} ({'reuse --test-set' if given else 'datagen.generate'})",
+                lambda n=name: self.test_set_config(n), lambda n=name: self.test_set_run(n),
+                lambda n=name, g=given: [self.test_set_dir(n) / ("meta" if g else "dataset.json")],
+                lambda n=name, g=given: None if g else self.test_set_dir(n)))
         for spec in MODELS:
             n = spec.name
+            sets = " and test sets" if self.test_names and n == "segmenter" else ""
             stages += [
                 Stage(f"train_{n}", f"train {n} ({spec.entry})", lambda s=spec: self.train_config(s),
                       lambda s=spec: self.train_run(s), lambda s=spec: [self.run_dir(s) / "run_meta.json"]),
-                Stage(f"evaluate_{n}", f"evaluate {n} (held-out split)",
-                      lambda n=n: {"train": self.hashes[f"train_{n}"]}, lambda s=spec: self.evaluate_run(s),
-                      lambda: []),
+                Stage(f"evaluate_{n}", f"evaluate {n} (held-out split{sets})",
+                      lambda n=n: {"train": self.hashes[f"train_{n}"],
+                                   **({"test_sets": {t: self.hashes[f"test_set_{t}"] for t in self.test_names}}
+                                      if n == "segmenter" and self.test_names else {})},
+                      lambda s=spec: self.evaluate_run(s), lambda: []),
                 Stage(f"export_{n}", f"export {n} (ONNX)",
                       lambda n=n: {"train": self.hashes[f"train_{n}"], "export": self.preset[n]["export"],
                                    "out": str(self.out)},
@@ -427,6 +477,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="quick", help="conf/models/<name>.yaml (quick, cpu) or a preset file")
     p.add_argument("--dataset", help="reuse this rendered dataset (make dataset) instead of rendering one")
+    p.add_argument("--test-set", action="append", default=[], metavar="NAME=DIR",
+                   help="reuse this rendered held-out set for the segmenter instead of rendering preset test set NAME")
     p.add_argument("--out", default="models", help="where the models, cards and manifest.yaml go")
     p.add_argument("--work", help="datasets, runs and stage records (default <out>/.work/<preset>)")
     p.add_argument("--seed", type=int, default=None, help="generator, tactile and training seed (default: preset's)")
@@ -447,12 +499,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             dataset = Path(a.dataset).expanduser().resolve()
             if not (dataset / "meta").is_dir() or not (dataset / "images").is_dir():
                 raise TransFragInputError(f"--dataset {a.dataset}: not a dataset (no images/ and meta/; make dataset)")
+        test_sets: dict[str, Path] = {}
+        for spec in a.test_set:
+            name, sep, folder = spec.partition("=")
+            path = Path(folder).expanduser().resolve()
+            if not sep or not name.isidentifier():
+                raise TransFragInputError(f"--test-set {spec!r}: expected NAME=DIR")
+            if not (path / "meta").is_dir() or not (path / "images").is_dir():
+                raise TransFragInputError(f"--test-set {spec}: not a dataset (no images/ and meta/; make dataset)")
+            test_sets[name] = path
         out = Path(a.out).expanduser().resolve()
         check_out_dir(out, preset["name"], a.force)
         work = Path(a.work).expanduser().resolve() if a.work else out / ".work" / preset["name"]
         command = _shell(["python", "-m", "training.models_chain", "--preset", a.preset, "--seed", str(seed),
-                          *(["--dataset", str(dataset)] if dataset else []), "--out", str(a.out)])
-        chain = Chain(preset, preset_path, out, work, seed, dataset, command)
+                          *(["--dataset", str(dataset)] if dataset else []),
+                          *(x for n, p in test_sets.items() for x in ("--test-set", f"{n}={p}")), "--out", str(a.out)])
+        chain = Chain(preset, preset_path, out, work, seed, dataset, command, test_sets)
         t0 = time.perf_counter()
         chain.preflight()
         stages = chain.stages()

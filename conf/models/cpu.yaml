@@ -10,8 +10,11 @@ name: cpu
 note: null                    # a real recipe: its metrics are reported as measured
 seed: 0
 
-dataset:
-  generate: [preset=fast, num_images=1500, "resolution=[320,240]"]
+dataset:                      # training: catalogue backgrounds 0-139 and environments 0-99 only
+  generate: [preset=fast, num_images=1500, "resolution=[320,240]", "background.ids=[0,139]", "environment.ids=[0,99]"]
+  test_sets:                  # scored whole by the segmenter's evaluate stage (seeds: the chain's + 1, + 2)
+    synthetic: [num_images=150]                                       # held-out scenes, same distribution
+    backgrounds: [num_images=150, "background.ids=[140,159]", "environment.ids=[100,119]"]  # never trained on
 
 tactile:
   args: [contacts_per_edge=2, max_frames_per_fragment=6, material_model=true, workers=2]

@@ -66,22 +66,36 @@ def toy_scenes(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
+@pytest.fixture(scope="module")
+def toy_test_scenes(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two other toy scenes: a held-out set given with --test-set."""
+    from hardware.sim.scene_builder import write_toy_dataset
+
+    root = tmp_path_factory.mktemp("toy_test_scenes")
+    for i in range(2):
+        write_toy_dataset(root, np.random.default_rng(100 + i), n_fragments=3, size=(320, 240), focal=350.0,
+                          stem=f"{i:06d}")
+    return root
+
+
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 @pytest.mark.slow
 @pytest.mark.train
-def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_chain_end_to_end_tiny(toy_scenes: Path, toy_test_scenes: Path, tmp_path: Path,
+                               capsys: pytest.CaptureFixture) -> None:
     from core.contracts import decode_metadata
     from training.models_chain import main
 
     preset = write_preset(tmp_path / "tiny.yaml", tiny_preset())
     out = tmp_path / "models"
-    argv = ["--preset", str(preset), "--dataset", str(toy_scenes), "--out", str(out), "--seed", "5"]
+    argv = ["--preset", str(preset), "--dataset", str(toy_scenes), "--test-set", f"heldout={toy_test_scenes}",
+            "--out", str(out), "--seed", "5"]
     assert main(argv) == 0, capsys.readouterr().err
     first = capsys.readouterr().out
-    assert "[12/12] cards + manifest" in first and "skipped" not in first
+    assert "[13/13] cards + manifest" in first and "skipped" not in first
 
     # The manifest lists every file with its true sha256 and size, and the command that makes it.
     manifest_path = out / "manifest.yaml"
@@ -113,6 +127,11 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.
     seg = json.loads((out / "segmenter" / "card.json").read_text())
     assert seg["contract"]["input_size_hw"] == [32, 32] and seg["recipe"]["hyper_parameters"]["img_size"] == 32
     assert seg["held_out"]["n_images"] == 1 and 0.0 <= seg["held_out"]["mean_iou"] <= 1.0  # round(0.1 * 6)
+    # the given held-out set is scored whole (both images), beside the split, on the card and its markdown
+    held = seg["held_out"]["test_sets"]["heldout"]
+    assert held["n_images"] == 2 and 0.0 <= held["mean_iou"] <= 1.0 and held["path"] == str(toy_test_scenes)
+    assert "test set `heldout` (2 images" in (out / "segmenter" / "card.md").read_text()
+    assert f"--test-set heldout={toy_test_scenes}" in manifest["command"]
     contact = json.loads((out / "contact_unet" / "card.json").read_text())
     assert contact["contract"]["frame_size_hw"] == [60, 80] and contact["contract"]["input_size_hw"] == [32, 48]
     material = json.loads((out / "material" / "card.json").read_text())
@@ -124,7 +143,7 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.
     before = manifest_path.read_bytes()
     assert main(argv) == 0
     second = capsys.readouterr().out
-    assert second.count("skipped (finished") == 11 and "rerun" not in second
+    assert second.count("skipped (finished") == 12 and "rerun" not in second
     assert manifest_path.read_bytes() == before
     assert {p.name: p.stat().st_mtime_ns for p in (out / ".work" / "tiny" / "stages").glob("*.json")} == records
 
@@ -138,7 +157,7 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.
     write_preset(preset, changed)
     assert main(argv) == 0
     third = capsys.readouterr().out
-    assert third.count("skipped (finished") == 4 and "tactile_dataset): rerun (args changed)" in third
+    assert third.count("skipped (finished") == 5 and "tactile_dataset): rerun (args changed)" in third
     assert "(made with the old config)" in third and "train material (training.train_material): rerun (args" in third
     material = json.loads((out / "material" / "card.json").read_text())
     assert material["recipe"]["hyper_parameters"]["label_smoothing"] == 0.1
@@ -170,6 +189,8 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, tmp_path: Path, capsys: pytest.
     ({"segmenter__args": ["trainer.max_epoch=1"]}, "segmenter.args: Could not override 'trainer.max_epoch'"),
     ({"material__args": ["optim.lr=-1"]}, "material.args: optim.lr=-1: must be a finite number > 0"),
     ({"dataset__generate": ["num_images=0"]}, "dataset.generate: num_images"),
+    ({"dataset__test_sets": {"bg": ["seed=3"]}}, "dataset.test_sets.bg[0]: seed is set by the chain"),
+    ({"dataset__test_sets": {"bg": ["num_images=-2"]}}, "dataset.test_sets.bg: num_images"),
 ])
 def test_bad_preset_is_one_line_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture, change: dict,
                                                  field: str) -> None:
