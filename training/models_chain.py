@@ -13,13 +13,14 @@ is), then per network (segmenter, contact_unet, material) ``train``, ``evaluate`
 on the held-out test split (the segmenter on every test set too) and ``export`` to ONNX; last the cards and
 the manifest (``training.model_cards``).
 
-Resuming: each finished stage leaves a record ``<work>/stages/<stage>.json`` (written atomically, last)
-holding the hash of everything the stage depends on: its preset section, the seed, and the hashes of
+Resuming: each finished stage leaves a record ``<work>/stages/<stage>.json`` (written atomically, last) holding
+the hash of everything the stage depends on: its preset section, the seed, and the hashes of
 the stages it reads. A rerun skips a stage whose record matches and whose outputs exist, and reruns it
 (and so everything downstream) when anything it depends on changed. The generator and the tactile job
 resume by themselves (finished images and frames are kept), and start from an empty folder when their own
 settings changed (they refuse to mix two configs); a training run is built under
-``<run>.partial`` and renamed when it is complete; the exporters publish their files atomically.
+``<run>.partial`` and renamed when it is complete, and a killed one resumes from its latest epoch when rerun
+with the same config (the cpu preset's hours outlive one sitting); the exporters publish their files atomically.
 
 Datagen stages run as subprocesses (bpy lives there); training, evaluation and export run in this
 process through the entry points' own ``run`` / ``export`` functions with the same Hydra overrides the
@@ -269,9 +270,20 @@ class Chain:
 
         run_dir = self.run_dir(spec)
         partial = run_dir.with_name(run_dir.name + ".partial")
-        shutil.rmtree(partial, ignore_errors=True)  # a killed run starts over: its steps are few or lost anyway
         overrides = self.overrides(spec)
-        cfg = compose(spec.config_name, [*overrides, f"paths.output_dir={partial}"], spec.name)
+        # A killed run of the same stage config resumes from its latest epoch (training.resume_checkpoint: the
+        # weights, optimiser, schedule and the max_time clock); anything else starts over.
+        stamp, resume = partial / "chain_stage.json", partial / "resume" / "resume.ckpt"
+        digest = self.hashes[f"train_{spec.name}"]
+        resumed = resume.is_file() and (_read_json_or_none(stamp) or {}).get("config_hash") == digest
+        if resumed:
+            print(f"  resuming {spec.name} from {resume} (epoch {checkpoint_steps(resume)['epochs']})", flush=True)
+        else:
+            shutil.rmtree(partial, ignore_errors=True)
+            partial.mkdir(parents=True)
+            fileio.write_json(stamp, {"config_hash": digest})
+        cfg = compose(spec.config_name, [*overrides, f"paths.output_dir={partial}",
+                                         *([f"ckpt_path={resume}"] if resumed else [])], spec.name)
         resolved = OmegaConf.to_container(cfg, resolve=True)
         if spec.name == "segmenter" and (list(cfg.data.split) != [0.8, 0.1, 0.1] or cfg.data.split_file):
             # training.evaluate's held-out split is split_samples' default cut of the same seeded permutation
@@ -285,6 +297,7 @@ class Chain:
         ckpt = pick_checkpoint(run_dir / "checkpoints", self.preset[spec.name]["checkpoint"])
         meta = json.loads((run_dir / "run_meta.json").read_text())
         return {"run_dir": str(run_dir), "checkpoint": str(ckpt), "train_seconds": round(seconds, 2),
+                "resumed": bool(resumed),
                 "steps": checkpoint_steps(ckpt), "fit_metrics": metrics, "data": _counts(meta.get("data") or {}),
                 "hyper_parameters": {k: _select(resolved, k) for k in spec.hyper if _select(resolved, k) is not None},
                 "command": _shell(["python", "-m", spec.entry, *overrides, f"hydra.run.dir={run_dir}"])}

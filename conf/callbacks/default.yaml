@@ -12,3 +12,6 @@ learning_rate_monitor:
   logging_interval: epoch
 wall_clock:           # time/wall_min beside each validation metric (learning curves against the clock)
   _target_: training.wall_clock.WallClock
+resume_checkpoint:    # the latest full state after every epoch, apart from best/last: what a killed run resumes from
+  _target_: training.resume_checkpoint.ResumeCheckpoint
+  path: ${paths.output_dir}/resume/resume.ckpt

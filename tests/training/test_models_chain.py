@@ -147,6 +147,20 @@ def test_chain_end_to_end_tiny(toy_scenes: Path, toy_test_scenes: Path, tmp_path
     assert manifest_path.read_bytes() == before
     assert {p.name: p.stat().st_mtime_ns for p in (out / ".work" / "tiny" / "stages").glob("*.json")} == records
 
+    # A training stage killed part-way resumes from its latest epoch: a leftover <run>.partial of the same
+    # stage config (its stamp and resume/resume.ckpt) is picked up, not thrown away.
+    work = out / ".work" / "tiny"
+    steps = json.loads((work / "stages" / "train_segmenter.json").read_text())["result"]["steps"]
+    (work / "runs" / "segmenter").rename(work / "runs" / "segmenter.partial")
+    (work / "stages" / "train_segmenter.json").unlink()
+    assert main(argv) == 0
+    assert "resuming segmenter from" in capsys.readouterr().out
+    rec = json.loads((work / "stages" / "train_segmenter.json").read_text())["result"]
+    assert rec["resumed"] is True and rec["steps"] == steps  # max_epochs was reached: nothing more to train
+    again = yaml.safe_load(manifest_path.read_text())["models"]["segmenter"]["files"]
+    weights = {f["path"]: f["sha256"] for f in manifest["models"]["segmenter"]["files"] if "card" not in f["path"]}
+    assert {f["path"]: f["sha256"] for f in again if "card" not in f["path"]} == weights  # the same weights
+
     # Changed touches and material recipe: the tactile frames are made again from nothing (the tactile job
     # refuses to resume into frames of another config) and every stage downstream of them reruns.
     frames_before = json.loads((out / "material" / "card.json").read_text())["data"]["tactile_frames"]

@@ -65,6 +65,18 @@ def test_checkpoint_by_val_iou_and_resume(train_cfg, ours_root: Path) -> None:  
     run(resumed)
     after = torch.load(ckpt_dir / "last.ckpt", weights_only=True)
     assert after["global_step"] == 2 * ck["global_step"] > 0  # continued from epoch 1, not restarted
+    # training.resume_checkpoint.ResumeCheckpoint: the latest state after every epoch, beside best/last,
+    # with the wall clock (training.wall_clock.WallClock) carried on across the resume
+    resume = Path(cfg.paths.output_dir) / "resume" / "resume.ckpt"
+    state = torch.load(resume, weights_only=True)
+    assert state["global_step"] == after["global_step"] and state["epoch"] == 1
+    clock = next(v for k, v in state["callbacks"].items() if "WallClock" in k)
+    assert clock["elapsed_s"] > 0
+    third = train_cfg(ours_root, "trainer.max_epochs=3", f"ckpt_path={resume}", "callbacks.learning_rate_monitor=null")
+    run(third)
+    final = torch.load(resume, weights_only=True)
+    assert final["global_step"] == 3 * ck["global_step"] and final["epoch"] == 2
+    assert next(v for k, v in final["callbacks"].items() if "WallClock" in k)["elapsed_s"] > clock["elapsed_s"]
 
 
 def test_missing_data_dir_fails_early(train_cfg, tmp_path: Path) -> None:  # noqa: ANN001
