@@ -96,3 +96,33 @@ def test_onnx_segmenter_matches_torch_and_plugs_into_reconstruct(exported: Path,
         seg.predict(rgb.astype(np.float32), bg)
     with pytest.raises(TactileInputError, match="no such ONNX model"):
         OnnxContactSegmenter(exported / "missing.onnx")
+
+
+def test_contact_benchmark_scores_learned_and_threshold(exported: Path, sim_root: Path, tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """benchmarks/bench_contact_unet.py: per-frame IoU of the rig's ONNX path and of the threshold mask."""
+    import importlib
+
+    monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import common
+
+    importlib.reload(common)  # RESULTS is read at import
+    bench = importlib.reload(importlib.import_module("bench_contact_unet"))
+    a = np.zeros((4, 4), bool)
+    b = a.copy()
+    b[:2] = True
+    assert bench.iou(a, a) == 1.0 and bench.iou(b, b) == 1.0 and bench.iou(b, ~b) == 0.0
+    assert bench.iou(b, np.ones_like(b)) == 0.5
+    ci = bench.fragment_bootstrap({"f1": [0.9, 0.9], "f2": [0.5]}, np.random.default_rng(0), 200)
+    assert ci["frames"] == 3 and ci["fragments"] == 2 and abs(ci["mean"] - 2.3 / 3) < 1e-9
+    assert 0.5 <= ci["ci95"][0] <= ci["mean"] <= ci["ci95"][1] <= 0.9
+    assert bench.main(["--model", str(exported / "model.onnx"), "--data", f"toy={sim_root}", "--boot", "50"]) == 0
+    doc = json.loads((tmp_path / "contact_unet.json").read_text())
+    toy = doc["figures"]["sets"]["toy"]
+    n = len(discover_tactile(sim_root))
+    assert toy["iou_learned"]["frames"] == toy["iou_threshold"]["frames"] == n
+    assert 0.0 <= toy["iou_learned"]["mean"] <= 1.0 and 0.0 <= toy["iou_threshold"]["mean"] <= 1.0
+    assert (tmp_path / "contact_unet_toy.png").is_file()
+    with pytest.raises(SystemExit, match="expected NAME=ROOT"):
+        bench.main(["--model", str(exported / "model.onnx"), "--data", str(sim_root)])
