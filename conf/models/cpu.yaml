@@ -1,8 +1,9 @@
 # make models ARGS="--preset cpu": the CPU recipe at the sizes issue 14 asks for. What a user runs for HOURS
 # on a CPU machine (not measured in CI or by the tests; `python -m training.models_chain --preset cpu`).
 #   dataset: 1,500 fast-preset renders at 320x240 (~7 s/img on 2 cores: about 3 hours), material model on;
-#   tactile: up to 6 material-aware frames per fragment (~0.25 s/frame);
-#   each network capped by trainer.max_time (segmenter 3 h, contact U-Net 1 h, material classifier 1 h).
+#   tactile: up to 3 material-aware frames per fragment (~0.25 s/frame, two workers);
+#   each network capped by trainer.max_time (segmenter 3 h, contact U-Net 45 min, material classifier 1 h);
+#   a killed training stage resumes from its latest epoch when the chain is rerun.
 # From scratch (no pretrained weights can be fetched): lr 1e-3 with cosine decay for the segmenter (lr 1e-4
 # is a fine-tuning lr, docs/training.md), experiment=material_scratch for the classifier.
 # Overrides as in quick.yaml; the chain sets paths, seed and the test/export switches.
@@ -17,7 +18,7 @@ dataset:                      # training: catalogue backgrounds 0-139 and enviro
     backgrounds: [num_images=150, "background.ids=[140,159]", "environment.ids=[100,119]"]  # never trained on
 
 tactile:
-  args: [contacts_per_edge=2, max_frames_per_fragment=6, material_model=true, workers=2]
+  args: [contacts_per_edge=2, max_frames_per_fragment=3, material_model=true, workers=2]   # ~15k frames, ~35 min
 
 segmenter:
   experiment: paper           # TransFragNet, Tversky, 224x224, the data group's augmentation
@@ -26,10 +27,10 @@ segmenter:
   checkpoint: best            # by val IoU
   export: {exporter: dynamo, opset: 19}
 
-contact_unet:
-  experiment: tactile_paper
-  args: [trainer=cpu, logger=csv, model.width_mult=0.25, data.batch_size=8, trainer.max_epochs=1000,
-         "+trainer.max_time=00:01:00:00"]
+contact_unet:                 # 120x160 input (the frame halved): held-out IoU 0.971 vs 0.963 at 240x320 in the same
+  experiment: tactile_paper   # 35 min on 830 frames (docs/training.md), at a quarter of the cost per frame
+  args: [trainer=cpu, logger=csv, model.width_mult=0.25, "input_size=[120,160]", data.batch_size=8,
+         data.num_workers=0, trainer.max_epochs=1000, "+trainer.max_time=00:00:45:00"]
   checkpoint: best
   export: {exporter: legacy, opset: 19}
 
