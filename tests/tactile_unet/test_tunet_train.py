@@ -20,7 +20,7 @@ def test_paper_and_smoke_configs_compose(tmp_path: Path) -> None:
     assert paper.loss.name == "bce_dice" and paper.trainer.max_epochs == 100
     assert set(paper.data.augment) == {"rotation_deg", "hflip", "vflip", "brightness", "contrast"}
     assert paper.data._target_.endswith("TactileDataModule") and list(paper.callbacks) == [
-        "model_checkpoint", "learning_rate_monitor"]  # the shared callbacks/ group
+        "model_checkpoint", "learning_rate_monitor", "wall_clock", "resume_checkpoint"]  # the shared callbacks/ group
     smoke = compose_tactile(["experiment=tactile_smoke"], tmp_path)
     assert smoke.model.width_mult == 0.25 and list(smoke.input_size) == [120, 160]
     assert smoke.trainer.accelerator == "cpu" and smoke.logger.tensorboard is None
