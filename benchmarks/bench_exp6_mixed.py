@@ -6,8 +6,10 @@ their geometry seed and differ only in the fracture's jag amplitude: their fragm
 near-duplicates, like the paper's CF3 / CL3. The scene: 20 fragments dropped on the table (new
 stable pose, possibly upside down, new yaw), one of them a plastic fragment that is not in the
 database. Each is identified by visual retrieval with the paper's fallback; the fallback's
-tactile material classifier is an oracle that is right with probability --classifier-accuracy
-(no trained classifier runs here). Identified fragments are then reassembled per parent object
+tactile material classifier is an oracle that is right with probability --classifier-accuracy, or, with
+--classifier-card models/material/card.json, answers drawn from a trained classifier's held-out confusion
+matrix (measured on rendered crops and simulated touches by `make models`; the classifier itself does not
+run here: the scene has masks, not renders). Identified fragments are then reassembled per parent object
 from their database contours (assembly planning) and compared with the ground truth. At indexing every
 database fragment also gets side presses on its fracture faces (simworld.face_presses), stored with
 reassembly.face_store in the database file; the visual-tactile assembly runs again with the stored face
@@ -16,17 +18,19 @@ patches (visual_tactile_faces). Retrieval never reads them.
 A second, 100-fragment scene measures scale: time per query against a 100-fragment database and
 time per pair (vision-only and visual-tactile contours).
 
-Usage: python benchmarks/bench_exp6_mixed.py [--quick] [--seed S] [--no-faces]
+Usage: python benchmarks/bench_exp6_mixed.py [--quick] [--seed S] [--no-faces] [--classifier-card CARD]
 Writes benchmarks/results/exp6_mixed.json and exp6_mixed.png (``_quick`` with --quick, ``_seedS`` for
 another seed than 6).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -124,9 +128,39 @@ def load_faces(db_path: Path, ids: list[str]) -> dict[str, list]:
         return {i: fs.patches(i) for i in ids}
 
 
+def card_confusion(path: Path) -> dict[str, Any]:
+    """The held-out confusion matrix of a trained material classifier's card (``make models``), rows = truth."""
+    try:
+        held = json.loads(Path(path).read_text())["held_out"]
+        cm, names = np.asarray(held["confusion"], float), list(held["class_names"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SystemExit(f"error: --classifier-card {path}: not a material model card with held_out.confusion "
+                         f"({type(e).__name__})") from None
+    if sorted(names) != sorted(MATERIALS) or cm.shape != (len(names), len(names)):
+        raise SystemExit(f"error: --classifier-card {path}: classes {names} are not the five materials")
+    return {"card": str(path), "confusion": cm, "class_names": names, "label": held.get("label"),
+            "held_out_accuracy": held.get("accuracy"), "rows_without_support": [
+                n for n, row in zip(names, cm, strict=True) if row.sum() == 0]}
+
+
+def material_answer(truth: str, rng: np.random.Generator, accuracy: float, card: dict[str, Any] | None) -> str:
+    """What the fallback's classifier answers for a fragment of material ``truth`` (see ``identify_all``)."""
+    if card is not None:
+        row = card["confusion"][card["class_names"].index(truth)]
+        p = row / row.sum() if row.sum() > 0 else np.full(len(row), 1.0 / len(row))
+        return str(card["class_names"][int(rng.choice(len(row), p=p))])
+    if rng.random() < accuracy:
+        return truth
+    return str(rng.choice([m for m in MATERIALS if m != truth]))
+
+
 def identify_all(db: FragmentDB, scene: list[SimFragment], db_frags: dict[str, SimFragment],
-                 rng: np.random.Generator, accuracy: float) -> list[dict]:
-    """Retrieval with fallback for every scene fragment; ground-truth bookkeeping per query."""
+                 rng: np.random.Generator, accuracy: float, card: dict[str, Any] | None = None) -> list[dict]:
+    """Retrieval with fallback for every scene fragment; ground-truth bookkeeping per query.
+
+    The fallback's classifier is an oracle right with probability ``accuracy``, or, with ``card``, draws each
+    answer from the trained classifier's held-out confusion row of the true class (a class the test split
+    never held is answered uniformly: nothing was measured for it)."""
     retr = Retriever(db, RETRIEVAL)
     rows = []
     for q in scene:
@@ -134,9 +168,7 @@ def identify_all(db: FragmentDB, scene: list[SimFragment], db_frags: dict[str, S
 
         def classify(q: SimFragment = q, calls: list = calls) -> str:
             calls.append(1)
-            if rng.random() < accuracy:
-                return q.material
-            return str(rng.choice([m for m in MATERIALS if m != q.material]))
+            return material_answer(q.material, rng, accuracy, card)
 
         t0 = time.perf_counter()
         first = retr.query(q.mask, q.mm_per_px)
@@ -332,10 +364,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=6)
     ap.add_argument("--mm-per-px", type=float, default=0.25)
     ap.add_argument("--classifier-accuracy", type=float, default=0.95)
+    ap.add_argument("--classifier-card", type=Path, default=None,
+                    help="a trained material classifier's card.json (make models): draw the fallback's answers "
+                         "from its held-out confusion matrix instead of the fixed-accuracy oracle")
     ap.add_argument("--no-faces", action="store_true",
                     help="skip the side presses on the fracture faces and the assembly run that uses them")
     args = ap.parse_args(argv)
+    card = card_confusion(args.classifier_card) if args.classifier_card else None
     name = "exp6_mixed_quick" if args.quick else "exp6_mixed" + (f"_seed{args.seed}" if args.seed != 6 else "")
+    name += "_card" if card is not None else ""
     with_faces = not (args.quick or args.no_faces)  # --quick has no touch at all (vision-only assembly)
     t_start = time.perf_counter()
     objs, unknown_obj = build_database_objects(args.seed, args.quick, args.mm_per_px)
@@ -367,7 +404,8 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             side = index_faces(db_path, db_frags, args.seed)
             t_side = time.perf_counter() - t0
-        rows = identify_all(db, scene, db_frags, np.random.default_rng([args.seed, 3]), args.classifier_accuracy)
+        rows = identify_all(db, scene, db_frags, np.random.default_rng([args.seed, 3]), args.classifier_accuracy,
+                            card)
         faces = None
         if with_faces:
             faces = load_faces(db_path, sorted({r["final_id"] for r in rows if r["final_id"] is not None}))
@@ -387,7 +425,11 @@ def main(argv: list[str] | None = None) -> int:
     scale = scale_scene(args.seed, 30 if args.quick else 100, args.mm_per_px, 10 if args.quick else 40)
     figures = {
         "seed": args.seed, "quick": args.quick, "mm_per_px": args.mm_per_px,
-        "classifier_accuracy": args.classifier_accuracy, "paper": PAPER,
+        "classifier_accuracy": None if card is not None else args.classifier_accuracy,
+        "classifier": {"source": "oracle", "accuracy": args.classifier_accuracy} if card is None else {
+            "source": "trained classifier's held-out confusion", **{k: v for k, v in card.items() if k != "confusion"},
+            "confusion": card["confusion"].tolist()},
+        "paper": PAPER,
         "scene": {"n_fragments": len(scene), "objects": {o.name: {"kind": o.kind, "material": o.material,
                                                                   "n": len(o.fragments), **{
                                                                       k: o.meta[k] for k in ("geometry_seed",

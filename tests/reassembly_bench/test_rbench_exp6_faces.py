@@ -83,3 +83,33 @@ def test_placed_ci_bootstraps_over_objects() -> None:
     ci = ex._placed_ci({"A": (5, 5), "B": (0, 5)}, np.random.default_rng(0))
     assert ci is not None and ci[0] == 0.0 and ci[1] == 1.0
     assert ex._placed_ci({"A": (3, 4)}, np.random.default_rng(0)) is None
+
+
+def test_classifier_card_confusion_drives_the_fallback(tmp_path: Path) -> None:
+    """--classifier-card: answers follow the trained classifier's held-out confusion row of the true class."""
+    import json
+
+    from core.materials import MATERIALS
+
+    ex = _load()
+    n = len(MATERIALS)
+    cm = np.eye(n, dtype=int) * 4
+    cm[MATERIALS.index("acrylic")] = 0
+    cm[MATERIALS.index("acrylic"), MATERIALS.index("plastic")] = 3  # acrylic always taken for plastic
+    cm[MATERIALS.index("glass")] = 0  # no glass in the test split: nothing measured
+    card_path = tmp_path / "card.json"
+    card_path.write_text(json.dumps({"held_out": {"confusion": cm.tolist(), "class_names": list(MATERIALS),
+                                                  "accuracy": 0.8, "label": None}}))
+    card = ex.card_confusion(card_path)
+    assert card["rows_without_support"] == ["glass"] and card["held_out_accuracy"] == 0.8
+    rng = np.random.default_rng(0)
+    assert {ex.material_answer("acrylic", rng, 0.95, card) for _ in range(30)} == {"plastic"}
+    assert {ex.material_answer("plastic", rng, 0.95, card) for _ in range(30)} == {"plastic"}
+    assert len({ex.material_answer("glass", rng, 0.95, card) for _ in range(60)}) > 2  # uniform: unmeasured
+    # without a card, the fixed-accuracy oracle as before (negative control: acrylic is mostly right)
+    oracle = [ex.material_answer("acrylic", np.random.default_rng(i), 0.95, None) for i in range(40)]
+    assert oracle.count("acrylic") >= 34
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(SystemExit, match="not a material model card"):
+        ex.card_confusion(bad)
