@@ -64,8 +64,10 @@ materials:
             absorption_density: [2.0, 8.0]}
   colorless_crystal: {ior: [1.54, 1.60], dispersion: [0.01, 0.03], roughness: [0.0, 0.01],
                       absorption_density: [4.0, 12.0]}
+  # coloured crystal absorbs as coloured glass does: density x (1 - tint) ~ 100-550 /m, so a 3 mm wall passes
+  # 20-75 % in its absorbed channels (at the earlier 20-80 it passed 85-95 %: the colour hardly showed)
   colored_crystal: {ior: [1.54, 1.60], dispersion: [0.01, 0.03], roughness: [0.0, 0.01],
-                    absorption_density: [20.0, 80.0], saturation: [0.5, 0.95]}
+                    absorption_density: [150.0, 600.0], saturation: [0.5, 0.95]}
   plastic: {ior: [1.45, 1.52], roughness: [0.05, 0.2], tint_strength: [0.03, 0.12],
             haze: [0.05, 0.25], absorption_density: [2.0, 10.0]}
 
