@@ -1,4 +1,4 @@
-"""benchmarks/bench_tactile_material_signal.py: the diagnosis finds a signal that is there and none that is not."""
+"""benchmarks/bench_material_signal.py: the diagnosis finds a signal that is there and none that is not."""
 from __future__ import annotations
 
 import sys
@@ -8,7 +8,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
-import bench_tactile_material_signal as sig  # noqa: E402
+import bench_material_signal as sig  # noqa: E402
 
 
 def _fragments(rng: np.random.Generator, separation: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -45,3 +45,18 @@ def test_frame_features_need_a_contact() -> None:
     pressed[contact] = 160
     v = sig.frame_features(pressed, frame, contact)
     assert v is not None and v.shape == (len(sig.FEATURES),) and np.isfinite(v).all()
+
+
+def test_crop_features_see_a_tint() -> None:
+    """A red-tinted fragment on grey reads as more saturated and redder (CIELAB a*) than a clear one."""
+    grey = np.full((60, 80, 3), 128, np.uint8)
+    mask = np.zeros((60, 80), bool)
+    mask[15:45, 20:60] = True
+    assert sig.crop_features(grey, np.zeros_like(mask)) is None
+    clear, tinted = grey.copy(), grey.copy()
+    clear[mask] = 140
+    tinted[mask] = (170, 110, 110)  # RGB
+    fc, ft = sig.crop_features(clear, mask), sig.crop_features(tinted, mask)
+    assert fc.shape == ft.shape == (len(sig.VISUAL_FEATURES),)
+    i_a, i_sat = sig.VISUAL_FEATURES.index("a_in_minus_around"), sig.VISUAL_FEATURES.index("saturation_in_minus_around")
+    assert ft[i_a] > fc[i_a] + 10 and ft[i_sat] > fc[i_sat] + 30
