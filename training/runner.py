@@ -23,7 +23,7 @@ from training.errors import TransFragInputError, check_postprocess, check_thresh
 
 # Optimisers and schedulers each LightningModule's configure_optimizers accepts; checked up front because
 # configure_optimizers only runs inside trainer.fit, after the data is loaded and the model is built.
-_SEG_OPTIM = (("adam", "adamw"), (None, "none", "cosine"))
+_SEG_OPTIM = (("adam", "adamw"), (None, "none", "cosine", "cosine_time"))
 _MATERIAL_OPTIM = (("adam",), (None, "none", "plateau"))
 # Augmentation probabilities and [low, high] ranges, by key (shared by all data modules).
 _PROB_KEYS = ("hflip", "vflip", "blur_p")
@@ -166,6 +166,8 @@ def validate_config(cfg: DictConfig) -> None:
         raise _bad("optim.name", optim.get("name"), f"must be one of {list(names)}")
     if optim.get("scheduler") not in scheds:
         raise _bad("optim.scheduler", optim.get("scheduler"), f"must be one of {list(scheds)}")
+    if optim.get("scheduler") == "cosine_time" and not (cfg.get("trainer") or {}).get("max_time"):
+        raise _bad("optim.scheduler", "cosine_time", "needs trainer.max_time (the wall-clock budget it decays over)")
     if not (_num(optim.get("lr")) and optim.get("lr") > 0):
         raise _bad("optim.lr", optim.get("lr"), "must be a finite number > 0")
     wd = optim.get("weight_decay", 0.0)

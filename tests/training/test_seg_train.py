@@ -108,3 +108,19 @@ def test_optuna_sweep_gives_each_job_its_own_dir(ours_root: Path, tmp_path: Path
     assert out.returncode == 0, out.stderr[-2000:]
     assert (sweep / "0" / "run_meta.json").is_file() and (sweep / "1" / "run_meta.json").is_file()
     assert "best_value" in (sweep / "optimization_results.yaml").read_text()
+
+
+@pytest.mark.train
+@pytest.mark.slow
+def test_cosine_time_decays_over_the_wall_clock_budget(train_cfg, ours_root: Path) -> None:  # noqa: ANN001
+    """optim.scheduler=cosine_time: the lr falls along a cosine of the elapsed share of trainer.max_time."""
+    lr0 = 1e-3
+    common = ["trainer.max_epochs=100000", '+trainer.max_time="00:00:00:12"', f"optim.lr={lr0}",
+              "test_after_fit=false"]
+    metrics = run(train_cfg(ours_root, "optim.scheduler=cosine_time", *common))
+    assert metrics["time/wall_min"] >= 0.1  # the budget, not an epoch count, ended it
+    assert metrics["lr-Adam"] < 0.5 * lr0  # last logged at the start of an epoch late in the budget
+    flat = run(train_cfg(ours_root, "optim.scheduler=null", *common))  # negative control: no schedule
+    assert flat["lr-Adam"] == pytest.approx(lr0)
+    with pytest.raises(TransFragInputError, match="optim.scheduler='cosine_time': needs trainer.max_time"):
+        run(train_cfg(ours_root, "optim.scheduler=cosine_time"))

@@ -1,10 +1,12 @@
 """LightningModule for binary fragment segmentation (TransFragNet and the table-I baselines)."""
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import lightning as L
 import torch
+from lightning.pytorch.callbacks import Timer
 
 from training.losses import build_loss
 from training.models import build_model
@@ -81,7 +83,22 @@ class SegmentationModule(L.LightningModule):
         if sched == "cosine":
             t_max = max(int(self.trainer.max_epochs or 1), 1)
             return {"optimizer": opt, "lr_scheduler": torch.optim.lr_scheduler.CosineAnnealingLR(opt, t_max)}
-        raise ValueError(f"optim.scheduler={sched!r} must be null or cosine")
+        if sched == "cosine_time":
+            # A CPU recipe is a wall-clock budget (trainer.max_time), not an epoch count: the lr follows a
+            # cosine over the budget's elapsed share, read from Lightning's own max_time timer, whose clock
+            # a resumed run restores, so the decay goes on where the killed run stopped.
+            timer = next((c for c in self.trainer.callbacks if isinstance(c, Timer)), None)
+            if timer is None or timer.time_remaining("train") is None:
+                raise ValueError("optim.scheduler=cosine_time needs trainer.max_time (the budget it decays over)")
+
+            def factor(_step: int) -> float:
+                elapsed, left = timer.time_elapsed("train"), timer.time_remaining("train") or 0.0
+                done = min(max(elapsed / max(elapsed + left, 1e-9), 0.0), 1.0)
+                return 0.5 * (1.0 + math.cos(math.pi * done))
+
+            return {"optimizer": opt, "lr_scheduler": {"scheduler": torch.optim.lr_scheduler.LambdaLR(opt, factor),
+                                                       "interval": "step"}}
+        raise ValueError(f"optim.scheduler={sched!r} must be null, cosine or cosine_time")
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["best_val_iou"] = self.best_val_iou
