@@ -1,11 +1,11 @@
 # make models ARGS="--preset cpu": the CPU recipe at the sizes issue 14 asks for. What a user runs for HOURS
 # on a CPU machine (not measured in CI or by the tests; `python -m training.models_chain --preset cpu`).
-#   dataset: 1,500 fast-preset renders at 320x240 (~7 s/img on 2 cores: about 3 hours), material model on;
+#   dataset: 1,500 fast-preset renders at 320x240 (~3.8 s/img with two shards on 2 cores: about 95 min);
 #   tactile: up to 3 material-aware frames per fragment (~0.25 s/frame, two workers);
 #   each network capped by trainer.max_time (segmenter 3 h, contact U-Net 45 min, material classifier 1 h);
 #   a killed training stage resumes from its latest epoch when the chain is rerun.
-# From scratch (no pretrained weights can be fetched): lr 1e-3 with cosine decay for the segmenter (lr 1e-4
-# is a fine-tuning lr, docs/training.md), experiment=material_scratch for the classifier.
+# From scratch (no pretrained weights can be fetched): lr 1e-3 decayed over the clock budget for the segmenter
+# (lr 1e-4 is a fine-tuning lr, docs/training.md), experiment=material_scratch for the classifier.
 # Overrides as in quick.yaml; the chain sets paths, seed and the test/export switches.
 name: cpu
 note: null                    # a real recipe: its metrics are reported as measured
@@ -20,10 +20,11 @@ dataset:                      # training: catalogue backgrounds 0-139 and enviro
 tactile:
   args: [contacts_per_edge=2, max_frames_per_fragment=3, material_model=true, workers=2]   # ~15k frames, ~35 min
 
-segmenter:
-  experiment: paper           # TransFragNet, Tversky, 224x224, the data group's augmentation
-  args: [trainer=cpu, logger=csv, data.batch_size=8, data.num_workers=2, optim.lr=1.0e-3, optim.scheduler=cosine,
-         trainer.max_epochs=1000, "+trainer.max_time=00:03:00:00"]
+segmenter:                    # MobileNetV3-L + plain decoder: from scratch it led EfficientNet-B0 at 40 min (val IoU 0.58
+  experiment: paper_mobilenet # vs 0.52, docs/training.md), several times cheaper per CPU step than TransFragNet, whose
+  # recipe is the same with experiment: paper (the table-I comparison). cosine_time decays over the 3 h budget.
+  args: [trainer=cpu, logger=csv, data.batch_size=8, data.num_workers=2, optim.lr=1.0e-3, optim.scheduler=cosine_time,
+         trainer.max_epochs=100000, "+trainer.max_time=00:03:00:00"]
   checkpoint: best            # by val IoU
   export: {exporter: dynamo, opset: 19}
 
