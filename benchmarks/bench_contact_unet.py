@@ -35,12 +35,7 @@ from reassembly.tactile.calibration import normalised_difference  # noqa: E402
 from reassembly.tactile.learned_mask import OnnxContactSegmenter  # noqa: E402
 from reassembly.tactile.masks import threshold_contact  # noqa: E402
 from training.datamodules.tactile import TactileItem, discover_tactile, load_tactile  # noqa: E402
-
-
-def iou(pred: np.ndarray, truth: np.ndarray) -> float:
-    """Intersection over union of two boolean masks; 1.0 when both are empty (nothing to find, nothing found)."""
-    union = np.logical_or(pred, truth).sum()
-    return 1.0 if union == 0 else float(np.logical_and(pred, truth).sum() / union)
+from training.metrics import mask_iou as iou  # noqa: E402
 
 
 def threshold_mask(frame: np.ndarray, background: np.ndarray, denoise_sigma_px: float = 0.7) -> np.ndarray:

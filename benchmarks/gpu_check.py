@@ -104,20 +104,13 @@ class PackDataset:
         return self.transform(self.images[i], self.masks[i])
 
 
-def _iou(logits: Any, target: Any) -> float:
-    pred = logits > 0
-    t = target > 0.5
-    inter = (pred & t).sum().item()
-    union = (pred | t).sum().item()
-    return 1.0 if union == 0 else inter / union
-
-
 def run(args: argparse.Namespace) -> dict[str, Any]:
     import torch
     from torch.utils.data import DataLoader
 
     from training.datamodules.transforms import build_transform
     from training.losses import build_loss
+    from training.metrics import mask_iou
     from training.models import build_model
 
     device = torch.device(args.device)
@@ -178,7 +171,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         xs = torch.stack([h[0] for h in held]).to(device).contiguous(memory_format=memory_format)
         ys = torch.stack([h[1] for h in held]).to(device)
         logits = torch.cat([net(xs[i:i + batch]).float() for i in range(0, len(xs), batch)])
-        iou = float(np.mean([_iou(logits[i], ys[i]) for i in range(len(xs))]))
+        pred, truth = (logits > 0).cpu().numpy(), (ys > 0.5).cpu().numpy()
+        iou = float(np.mean([mask_iou(pred[i], truth[i]) for i in range(len(xs))]))
         xb = xs[:batch] if len(xs) >= batch else xs.repeat((batch + len(xs) - 1) // len(xs), 1, 1, 1)[:batch]
         for _ in range(3):
             net(xb)

@@ -310,13 +310,12 @@ class Chain:
             from training.infer.predictor import Predictor
 
             meta = json.loads((run_dir / "run_meta.json").read_text())["data"]
-            res = evaluate_set(Predictor.from_checkpoint(train["checkpoint"]), str(self.dataset), "test",
-                               str(meta["layout"]), int(meta["split_seed"]))
+            predictor = Predictor.from_checkpoint(train["checkpoint"])
+            res = evaluate_set(predictor, str(self.dataset), "test", str(meta["layout"]), int(meta["split_seed"]))
             res.pop("per_image")
             out = {"split": "test (held-out images, training.evaluate)", **finite_json(res)}
             for name in self.test_names:  # whole held-out sets: scenes (and catalogue ranges) never trained on
-                one = evaluate_set(Predictor.from_checkpoint(train["checkpoint"]), str(self.test_set_dir(name)),
-                                   None, "ours", int(meta["split_seed"]))
+                one = evaluate_set(predictor, str(self.test_set_dir(name)), None, "ours", int(meta["split_seed"]))
                 one.pop("per_image")
                 out.setdefault("test_sets", {})[name] = {"path": str(self.test_set_dir(name)), **finite_json(one)}
             return out
@@ -485,6 +484,14 @@ def _shell(cmd: Sequence[str]) -> str:
     return shlex.join(str(c) for c in cmd)
 
 
+def rendered_dataset(folder: str, flag: str) -> Path:
+    """``folder`` resolved, or one line naming ``flag`` when it holds no rendered dataset."""
+    path = Path(folder).expanduser().resolve()
+    if not (path / "meta").is_dir() or not (path / "images").is_dir():
+        raise TransFragInputError(f"{flag}: not a dataset (no images/ and meta/; make dataset)")
+    return path
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = cli.ArgumentParser(prog="python -m training.models_chain", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -507,20 +514,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         seed = preset.get("seed", 0) if a.seed is None else a.seed
         if not 0 <= seed < 2**31:
             raise TransFragInputError(f"--seed={seed}: must be an integer in [0, 2**31)")
-        dataset = None
-        if a.dataset:
-            dataset = Path(a.dataset).expanduser().resolve()
-            if not (dataset / "meta").is_dir() or not (dataset / "images").is_dir():
-                raise TransFragInputError(f"--dataset {a.dataset}: not a dataset (no images/ and meta/; make dataset)")
+        dataset = rendered_dataset(a.dataset, f"--dataset {a.dataset}") if a.dataset else None
         test_sets: dict[str, Path] = {}
         for spec in a.test_set:
             name, sep, folder = spec.partition("=")
-            path = Path(folder).expanduser().resolve()
             if not sep or not name.isidentifier():
                 raise TransFragInputError(f"--test-set {spec!r}: expected NAME=DIR")
-            if not (path / "meta").is_dir() or not (path / "images").is_dir():
-                raise TransFragInputError(f"--test-set {spec}: not a dataset (no images/ and meta/; make dataset)")
-            test_sets[name] = path
+            test_sets[name] = rendered_dataset(folder, f"--test-set {spec}")
         out = Path(a.out).expanduser().resolve()
         check_out_dir(out, preset["name"], a.force)
         work = Path(a.work).expanduser().resolve() if a.work else out / ".work" / preset["name"]
