@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from reassembly.metrics import roc_auc
+
 # TRANSFRAG_BENCH_RESULTS redirects every output (tests use it so they never touch the committed results).
 RESULTS = Path(os.environ.get("TRANSFRAG_BENCH_RESULTS") or Path(__file__).resolve().parent / "results")
 
@@ -132,22 +134,6 @@ def verification_summary(assemblies: list, errors: dict[str, tuple[float, float]
         out[key] = len(ps)
         out[f"{key}_within_tol"] = sum(ok) / len(ok) if ok else None
     return out
-
-
-def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
-    """P(score of a random positive > a random negative), ties counted half (Mann-Whitney)."""
-    pos, neg = np.asarray(pos, float), np.asarray(neg, float)
-    if len(pos) == 0 or len(neg) == 0:
-        return float("nan")
-    allv = np.concatenate([pos, neg])
-    order = allv.argsort(kind="mergesort")
-    ranks = np.empty(len(allv))
-    ranks[order] = np.arange(1, len(allv) + 1)
-    for val in np.unique(allv):  # average ranks over ties
-        sel = allv == val
-        if sel.sum() > 1:
-            ranks[sel] = ranks[sel].mean()
-    return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
 
 
 def bootstrap_auc(pos: list[tuple[int, float]], neg: list[tuple[int, float]], rng: np.random.Generator,

@@ -446,6 +446,7 @@ def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: 
     plan_res = steps.get("plan", {}).get("result", {})
     if indexed and plan_res.get("planner") == "stored":
         res["matching_in_index_frame"] = record_frame_errors(plan_res, indexed)
+        res["pairs"] = rep.pair_metrics(plan_res, {r.id: r.frag for r in indexed})
         res["alignment"] = rep.alignment_metrics(steps, det_to_gt, scene, initial,
                                                  {r.id: np.asarray(r.frag.gt_pose) for r in indexed})
     rgb = cv2.cvtColor(cv2.imread(str(out / "rig" / "images" / "observe_rgb.png")), cv2.COLOR_BGR2RGB)
@@ -525,6 +526,11 @@ def format_summary(r: dict[str, Any]) -> str:
                             for x in mi["per_record"])
             lines.append(f"  matching alone (stored records vs truth): {mi['within_1mm_2deg']}/{mi['expected']} within "
                          f"1 mm & 2 deg ({mi.get('placeable')} placeable: a mate on the table), {per}")
+        pm = r.get("pairs")
+        if pm:
+            lines.append(f"  pair scores: {pm['mates']} mates ({pm['mates_right']} matched right), {pm['strangers']} "
+                         f"strangers; AUC {pm['auc_mates_vs_strangers']}, right mates only "
+                         f"{pm['auc_right_mates_vs_strangers']}")
         al = r.get("alignment")
         if al and al["n"]:
             per = ", ".join(f"{x['record'][-3:]} {x['rms_mm']:.2f} mm {x['rotation_deg']:.2f} deg"

@@ -258,6 +258,45 @@ def alignment_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
             if rows else None, "per_fragment": rows}
 
 
+def pair_metrics(plan: dict[str, Any], index_frags: dict[str, Any]) -> dict[str, Any]:
+    """Every record pair the stored-data planner scored, graded by the truth: what separates mates.
+
+    ``index_frags``: record id -> its ``simworld`` fragment at the indexing station (``gt_pose``: index mm
+    -> object mm). A pair is a *mate* when the two outlines share >= 8 mm in the intact object, a
+    *stranger* under 1 mm (``simworld.scenes.shared_outline_mm``), else a near-mate; a pair's transform
+    (B's record mm -> A's) is *right* within 1 mm / 2 deg at B's centroid. The AUCs are of the total
+    score, mates against strangers, and (``auc_right_mates``) only the mates matched right: the first
+    also pays for mates scored at a wrong pose."""
+    from reassembly.geometry import transform_error
+    from reassembly.metrics import roc_auc
+    from simworld.scenes import MATE_MIN_SHARED_MM, gt_pair_transform, shared_outline_mm
+
+    shared = shared_outline_mm(list(index_frags.values()))
+    rows = []
+    for key, m in sorted((plan.get("pairs") or {}).items()):
+        a, b = key.split("|")
+        if a not in index_frags or b not in index_frags:
+            continue
+        fa, fb = index_frags[a], index_frags[b]
+        mm = shared.get(tuple(sorted((fa.id, fb.id))), 0.0)
+        rot, tr = transform_error(np.asarray(m["transform"]), gt_pair_transform(fa, fb),
+                                  at=fb.contour_mm(0.5).mean(axis=0))
+        rows.append({"a": a, "b": b, "shared_mm": round(float(mm), 1),
+                     "grade": "mate" if mm >= MATE_MIN_SHARED_MM else "stranger" if mm < 1.0 else "near",
+                     "total": round(float(m["total"]), 4),
+                     "face": None if m["face"] is None else round(float(m["face"]), 4),
+                     "accepted": bool(m["accepted"]), "rotation_deg": round(float(rot), 2),
+                     "translation_mm": round(float(tr), 2), "right": bool(tr < TOL_MM and rot < TOL_DEG)})
+    mates = [r for r in rows if r["grade"] == "mate"]
+    strangers = [r["total"] for r in rows if r["grade"] == "stranger"]
+    auc = roc_auc([r["total"] for r in mates], strangers)
+    auc_right = roc_auc([r["total"] for r in mates if r["right"]], strangers)
+    return {"mates": len(mates), "strangers": len(strangers), "mates_right": sum(r["right"] for r in mates),
+            "auc_mates_vs_strangers": None if np.isnan(auc) else round(auc, 4),
+            "auc_right_mates_vs_strangers": None if np.isnan(auc_right) else round(auc_right, 4),
+            "per_pair": rows}
+
+
 def true_outline_mm(f: Any, pose: np.ndarray, mm_per_px: float = 0.05) -> np.ndarray:
     """The fragment's top-down footprint outline (table mm) at ``pose``: the silhouette of every
     triangle projected on the table, rasterised at ``mm_per_px``."""

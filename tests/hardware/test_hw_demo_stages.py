@@ -46,6 +46,12 @@ def test_demo_four_stages_on_the_toy_scene(asym_toy: Path, tmp_path: Path, capsy
     # (the toy's camera is 0.64 mm/px: the alignment of each piece to its record costs some of it).
     mi = r["matching_in_index_frame"]
     assert mi["expected"] == 2 and mi["within_1mm_2deg"] == 2
+    # Every scored record pair is graded by the truth: the toy's wedges all meet at the apex and share
+    # their cuts pairwise, and the matched pairs are right.
+    pm = r["pairs"]
+    assert len(pm["per_pair"]) == 3 and pm["mates"] >= 2 and pm["mates_right"] >= 2
+    assert all(row["grade"] in ("mate", "near", "stranger") for row in pm["per_pair"])
+    assert "pair scores:" in text
     p = r["placement"]
     assert p["placed"] == 2 and p["max_translation_mm"] < 3.0 and p["max_rotation_deg"] < 2.0
     # Each piece found from its record against the truth: every detection has a row, each within what
