@@ -49,6 +49,13 @@ class AssemblyConfig:
     # breaks overlap by their band (at 5 % exp. 5 vision-only placements fell 72 % -> 60 %); a wrong
     # placement on top of a piece overlaps by far more. None disables the check.
     max_global_overlap: float | None = 0.2
+    # Touch before shape: a pair whose fracture faces interlock (face score >= this) ranks above every
+    # pair without that confirmation in the spanning tree, whatever their outline weights. The outline
+    # terms alone do not tell mates from strangers (exp5 vision-only AUC 0.40), the face term does (0.95);
+    # without the tier, a junction pose meeting over 1-4 mm with no facing patches outranked a mate
+    # whose faces interlock at 0.84 (the rim-segment weight, demo tuning seeds 103, 105, 109; docs/
+    # reassembly.md, session 11). None: one tier (the weights alone), as before.
+    face_confirm: float | None = 0.5
     match: MatchConfig = field(default_factory=MatchConfig)
 
     def __post_init__(self) -> None:
@@ -57,6 +64,8 @@ class AssemblyConfig:
         v.non_negative(self, "relax_iterations")
         if self.max_global_overlap is not None:
             v.unit_interval(self, "max_global_overlap")
+        if self.face_confirm is not None:
+            v.unit_interval(self, "face_confirm")
 
 
 @dataclass
@@ -152,17 +161,23 @@ def _edge(pairs: Mapping[tuple[str, str], PairMatch], u: str, w: str) -> np.ndar
     return invert_transform(pairs[(w, u)].transform)
 
 
-def exclusive_junction_matches(good: Mapping[tuple[str, str], PairMatch]) -> dict[tuple[str, str], PairMatch]:
+def _face_confirmed(m: PairMatch, face_confirm: float | None) -> bool:
+    return face_confirm is not None and m.scores.face is not None and m.scores.face >= face_confirm
+
+
+def exclusive_junction_matches(good: Mapping[tuple[str, str], PairMatch],
+                               face_confirm: float | None = None) -> dict[tuple[str, str], PairMatch]:
     """Drop junction matches that reuse a junction already taken by a better match.
 
     Where a break meets the intact outline exactly two fragments meet, so each junction of a
     fragment has at most one mate. Pie-like pieces of a round plate fit on either side of each
     other almost equally well; this global rule lets the better-scoring neighbour claim the side.
+    With ``face_confirm``, matches whose faces interlock (``AssemblyConfig.face_confirm``) claim first.
     """
     used: set[tuple[str, int]] = set()
     out = {k: m for k, m in good.items() if m.method != "junctions"}
     for (a, b), m in sorted(((k, m) for k, m in good.items() if m.method == "junctions"),
-                            key=lambda km: -km[1].confidence):
+                            key=lambda km: (not _face_confirmed(km[1], face_confirm), -km[1].confidence)):
         slots = {(a, ia) for ia, _ in m.junction_pairs} | {(b, ib) for _, ib in m.junction_pairs}
         if slots & used:
             continue
@@ -211,15 +226,20 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
     good = {k: m for k, m in pairs.items() if m.accepted
             and m.scores.total >= (cfg.min_total_junction if m.method == "junctions" else cfg.min_total)}
     if cfg.exclusive_junctions:
-        good = exclusive_junction_matches(good)
+        good = exclusive_junction_matches(good, cfg.face_confirm)
     # Rim pieces: fragments whose labelled outline has junctions (whether or not a match was accepted).
     rim = {i for i in fragments if fracture is not None and i in fracture
            and find_junctions(fragments[i].points_mm, fracture[i])[0]}
-    adj: dict[str, dict[str, float]] = {i: {} for i in fragments}
+    adj: dict[str, dict[str, float]] = {i: {} for i in fragments}  # the tree's ranking
+    weight: dict[str, dict[str, float]] = {i: {} for i in fragments}  # the pose averaging's
     for (a, b), m in good.items():
         both_rim = a in rim and b in rim
         w = cfg.junction_weight if m.method == "junctions" else (cfg.segment_weight_rim if both_rim else 1.0)
-        adj[a][b] = adj[b][a] = m.confidence * w
+        weight[a][b] = weight[b][a] = m.confidence * w
+        # A weight is at most max(junction_weight, 1) (confidence <= 1): a tier one above that puts every
+        # face-confirmed pair ahead of every other one in the tree (the pose averaging keeps the weight).
+        tier = max(cfg.junction_weight, 1.0) + 1.0 if _face_confirmed(m, cfg.face_confirm) else 0.0
+        adj[a][b] = adj[b][a] = weight[a][b] + tier
 
     groups: dict[str | None, list[str]] = {}
     for i in sorted(fragments):
@@ -278,7 +298,7 @@ def plan_assembly(fragments: Mapping[str, FusedContour], pairs: Mapping[tuple[st
                             if p.id in (a, b):
                                 other = b if p.id == a else a
                                 preds.append(poses[other] @ _edge(good, other, p.id))
-                                wts.append(adj[p.id][other])
+                                wts.append(weight[p.id][other])
                         poses[p.id] = _average_pose(preds, wts)
                 for p in placements:
                     p.transform = poses[p.id]

@@ -97,3 +97,30 @@ def test_a_placement_that_interpenetrates_an_earlier_one_is_not_taken(check: boo
         assert np.allclose(rel[:2, 2], [40.0, 0.0], atol=1e-6)  # through b, beside it
     else:
         assert np.allclose(rel[:2, 2], [20.0, 0.0], atol=1e-6)  # the wrong match, on top of b
+
+
+@pytest.mark.parametrize("face_confirm", [0.5, None])
+def test_a_pair_whose_faces_interlock_outranks_a_faceless_junction_pose(face_confirm: float | None) -> None:
+    # a | b | c side by side. The true mates a-b and b-c are scored with interlocking faces (0.70, 0.84)
+    # by the segment search; a stranger junction pose a-c (c put 20 mm above a) has no facing patches
+    # and a high outline score. Junction matches weigh x2 in the tree, so on weights alone the stranger wins
+    # (the negative control, face_confirm=None): the failure of the demo's tuning seed 103.
+    frags = {"a": _square(0.0), "b": _square(0.0), "c": _square(0.0)}
+    ab = _pair(make_transform(0.0, 20.0, 0.0), 0.80)
+    bc = _pair(make_transform(0.0, 20.0, 0.0), 0.80)
+    ab.scores.face, bc.scores.face = 0.70, 0.84
+    ac = _pair(make_transform(0.0, 0.0, 20.0), 0.72)
+    ac.method = "junctions"
+    cfg = AssemblyConfig(face_confirm=face_confirm, max_global_overlap=None)
+    (asm,) = plan_assembly(frags, pairs={("a", "b"): ab, ("b", "c"): bc, ("a", "c"): ac}, config=cfg).assemblies
+    poses = {p.id: p.transform for p in asm.placements}
+    rel = np.linalg.inv(poses["a"]) @ poses["c"]
+    if face_confirm is not None:
+        assert asm.anchor == "b" and np.allclose(rel[:2, 2], [40.0, 0.0], atol=1e-6)  # through b
+    else:
+        assert np.allclose(rel[:2, 2], [0.0, 20.0], atol=1e-6)  # the stranger's pose
+
+
+def test_face_confirm_out_of_range_is_refused() -> None:
+    with pytest.raises(ValueError, match="face_confirm"):
+        AssemblyConfig(face_confirm=1.5)
