@@ -229,7 +229,12 @@ def _junction_match(A: EdgeSet, B: EdgeSet, cfg: MatchConfig, tree: cKDTree,
         return None
     T, sb, jp = _pick(cands, cfg).payload
     T, sb = _face_refined(A, B, T, sb, faces, cfg)
+    # The contact-length floor of the segment search holds here too: junction poses that meet over 1-4 mm
+    # were all strangers on the demo's tuning seeds (7 of 7, none with facing patches), while junction
+    # mates met over 19 mm or more (exp5 tuning seed 5) and 5 mm or more (demo tuning seeds).
     reasons = [] if sb.n_contact > 0 else ["no contact"]
+    if sb.n_contact > 0 and sb.contact_mm < cfg.min_contact_mm:
+        reasons.append(f"contact {sb.contact_mm:.1f} mm < {cfg.min_contact_mm} mm")
     return PairMatch(T, sb, not reasons, "; ".join(reasons), len(H), "junctions", jp)
 
 

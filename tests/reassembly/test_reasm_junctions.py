@@ -225,3 +225,17 @@ def test_rim_centred_pose_trusts_the_centres_as_far_as_their_covariance_allows()
     loose = rim_centred(es(100.0), es(100.0), T, cfg)
     assert abs(loose[0, 2]) < 1e-6 and 1.45 < loose[1, 2] < 1.5  # the slide along y passes, x does not
     assert np.allclose(loose[:2, :2], T[:2, :2])
+
+
+def test_a_junction_pose_needs_the_contact_length_a_segment_match_needs(rng: np.random.Generator) -> None:
+    # Adjacent wedges meet over their whole cut (~50 mm). With the floor above that the junction match
+    # is refused and says why; with no floor (the old rule: any contact) it is accepted. On the demo's
+    # tuning seeds the junction poses refused this way (1-4 mm of contact) were all strangers.
+    pts, labels, _ = _pie(rng)
+    a, b = FusedContour.from_points(pts[0]), FusedContour.from_points(pts[1])
+    m = match_pair(a, b, MatchConfig(), a_use=labels[0], b_use=labels[1])
+    assert m.method == "junctions" and m.accepted and m.scores.contact_mm > 20.0
+    floor = m.scores.contact_mm + 1.0
+    high = match_pair(a, b, MatchConfig(min_contact_mm=floor), a_use=labels[0], b_use=labels[1])
+    assert high.method == "junctions" and not high.accepted and f"< {floor}" in high.reason
+    assert match_pair(a, b, MatchConfig(min_contact_mm=0.0), a_use=labels[0], b_use=labels[1]).accepted
