@@ -119,6 +119,21 @@ class FaceEvidence:
                 break
         return out
 
+    def misfit(self, T_ab: np.ndarray) -> float | None:
+        """How far the agreeing patches say ``T_ab`` is off: the weighted mean of each agreement's slide
+        squared plus its gap squared (mm^2), over the agreements ``refine`` uses; None without any.
+
+        This, not the face score, tells whether ``refine`` moved the pose the right way: the score is a
+        mean NCC over whichever patch pairs face each other, and that set changes with the pose (demo
+        tuning seed 102: 0.77 at a pose 1.4 mm / 2.1 deg off with gaps of up to 2.4 mm, 0.62 at the truth)."""
+        keep = [ag for _, _, ag in self.score(T_ab).agreements if ag.ncc >= self.min_ncc]
+        if not keep:
+            return None
+        w = np.array([ag.ncc * ag.overlap_mm2 for ag in keep])
+        e = np.array([ag.shift_s_mm**2 + (ag.gap_mm**2 if self.use_gap and ag.gap_mm is not None else 0.0)
+                      for ag in keep])
+        return float((w * e).sum() / w.sum())
+
     def refine(self, T_ab: np.ndarray, fs: FaceScore | None = None) -> np.ndarray:
         """``T_ab`` corrected by what the agreeing patches measure of B's pose against A's.
 

@@ -131,7 +131,13 @@ def _face_refined(A: EdgeSet, B: EdgeSet, T: np.ndarray, sb: ScoreBreakdown, fac
         return T, sb
     T2 = faces.refine(T)
     sb2 = _with_face(score_transform(A, B, T2, cfg), T2, faces, cfg, A, B)
-    if sb2.overlap > cfg.max_overlap or sb2.face is None or sb2.face < sb.face - 0.02:
+    if sb2.overlap > cfg.max_overlap or sb2.face is None:
+        return T, sb
+    if cfg.face_refine_by_misfit:
+        before, after = faces.misfit(T), faces.misfit(T2)
+        if before is None or after is None or after >= before:
+            return T, sb
+    elif sb2.face < sb.face - 0.02:
         return T, sb
     return T2, replace(sb2, coverage=sb.coverage)
 

@@ -229,3 +229,47 @@ def test_turned_away_faces_zero_the_face_term_only_when_enabled() -> None:
     # At the mates' pose the faces meet and score as before.
     right = _with_face(sb, T, FaceEvidence([pa], [pb]), cfg, A, B)
     assert right.face is not None and right.face > 0.8
+
+
+def test_misfit_is_lower_at_the_truth_and_after_refine() -> None:
+    from reassembly.matching.face import FaceEvidence
+
+    T = make_transform(-0.5, 2.0, 7.0)
+    pa, pb = _slanted_pair(T)
+    off = make_transform(0.0, *(0.6 * pa.axis + 0.9 * pa.normal)) @ T
+    ev = FaceEvidence([pa], [pb], press_pose_sigma_mm=0.02, outline_slide_sigma_mm=5.0)
+    m_true, m_off, m_ref = ev.misfit(T), ev.misfit(off), ev.misfit(ev.refine(off))
+    assert m_true < 0.01 and m_off > 0.5 and m_ref < 0.1 * m_off
+    assert FaceEvidence([pa], []).misfit(T) is None  # nothing faces: no measure
+
+
+@pytest.mark.parametrize("by_misfit", [True, False])
+def test_the_winner_takes_a_refinement_that_lowers_the_misfit_even_if_the_face_score_drops(by_misfit: bool) -> None:
+    # The face score is a mean NCC over whichever patch pairs face each other, and that set changes with the
+    # pose: emulated here by a score 0.15 lower at the refined pose. The misfit rule takes the refinement;
+    # the old rule (face score within 0.02) keeps the pose 0.6 mm / 0.9 mm off.
+    from dataclasses import replace
+
+    from reassembly.face_match import FaceScore
+    from reassembly.matching.config import MatchConfig
+    from reassembly.matching.edgeset import EdgeSet
+    from reassembly.matching.face import FaceEvidence
+    from reassembly.matching.pairwise import ScoreBreakdown, _face_refined
+
+    T = make_transform(-0.5, 2.0, 7.0)
+    pa, pb = _slanted_pair(T)
+    off = make_transform(0.0, *(0.6 * pa.axis + 0.9 * pa.normal)) @ T
+
+    class Shifting(FaceEvidence):
+        def score(self, T_ab: np.ndarray) -> FaceScore:
+            fs = super().score(T_ab)
+            moved = np.abs(np.asarray(T_ab) - off).max() > 1e-9
+            return replace(fs, score=fs.score - 0.15) if moved else fs
+
+    ev = Shifting([pa], [pb], press_pose_sigma_mm=0.02, outline_slide_sigma_mm=5.0)
+    line = np.column_stack([np.linspace(-5, 5, 41), np.zeros(41)])
+    es = EdgeSet(points=line, gradient=np.zeros((41, 2)), height=np.zeros(41), runs=[np.arange(41)])
+    sb = ScoreBreakdown(0.5, None, None, 0.5, 1.0, 10.0, 0.0, 41, face=ev.score(off).score)
+    T_out, _ = _face_refined(es, es, off, sb, ev, MatchConfig(face_refine_by_misfit=by_misfit))
+    err = np.linalg.norm(T_out[:2, 2] - T[:2, 2])
+    assert (err < 0.2) if by_misfit else np.allclose(T_out, off)
