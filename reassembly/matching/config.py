@@ -69,10 +69,12 @@ class MatchConfig:
     # --- fracture-face relief from side presses (matching/face.py; used only when face patches are given) ---
     face_weight: float = 0.5  # S = (1 - face_weight) S_paper + face_weight S_face where faces were touched
     face_refine: bool = True  # the winner takes the slide along the faces that lines their reliefs up
-    # ... when it lowers the agreements' own misfit (slides and gaps, FaceEvidence.misfit); False: when the
-    # face score drops by no more than 0.02, the rule before session 11, which threw away refinements that
-    # moved a pose 1.4 mm / 2.1 deg off to 0.2 mm / 0.3 deg (demo tuning seed 102, noisy masks).
-    face_refine_by_misfit: bool = True
+    # ... when its face score drops by no more than 0.02 (default), or with this on, when it lowers the
+    # agreements' own misfit (slides and gaps, FaceEvidence.misfit). The score rule threw away a refinement
+    # that moved a pose 1.4 mm / 2.1 deg off to 0.2 mm / 0.3 deg (demo tuning seed 102, noisy masks), but the
+    # misfit rule placed no more pieces on the tuning sets: demo seeds 100-109 31 / 16 of 33 (clean / noisy)
+    # against 29 / 18, exp5 seed-5 objects 0-11 51 / 49 of 58 against 52 / 50 (docs/reassembly.md, session 11).
+    face_refine_by_misfit: bool = False
     face_propose: bool = True  # the faces propose candidate poses too (FaceEvidence.hypotheses)
     # > 0: the faces choose among candidates (those within this of the best face score, if that is at
     # least face_choose_min) and the outline terms pick the pose among them (pairwise._pick); 0: one
