@@ -38,6 +38,7 @@ from datagen.writers.readers import read_json
 from datagen.writers.sample import list_complete_stems, read_meta
 from datagen.writers.verify import verify_dataset
 
+_RUN_LOGS = "logs"  # the generator's Hydra run folder in an output root (conf/dataset.yaml)
 _LAYOUT_NAMES = frozenset({
     IMAGES_DIR, MASKS_DIR, INSTANCES_DIR, DEPTH_DIR, META_DIR, MESHES_DIR, ANNOTATIONS_DIR, DATASET_JSON,
     MANIFEST_JSON, PREVIEW_PNG,
@@ -242,7 +243,9 @@ def _blocking_entries(out_root: Path, shards: list[Path]) -> list[str]:
     """Entries of an existing ``out_root`` that a merge would clobber.
 
     Entries holding the shards themselves (the pipeline renders into ``<out>/shards/shard_NNN``) are
-    fine as long as they do not use a name of the dataset layout.
+    fine as long as they do not use a name of the dataset layout, and so is ``logs/``: the generator's own
+    Hydra run folder (``conf/dataset.yaml``: ``${output_dir}/logs/hydra``), which every sharded
+    ``python -m datagen.generate ... shard.index=I`` leaves in the root it then merges into.
     """
     if not out_root.exists():
         return []
@@ -253,6 +256,8 @@ def _blocking_entries(out_root: Path, shards: list[Path]) -> list[str]:
     for entry in sorted(out_root.iterdir()):
         e = entry.resolve()
         holds_shard = any(e == s or e in s.parents for s in resolved)
+        if entry.name == _RUN_LOGS and entry.is_dir():
+            continue
         if not holds_shard or entry.name in _LAYOUT_NAMES:
             blocking.append(entry.name)
     return blocking

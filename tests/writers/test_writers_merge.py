@@ -110,6 +110,25 @@ def test_merge_into_parent_of_shards(tmp_path: Path, make_dataset) -> None:
         merge_shards([a, b], out)
 
 
+def test_merge_keeps_the_generators_own_run_logs_in_the_root(tmp_path: Path, make_dataset) -> None:
+    # Sharded `python -m datagen.generate ... shard.index=I` runs write Hydra's run folder to <out>/logs/hydra
+    # (conf/dataset.yaml) before the merge into <out>: that folder is not in the way, and stays.
+    out = tmp_path / "out"
+    a = make_dataset(out / "shards" / "shard_000", [0, 1])
+    b = make_dataset(out / "shards" / "shard_001", [2, 3])
+    (out / "logs" / "hydra").mkdir(parents=True)
+    (out / "logs" / "hydra" / "generate.log").write_text("run log\n")
+    assert merge_shards([a, b], out) == out
+    assert list_complete_stems(out) == ["000000", "000001", "000002", "000003"]
+    assert (out / "logs" / "hydra" / "generate.log").read_text() == "run log\n" and verify_dataset(out) == []
+    # A file named logs is not the run folder: still refused.
+    other = tmp_path / "other"
+    c = make_dataset(other / "shards" / "shard_000", [0])
+    (other / "logs").write_text("x")
+    with pytest.raises(ValueError, match=r"already holds \['logs'\]"):
+        merge_shards([c], other)
+
+
 def _edit_meta(root: Path, stem: str, **changes: str) -> None:
     p = root / "meta" / f"{stem}.json"
     meta = json.loads(p.read_text())
