@@ -139,14 +139,15 @@ def main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, ValueError) as e:
             return report(str(e))
         sources[name] = str(src)
+    summaries = {n: summarise(c) for n, c in curves.items()}
     figures = {"metric": a.metric, "clock": WALL,
-               "runs": {n: {"source": sources[n], **summarise(c), "points": [list(p) for p in c]}
+               "runs": {n: {"source": sources[n], **summaries[n], "points": [list(p) for p in c]}
                         for n, c in curves.items()}}
     out = write_result(a.name, figures, a.out)
     png = out.with_suffix(".png")
     plot(curves, a.metric, png, f"{a.metric} against wall-clock time")
     for n, c in curves.items():
-        s = summarise(c)
+        s = summaries[n]
         print(f"{n}: {s['n_points']} points" + (f", best {s['best']:.3f} at {s['best_at_min']:.1f} min, last "
                                                 f"{s['last']:.3f} at {s['last_at_min']:.1f} min" if c else ""))
     print(f"{out}\n{png}")

@@ -272,6 +272,7 @@ def pair_metrics(plan: dict[str, Any], index_frags: dict[str, Any]) -> dict[str,
     from simworld.scenes import MATE_MIN_SHARED_MM, gt_pair_transform, shared_outline_mm
 
     shared = shared_outline_mm(list(index_frags.values()))
+    centre = {i: f.contour_mm(0.5).mean(axis=0) for i, f in index_frags.items()}  # where B's error is measured
     rows = []
     for key, m in sorted((plan.get("pairs") or {}).items()):
         a, b = key.split("|")
@@ -279,8 +280,7 @@ def pair_metrics(plan: dict[str, Any], index_frags: dict[str, Any]) -> dict[str,
             continue
         fa, fb = index_frags[a], index_frags[b]
         mm = shared.get(tuple(sorted((fa.id, fb.id))), 0.0)
-        rot, tr = transform_error(np.asarray(m["transform"]), gt_pair_transform(fa, fb),
-                                  at=fb.contour_mm(0.5).mean(axis=0))
+        rot, tr = transform_error(np.asarray(m["transform"]), gt_pair_transform(fa, fb), at=centre[b])
         rows.append({"a": a, "b": b, "shared_mm": round(float(mm), 1),
                      "grade": "mate" if mm >= MATE_MIN_SHARED_MM else "stranger" if mm < 1.0 else "near",
                      "total": round(float(m["total"]), 4),
