@@ -245,7 +245,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
 
     try:  # checked before the rig connects or anything is written
         icfg = IndexConfig(mm_per_px=a.index_mm_per_px,
-                           mask_noise_mm=a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm)
+                           mask_noise_mm=a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm,
+                           press_intact=a.index_rim == "press")
     except ValueError as e:
         raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm: {e}") from None
     rig = build_rig(cfg)
@@ -316,7 +317,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     elif a.plan == "stored":
         from hardware.planners import StoredDataPlanner
 
-        planner = StoredDataPlanner(str(cfg.database), use_faces=not a.no_faces)
+        planner = StoredDataPlanner(str(cfg.database), use_faces=not a.no_faces,
+                                    **({"touch_align": None} if a.no_touch_align else {}))
         log.info("4/5 %s", planner.note)
     summary = run(rig, segmenter, classifier, db, contact=contact, planner=planner, use_touch=a.touch != "off",
                   plan_options={"selection": a.match_points, "register": a.touch != "fuse-noreg",
@@ -442,7 +444,8 @@ def _score(out: Path, dataset: Path, rig: Any, steps: dict[str, Any], seg_info: 
            "retrieval": rep.retrieval_metrics(steps, det_to_gt),
            "placement": rep.placement_metrics(steps, det_to_gt, scene),
            "execution": rep.execution_metrics(steps, det_to_gt, scene, initial),
-           "contour": rep.contour_metrics(steps, det_to_gt, scene)}
+           "contour": rep.contour_metrics(steps, det_to_gt, scene),
+           "grasp_touch": rep.grasp_touch_metrics(steps, det_to_gt, scene)}
     plan_res = steps.get("plan", {}).get("result", {})
     if indexed and plan_res.get("planner") == "stored":
         res["matching_in_index_frame"] = record_frame_errors(plan_res, indexed)
@@ -496,7 +499,8 @@ def format_summary(r: dict[str, Any]) -> str:
         lines.append(f"stage 1 index: {len(ix['fragments'])} fragments imaged at {ix['mm_per_px']} mm/px (mask noise "
                      f"{ix['mask_noise_mm']} mm), edge coverage mean {ix['mean_coverage']} min {ix['min_coverage']} "
                      f"({ix['fragments_at_80pct']} at >= 0.8), {ix['grasps']} grasps + {ix['retouch_presses']} "
-                     f"retouches, {ix['rig_seconds']} s rig time (assumed)")
+                     f"retouches" + (f" + {ix['intact_grasps']} on the intact rim" if ix.get("intact_grasps") else "")
+                     + f", {ix['rig_seconds']} s rig time (assumed)")
     st4 = r.get("stages")
     if st4:
         lines.append("stage seconds: " + ", ".join(f"{k} {v['seconds']}" for k, v in st4.items()))
@@ -574,10 +578,16 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    "protocol); match: on this run's contours and its one grasp's touches; oracle: ground-truth "
                    "plan (sim only) to test frames, turn-over and execution apart from matching")
     p.add_argument("--no-faces", action="store_true", help="--plan stored without the face term (a control)")
+    p.add_argument("--no-touch-align", action="store_true",
+                   help="--plan stored: find each piece from its record by the camera alone, not refined onto the "
+                        "sampling grasp's touches (a control)")
     p.add_argument("--mask-noise-mm", type=float, default=0.0,
                    help="degrade the oracle masks with exp5's smooth boundary noise of this size (mm)")
     p.add_argument("--index-mask-noise-mm", type=float, default=None,
                    help="mask noise of the index stage's images (default: --mask-noise-mm)")
+    p.add_argument("--index-rim", choices=("press", "image"), default="image",
+                   help="the intact outline in stage 1: pressed like the fracture edges and fused (press), or as "
+                        "the index image shows it (image, the paper's protocol)")
     p.add_argument("--index-mm-per-px", type=float, default=0.25, help="scale of the index stage's images")
     p.add_argument("--touch", choices=("fuse", "fuse-noreg", "fuse-anchor", "off"), default="fuse",
                    help="side-press touch points in the contours: fused with the bounded pose correction "

@@ -7,7 +7,7 @@ Both return the same plan layout, which ``runtime.execute_placements`` carries o
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,6 +22,7 @@ from hardware.table import (
     reflection_about_grasp,
     table_contour_mm,
 )
+from hardware.touch_alignment import TouchAlignConfig
 
 log = logging.getLogger(__name__)
 
@@ -136,8 +137,11 @@ class StoredDataPlanner:
     db_path: str
     use_faces: bool = True
     icp_max_dist_mm: float = 3.0
+    # The camera fit refined onto the sampling grasp's touch points (hardware.touch_alignment); None: off.
+    touch_align: TouchAlignConfig | None = field(default_factory=TouchAlignConfig)
     kind: str = "stored"
     uses_identities: bool = True
+    uses_touches: bool = True
 
     @property
     def note(self) -> str:
@@ -171,14 +175,18 @@ class StoredDataPlanner:
         return by_record, how
 
     def align(self, seen_mm: np.ndarray, ident: dict[str, Any], pose: np.ndarray,
-              record_mm: np.ndarray) -> dict[str, Any]:
+              record_mm: np.ndarray, touches: list[dict[str, Any]] | None = None,
+              record_sigma_mm: np.ndarray | None = None) -> dict[str, Any]:
         """Where the piece lies, from its record: ``A`` (record mm -> table mm as the piece lies after the
         sampling grasp; a reflection when it lies face down relative to its index pose, ``mirrored``),
         ``icp_rms_mm``, ``shift`` (the grasp's centring, mm) and ``lying`` (the record's outline there).
 
         The camera's outline (``seen_mm``, before the grasp) is fitted onto the record by ICP from the
         retrieval's transform; the centring shift is then computed on the record's outline placed there
-        (the index image is sharper than the table camera's)."""
+        (the index image is sharper than the table camera's). With ``touches`` (the sampling grasp's
+        touch records, table mm, taken after the centring) and ``touch_align`` on, the result is moved
+        onto the touched edge (``hardware.touch_alignment``); ``touch_alignment`` says how far."""
+        from hardware.touch_alignment import refine_with_touches
         from reassembly.geometry import apply_transform, invert_transform
         from reassembly.icp import icp_2d
 
@@ -193,8 +201,16 @@ class StoredDataPlanner:
         lying = np.eye(3)
         lying[:2, 2] = shift
         lying = lying @ seen_from_record  # record -> table, as the piece lies after the grasp
+        refined = None
+        if touches and self.touch_align is not None:
+            pts = [np.asarray(t["points_mm"], dtype=float) for t in touches if t.get("points_mm")]
+            # The fit's error scales with its residual (measured ratio ~0.6-0.7, hardware.touch_alignment).
+            refined = refine_with_touches(apply_transform(lying, record_mm), pts, self.touch_align,
+                                          outline_sigma_mm=record_sigma_mm, camera_sigma_mm=0.7 * float(res.rmse))
+            lying = refined.correction @ lying
         return {"A": lying, "mirrored": mirrored, "icp_rms_mm": float(res.rmse), "shift": shift,
-                "lying": apply_transform(lying, record_mm)}
+                "lying": apply_transform(lying, record_mm),
+                "touch_alignment": None if refined is None else refined.to_json()}
 
     @staticmethod
     def seen_contour_mm(mask: np.ndarray, K: np.ndarray, cam_in_base: np.ndarray, height_mm: float) -> np.ndarray:
@@ -208,7 +224,8 @@ class StoredDataPlanner:
         return ensure_ccw(resample_polyline(pts, spacing=0.5))
 
     def __call__(self, detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,
-                 grasps: dict[str, dict[str, Any]], identities: dict[str, dict[str, Any]]) -> dict[str, Any]:
+                 grasps: dict[str, dict[str, Any]], identities: dict[str, dict[str, Any]],
+                 touches: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, Any]:
         from reassembly.assembly import compute_pair_matches, plan_assembly
         from reassembly.contour import FusedContour
         from reassembly.face_store import FaceStore
@@ -241,7 +258,8 @@ class StoredDataPlanner:
                 half_t = 0.5 * float(prof.report.get("thickness_mm") or 0.0)
                 seen = self.seen_contour_mm(dets[did].mask, K, cam_in_base, half_t)
                 align[did] = {"record": r, **self.align(seen, identities[did], np.asarray(grasps[did]["pose"]),
-                                                        prof.contour_mm)}
+                                                        prof.contour_mm, (touches or {}).get(did),
+                                                        prof.report.get("outline_sigma_mm"))}
                 lying[did], shifts[did] = align[did]["lying"], align[did]["shift"]
         contours = {r: FusedContour.from_points(p.contour_mm) for r, p in stored.items()}
         use = {r: p.broken for r, p in stored.items()}
@@ -276,6 +294,7 @@ class StoredDataPlanner:
                 "identified": how,
                 "alignment": {did: {"record": a["record"], "mirrored_vs_record": a["mirrored"],
                                     "icp_rms_mm": round(a["icp_rms_mm"], 4),
+                                    "touch_alignment": a["touch_alignment"],
                                     "record_to_table": np.round(a["A"], 6).tolist()} for did, a in align.items()},
                 "record_plan": rec_plan.to_json() if rec_plan is not None else None,
                 "pairs": {f"{a}|{b}": {"accepted": bool(m.accepted), "total": float(m.scores.total),

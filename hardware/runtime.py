@@ -363,6 +363,9 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
                 return plan(dets, K, cam, grasps, PAD_HALF_WIDTH_MM, touches=touches if use_touch else None,
                             **(plan_options or {}))
             if getattr(planner, "uses_identities", False):  # matches on what the database stored
+                if getattr(planner, "uses_touches", False):
+                    return planner(dets, K, cam, grasps, identities=identities,
+                                   touches=touches if use_touch else None)
                 return planner(dets, K, cam, grasps, identities=identities)
             return planner(dets, K, cam, grasps)
 

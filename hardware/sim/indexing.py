@@ -40,6 +40,11 @@ class IndexConfig:
     mask_noise_mm: float = 0.0  # boundary noise of the indexing image (0: exact silhouette)
     presses: Any = None  # simworld.face_presses.FacePressConfig (None: its defaults)
     fuse_touch: bool = True  # store the outline with its broken part moved onto the touched edge
+    # Press the intact outline too and fuse it like the broken one. The paper samples fracture edges only;
+    # but a stored outline that is exact on its broken part and carries the index image's error on its rim
+    # misplaces every piece aligned to it (demo, 0.75 mm noise: alignment to the record 0.39-1.05 mm).
+    # The rim's patches correct the outline only: they never enter the face store or the face term.
+    press_intact: bool = False
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
@@ -106,6 +111,28 @@ def index_pose_fragment(scene: SimScene, fid: str, rng: np.random.Generator, cfg
                        cfg.mm_per_px, offset, gt, flipped, placed["tilt_deg"], 0.0, meta)
 
 
+def press_intact_outline(frag: Any, contour: np.ndarray, broken: np.ndarray, rng: np.random.Generator,
+                         presses: Any, touch_tol_mm: float, rep: dict[str, Any]) -> list[Any]:
+    """Side presses planned over the intact part of ``contour`` (the same planner and press model as the broken
+    edge's); ``rep`` gains their presses, grasps, coverage and rig seconds under ``intact_*``, and its
+    ``rig_seconds`` the extra time. ``rng`` is a child of the index stage's generator, so turning this on
+    leaves every other draw of the stage (masks, broken-edge presses, yaws) as it was."""
+    from simworld.face_presses import sample_face_presses
+
+    intact = ~np.asarray(broken, dtype=bool)
+    if not intact.any():
+        rep.update(intact_presses=0, intact_grasps=0, intact_coverage=None, intact_rig_seconds=0.0)
+        return []
+    sub: dict[str, Any] = {}
+    rim = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=intact, report=sub,
+                              touch_tol_mm=touch_tol_mm)
+    rep.update(intact_presses=sub["presses"] + sub["retouch_presses"] + sub["tilted_presses"],
+               intact_grasps=sub["grasps"], intact_coverage=round(float(sub["measured_coverage"]), 4),
+               intact_rig_seconds=sub["rig_seconds"])
+    rep["rig_seconds"] = rep.get("rig_seconds", 0.0) + sub["rig_seconds"]
+    return rim
+
+
 def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
                 cfg: IndexConfig | None = None) -> list[IndexedFragment]:
     """Stage 1 over every fragment of ``scene``; records go into the FragmentDB at ``db_path``.
@@ -139,11 +166,18 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         touch_tol = 0.5 + cfg.mask_noise_mm
         patches = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=broken, report=rep,
                                       touch_tol_mm=touch_tol)
-        if cfg.fuse_touch:  # the broken outline redrawn where the presses touched it (touch_outline.py)
-            vision_sigma = max(cfg.mask_noise_mm, 0.5 * cfg.mm_per_px)
-            contour, moved = fuse_touched_edge(contour, broken, patches,
-                                               TouchOutlineConfig(vision_sigma_mm=vision_sigma))
+        rim_patches = press_intact_outline(frag, contour, broken, rng.spawn(1)[0], presses, touch_tol, rep) \
+            if cfg.press_intact else []
+        vision_sigma = max(cfg.mask_noise_mm, 0.5 * cfg.mm_per_px)
+        sigma = np.full(len(contour), vision_sigma)
+        if cfg.fuse_touch:  # the outline redrawn where the presses touched it (touch_outline.py)
+            fused = np.ones_like(broken) if cfg.press_intact else broken
+            tcfg = TouchOutlineConfig(vision_sigma_mm=vision_sigma)
+            contour, moved = fuse_touched_edge(contour, fused, patches + rim_patches, tcfg)
             rep["outline_points_moved_by_touch"] = int(moved.sum())
+            sigma[moved] = 1.0 / np.sqrt(1.0 / vision_sigma ** 2 + 1.0 / tcfg.touch_sigma_mm ** 2)
+        # Each stored point's expected error, for whoever aligns a later view to the record.
+        rep["outline_sigma_mm"] = np.round(sigma, 3).tolist()
         touched = touched_outline(contour, patches, touch_tol)
         lo, hi = frag.mesh_table.bounds[:, 2]
         rep.update({"fragment": fid, "patches": len(patches), "seconds": round(time.perf_counter() - t, 2),
@@ -167,7 +201,8 @@ def index_summary(indexed: list[IndexedFragment]) -> dict[str, Any]:
     """Per fragment coverage / grasps / rig seconds, and the totals."""
     rows = [{k: r.report.get(k) for k in ("fragment", "planned_coverage", "measured_coverage_first_pass",
                                           "measured_coverage", "presses", "retouch_presses", "grasps", "patches",
-                                          "broken_length_mm", "rig_seconds", "seconds")} for r in indexed]
+                                          "broken_length_mm", "rig_seconds", "seconds", "intact_coverage",
+                                          "intact_grasps")} for r in indexed]
     for row, r in zip(rows, indexed, strict=True):  # for offline scoring only; nothing in the loop reads it
         row["sim_truth_index_to_object_mm"] = np.round(np.asarray(r.frag.gt_pose), 6).tolist()
     cov = [r["measured_coverage"] for r in rows if r["measured_coverage"] is not None]
@@ -175,6 +210,7 @@ def index_summary(indexed: list[IndexedFragment]) -> dict[str, Any]:
             "min_coverage": round(float(np.min(cov)), 4) if cov else None,
             "fragments_at_80pct": int(sum(c >= 0.8 for c in cov)),
             "grasps": int(sum(r["grasps"] or 0 for r in rows)),
+            "intact_grasps": int(sum(r["intact_grasps"] or 0 for r in rows)),
             "retouch_presses": int(sum(r["retouch_presses"] or 0 for r in rows)),
             "rig_seconds": round(float(sum(r["rig_seconds"] or 0.0 for r in rows)), 1),
             "note": "rig seconds at the plan's assumed 9 s per grasp (retouch presses counted as a grasp each); "

@@ -175,6 +175,17 @@ def placement_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
             "mirrored_vs_anchor": int(sum(r["mirrored_vs_anchor"] for r in rows)), "per_fragment": rows}
 
 
+def _footprint_after_sampling(steps: dict[str, Any], did: str, gid: str, v: np.ndarray, initial_pose: np.ndarray,
+                              shifts: dict[str, Any]) -> np.ndarray:
+    """Vertices ``v`` (table mm, x-y) where fragment ``gid`` lay after detection ``did``'s sampling grasp
+    centred it: the simulator's pose at that grasp (``sample/<id>`` ``sim_truth``), or, when that step
+    held another fragment or logged no truth, the pose before the run moved by the plan's centring shift."""
+    truth = steps.get(f"sample/{did}", {}).get("result", {}).get("sim_truth")
+    if truth is not None and truth.get("fragment") == gid:
+        return table_xy_mm(v, np.asarray(truth["pose"]))
+    return table_xy_mm(v, initial_pose) + np.asarray(shifts.get(did, [0.0, 0.0]))
+
+
 def _vertex_sample(f: Any) -> np.ndarray:
     """About 200 of the fragment's mesh vertices (m, fragment frame): enough for an RMS in mm."""
     return np.asarray(f.mesh.vertices)[:: max(1, len(f.mesh.vertices) // 200)]
@@ -184,10 +195,11 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
                       initial_poses: dict[str, np.ndarray]) -> dict[str, Any]:
     """How faithfully the rig carried out the plan, separately from whether the plan was right.
 
-    Each fragment's true vertices where they lay before the run are moved the way the plan models
-    it (``planners.plan``: the sampling grasp's centring shift, the turn-over reflection about the
-    grasp line, then the table-mm placement transform); the RMS (x, y) distance to the same vertices
-    after execution is the execution error."""
+    Each fragment's true vertices where they lay after its sampling grasp centred them
+    (``_footprint_after_sampling``) are moved the way the plan's transform says (the turn-over reflection
+    about the grasp line, then the table-mm placement transform); the RMS (x, y) distance to the same
+    vertices after execution is the execution error. (Before session 12 the start was the pose before the
+    run plus the plan's predicted centring shift, so an error of that prediction read as execution.)"""
     from hardware.table import reflect_about_grasp
 
     plan = steps.get("plan", {}).get("result", {})
@@ -201,8 +213,7 @@ def execution_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
                 continue
             f = scene.fragments[gid]
             v = _vertex_sample(f)
-            T0 = initial_poses[gid]
-            before = table_xy_mm(v, T0) + np.asarray(shifts.get(p["id"], [0.0, 0.0]))
+            before = _footprint_after_sampling(steps, p["id"], gid, v, initial_poses[gid], shifts)
             if faces.get(p["id"]):
                 before = reflect_about_grasp(before, np.asarray(steps[f"grasp/{p['id']}"]["result"]["pose"]),
                                              keep_order=True)
@@ -224,8 +235,9 @@ def alignment_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
     The planner maps record mm to table mm (``alignment.record_to_table``: the camera outline fitted onto
     the record, then the sampling grasp's centring). The truth takes the fragment's vertices into the
     record's frame (``index_to_object_mm``, stage 1's truth, inverted) and onto the table where the piece
-    lay before the run, shifted by the same centring. The RMS distance of the two, and the rotation
-    between them, is the alignment error that every placement carries, the anchor's included."""
+    lay after its sampling grasp centred it (``_footprint_after_sampling``: the simulator's pose then; before
+    session 12, the pose before the run shifted by the plan's predicted centring). The RMS distance of the
+    two, and the rotation between them, is the alignment error that every placement carries, the anchor's included."""
     from reassembly.geometry import invert_transform
 
     plan = steps.get("plan", {}).get("result", {})
@@ -240,8 +252,7 @@ def alignment_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
         v = _vertex_sample(f)
         obj_mm = table_xy_mm(v, f.to_parent)
         rec = obj_mm @ invert_transform(G)[:2, :2].T + invert_transform(G)[:2, 2]
-        T0 = initial_poses[gid]
-        truth = table_xy_mm(v, T0) + np.asarray(shifts.get(did, [0.0, 0.0]))
+        truth = _footprint_after_sampling(steps, did, gid, v, initial_poses[gid], shifts)
         A = np.asarray(a["record_to_table"])
         est = rec @ A[:2, :2].T + A[:2, 2]
         d = np.linalg.norm(est - truth, axis=1)
@@ -361,6 +372,33 @@ def contour_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], sce
             "median_fused_mm": med("fused"),
             "touch_length_mm": round(float(sum(r["touch_length_mm"] for r in rows)), 1),
             "outline_length_mm": round(float(sum(r["outline_length_mm"] for r in rows)), 1), "per_fragment": rows}
+
+
+def grasp_touch_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], scene: SimScene) -> dict[str, Any]:
+    """Per fragment and side: distance (mm) of the sampling grasp's touch points (``reconstruct/<id>``,
+    table mm) to the true footprint outline where the simulator had the fragment during that grasp. What
+    the stored-data planner's touch alignment can trust them to."""
+    from scipy.spatial import cKDTree
+
+    from reassembly.geometry import resample_polyline
+
+    rows = []
+    for key, step in sorted(steps.items()):
+        if not key.startswith("reconstruct/"):
+            continue
+        did = key.split("/", 1)[1]
+        truth = steps.get(f"sample/{did}", {}).get("result", {}).get("sim_truth")
+        if truth is None or det_to_gt.get(did) is None:
+            continue
+        tree = cKDTree(resample_polyline(true_outline_mm(scene.fragments[truth["fragment"]],
+                                                         np.asarray(truth["pose"])), spacing=0.02))
+        for side, rec in sorted((step.get("result") or {}).items()):
+            pts = (rec.get("touch") or {}).get("points_mm") if isinstance(rec, dict) else None
+            if pts:
+                rows.append({"id": did, "side": side, "points": len(pts),
+                             **(_stats(tree.query(np.asarray(pts, dtype=float))[0]) or {})})
+    return {"n": len(rows), "median_mm": round(float(np.median([r["median_mm"] for r in rows])), 3) if rows else None,
+            "per_press": rows}
 
 
 # --- picture -------------------------------------------------------------------------------------
