@@ -246,7 +246,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     try:  # checked before the rig connects or anything is written
         icfg = IndexConfig(mm_per_px=a.index_mm_per_px,
                            mask_noise_mm=a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm,
-                           press_intact=a.index_rim == "press")
+                           press_intact=a.index_rim)
     except ValueError as e:
         raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm: {e}") from None
     rig = build_rig(cfg)
@@ -287,7 +287,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         except ValueError as e:  # a scene the index stage cannot work on (no fracture labels, unknown material)
             raise RigConfigError(f"stage 1 (index): {e}") from None
         times["stage1_index"] = time.perf_counter() - t
-        index_info = {"mm_per_px": icfg.mm_per_px, "mask_noise_mm": icfg.mask_noise_mm, **index_summary(indexed),
+        index_info = {"mm_per_px": icfg.mm_per_px, "mask_noise_mm": icfg.mask_noise_mm,
+                      "intact_rim": "pressed" if icfg.presses_intact() else "as imaged", **index_summary(indexed),
                       "pose": "indexing station: each piece face up as in the intact object, seeded yaw "
                               f"(seed [{a.seed}, 7]); stage 2's scatter is the rendered scene's layout"}
         for r in index_info["fragments"]:
@@ -585,9 +586,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="degrade the oracle masks with exp5's smooth boundary noise of this size (mm)")
     p.add_argument("--index-mask-noise-mm", type=float, default=None,
                    help="mask noise of the index stage's images (default: --mask-noise-mm)")
-    p.add_argument("--index-rim", choices=("press", "image"), default="image",
-                   help="the intact outline in stage 1: pressed like the fracture edges and fused (press), or as "
-                        "the index image shows it (image, the paper's protocol)")
+    p.add_argument("--index-rim", choices=("auto", "press", "image"), default="auto",
+                   help="the intact outline in stage 1: pressed like the fracture edges and fused (press), as the "
+                        "index image shows it (image, the paper's protocol), or pressed only when the index image "
+                        "is less accurate than a press (auto)")
     p.add_argument("--index-mm-per-px", type=float, default=0.25, help="scale of the index stage's images")
     p.add_argument("--touch", choices=("fuse", "fuse-noreg", "fuse-anchor", "off"), default="fuse",
                    help="side-press touch points in the contours: fused with the bounded pose correction "

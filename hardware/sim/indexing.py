@@ -44,13 +44,32 @@ class IndexConfig:
     # but a stored outline that is exact on its broken part and carries the index image's error on its rim
     # misplaces every piece aligned to it (demo, 0.75 mm noise: alignment to the record 0.39-1.05 mm).
     # The rim's patches correct the outline only: they never enter the face store or the face term.
-    press_intact: bool = False
+    # "auto": only when the index image's error (mask noise, or half a pixel) exceeds a press's pose error
+    # (TouchOutlineConfig.touch_sigma_mm, 0.3 mm): on an exact 0.25 mm/px silhouette the fusion would move
+    # the rim by 15 % of the press error and cost a grasp per ~25 mm of rim for nothing.
+    press_intact: bool | str = "auto"
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
             raise ValueError(f"IndexConfig.mm_per_px: must be a finite number > 0, got {self.mm_per_px!r}")
         if not (np.isfinite(self.mask_noise_mm) and self.mask_noise_mm >= 0):
             raise ValueError(f"IndexConfig.mask_noise_mm: must be a finite number >= 0, got {self.mask_noise_mm!r}")
+        if self.press_intact not in (True, False, "auto", "press", "image"):
+            raise ValueError(f"IndexConfig.press_intact: must be true, false, 'auto', 'press' or 'image', got "
+                             f"{self.press_intact!r}")
+
+    @property
+    def vision_sigma_mm(self) -> float:
+        """The index image's outline error: its mask noise, at least half a pixel."""
+        return max(self.mask_noise_mm, 0.5 * self.mm_per_px)
+
+    def presses_intact(self) -> bool:
+        """Whether the intact outline is pressed (``press_intact`` resolved)."""
+        from reassembly.touch_outline import TouchOutlineConfig
+
+        if self.press_intact == "auto":
+            return self.vision_sigma_mm > TouchOutlineConfig().touch_sigma_mm
+        return self.press_intact in (True, "press")
 
 
 @dataclass
@@ -147,6 +166,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
 
     cfg = cfg or IndexConfig()
     presses = cfg.presses or FacePressConfig()
+    press_rim = cfg.presses_intact()
     reliefs: dict[str | None, Any] = {}
     out = []
     with FragmentDB(db_path) as db:
@@ -167,11 +187,11 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         patches = sample_face_presses(frag, rng, presses, contour_mm=contour, broken=broken, report=rep,
                                       touch_tol_mm=touch_tol)
         rim_patches = press_intact_outline(frag, contour, broken, rng.spawn(1)[0], presses, touch_tol, rep) \
-            if cfg.press_intact else []
-        vision_sigma = max(cfg.mask_noise_mm, 0.5 * cfg.mm_per_px)
+            if press_rim else []
+        vision_sigma = cfg.vision_sigma_mm
         sigma = np.full(len(contour), vision_sigma)
         if cfg.fuse_touch:  # the outline redrawn where the presses touched it (touch_outline.py)
-            fused = np.ones_like(broken) if cfg.press_intact else broken
+            fused = np.ones_like(broken) if press_rim else broken
             tcfg = TouchOutlineConfig(vision_sigma_mm=vision_sigma)
             contour, moved = fuse_touched_edge(contour, fused, patches + rim_patches, tcfg)
             rep["outline_points_moved_by_touch"] = int(moved.sum())

@@ -96,3 +96,15 @@ def test_index_presses_the_rim_without_storing_its_patches(toy_dataset: Path, tm
         s_off, s_on = runs[False, "sigma"][off.id], runs[True, "sigma"][on.id]
         intact = ~on.broken
         assert s_on[intact].mean() < s_off[intact].mean()
+
+
+def test_index_presses_the_rim_only_where_the_image_is_worse_than_a_press() -> None:
+    from hardware.sim.indexing import IndexConfig
+
+    assert not IndexConfig().presses_intact()  # exact 0.25 mm/px silhouette: 0.125 mm < a press's 0.3 mm
+    assert IndexConfig(mask_noise_mm=0.75).presses_intact()
+    assert IndexConfig(mm_per_px=1.0).presses_intact()  # half a 1 mm pixel
+    assert not IndexConfig(mask_noise_mm=0.75, press_intact="image").presses_intact()
+    assert IndexConfig(press_intact=True).presses_intact()
+    with pytest.raises(ValueError, match="IndexConfig.press_intact"):
+        IndexConfig(press_intact="sometimes")
