@@ -1,16 +1,22 @@
 """Where a piece lies, from its record outline and the sampling grasp's touches.
 
 The stored-data planner finds each piece on the table by fitting the table camera's outline onto the
-piece's stored record (``StoredDataPlanner.align``). The camera is coarse (about 1 mm/px at the table)
-and its segmentation error is smooth along the outline, so that fit is off by 0.2-0.6 mm on clean masks
-and 0.4-1.1 mm with exp5's 0.75 mm noise (demo tuning seeds 100-109): the largest error left in a noisy
-placement. The sampling grasp presses both Minis on the piece after it centred between the pads, so
-every touched column is a point of the piece's edge in table mm, to the rig's pose error (the same
-0.3 mm the index stage's side presses assume). ``refine_with_touches`` moves the record outline, as the
-camera placed it, onto those points: a rigid correction (tx, ty, rotation about the outline's centroid)
-by point-to-line least squares, with the camera fit as a Gaussian prior, so that directions the touches
-do not fix (the slide along a straight pad) stay where the camera put them. One press's points share its
-pose error, so each press weighs as one measurement of its offset, not one per column.
+piece's stored record (``StoredDataPlanner.align``). The camera is coarse (0.89 mm/px at the table) and
+its segmentation error is smooth along the outline, so that fit is off by 0.15 mm RMS (median) on clean
+masks and 0.48 mm with exp5's 0.75 mm noise (demo tuning seeds 100-109, 43 pieces). The sampling grasp
+presses both Minis on the piece after it centred between the pads, so every touched column is a point of
+the piece's edge in table mm (the simulated ones land within 0.05 mm of the true outline, median).
+``refine_with_touches`` moves the record outline, as the camera placed it, onto those points: a rigid
+correction (tx, ty, rotation about the outline's centroid) by point-to-line least squares, with the camera
+fit as a Gaussian prior, so that directions the touches do not fix (the slide along a straight pad) stay
+where the camera put them.
+
+What limits it is the record, not the touch: where a noisy index image was fused with presses, the stored
+outline is good to ~0.2 mm (the presses' 0.3 mm pose error), and a grasp's two short contacts then carry
+that local error into the pose. So each press weighs by its grasp error and the record's own error where
+it landed (``EdgeProfile.report["outline_sigma_mm"]``, written by the index stage), one measurement per
+press (its points share both errors), against the camera prior (0.7 x the fit's ICP RMS). Measured on
+the tuning seeds: clean 0.153 -> 0.099 mm median RMS, noisy 0.477 -> 0.414 mm (p90 0.87 -> 0.76).
 """
 from __future__ import annotations
 
