@@ -249,6 +249,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
                            press_intact=a.index_rim)
     except ValueError as e:
         raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm: {e}") from None
+    match_cfg = match_config_from(a.match_set)  # refused here, before anything is indexed
     rig = build_rig(cfg)
     if segmenter is None:  # only reachable on the simulated rig
         from hardware.sim.oracle import ORACLE_NOTE, OracleSegmenter
@@ -319,6 +320,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         from hardware.planners import StoredDataPlanner
 
         planner = StoredDataPlanner(str(cfg.database), use_faces=not a.no_faces,
+                                    match_config=match_cfg,
                                     **({"touch_align": None} if a.no_touch_align else {}))
         log.info("4/5 %s", planner.note)
     summary = run(rig, segmenter, classifier, db, contact=contact, planner=planner, use_touch=a.touch != "off",
@@ -558,6 +560,39 @@ def format_summary(r: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def match_config_from(items: Sequence[str]) -> Any:
+    """``--match-set FIELD=VALUE`` items as a reassembly MatchConfig (None when there are none); a field
+    MatchConfig lacks, or a value of the wrong kind, is one line naming it."""
+    from dataclasses import fields, replace
+
+    from reassembly.matching.config import MatchConfig
+
+    if not items:
+        return None
+    known = {f.name: f for f in fields(MatchConfig)}
+    cfg, kw = MatchConfig(), {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in known:
+            raise RigConfigError(f"--match-set: {item!r} is not FIELD=VALUE with a MatchConfig field")
+        cur = getattr(cfg, name)
+        try:
+            if isinstance(cur, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError(text)
+                kw[name] = text.lower() == "true"
+            elif isinstance(cur, int | float):
+                kw[name] = type(cur)(text)
+            else:
+                raise ValueError(text)
+        except ValueError:
+            raise RigConfigError(f"--match-set: {name} takes a {type(cur).__name__}, got {text!r}") from None
+    try:
+        return replace(cfg, **kw)
+    except ValueError as e:
+        raise RigConfigError(f"--match-set: {e}") from None
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = cli.ArgumentParser(prog="python -m hardware.demo", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -579,6 +614,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    "protocol); match: on this run's contours and its one grasp's touches; oracle: ground-truth "
                    "plan (sim only) to test frames, turn-over and execution apart from matching")
     p.add_argument("--no-faces", action="store_true", help="--plan stored without the face term (a control)")
+    p.add_argument("--match-set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="--plan stored: a reassembly MatchConfig field for the record pairs, e.g. "
+                        "face_refine_by_misfit=true (repeatable; for ablations)")
     p.add_argument("--no-touch-align", action="store_true",
                    help="--plan stored: find each piece from its record by the camera alone, not refined onto the "
                         "sampling grasp's touches (a control)")

@@ -139,6 +139,7 @@ class StoredDataPlanner:
     icp_max_dist_mm: float = 3.0
     # The camera fit refined onto the sampling grasp's touch points (hardware.touch_alignment); None: off.
     touch_align: TouchAlignConfig | None = field(default_factory=TouchAlignConfig)
+    match_config: Any = None  # reassembly MatchConfig for the record pairs (None: its defaults)
     kind: str = "stored"
     uses_identities: bool = True
     uses_touches: bool = True
@@ -263,7 +264,7 @@ class StoredDataPlanner:
                 lying[did], shifts[did] = align[did]["lying"], align[did]["shift"]
         contours = {r: FusedContour.from_points(p.contour_mm) for r, p in stored.items()}
         use = {r: p.broken for r, p in stored.items()}
-        pairs = compute_pair_matches(contours, None, None, use, faces if self.use_faces else None) \
+        pairs = compute_pair_matches(contours, None, self.match_config, use, faces if self.use_faces else None) \
             if len(contours) > 1 else {}
         rec_plan = plan_assembly(contours, pairs, None, None, use) if len(contours) > 1 else None
         det_of = {r: did for r, (did, _) in by_record.items()}

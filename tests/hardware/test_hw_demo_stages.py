@@ -102,6 +102,8 @@ def test_noisy_oracle_masks_move_the_boundary_only(toy_dataset: Path) -> None:
 @pytest.mark.parametrize("args, msg", [
     (["--mask-noise-mm", "-1"], "--mask-noise-mm: must be a finite number >= 0"),
     (["--mask-noise-mm", "0.75", "--index-mm-per-px", "0"], "IndexConfig.mm_per_px"),
+    (["--match-set", "nope=1"], "--match-set: 'nope=1' is not FIELD=VALUE"),
+    (["--match-set", "face_weight=2"], "MatchConfig.face_weight: must lie in [0, 1]"),
 ])
 def test_demo_refuses_bad_noise_and_scale(toy_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
                                           args: list[str], msg: str) -> None:
