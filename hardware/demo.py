@@ -561,16 +561,18 @@ def format_summary(r: dict[str, Any]) -> str:
 
 
 def match_config_from(items: Sequence[str]) -> Any:
-    """``--match-set FIELD=VALUE`` items as a reassembly MatchConfig (None when there are none); a field
-    MatchConfig lacks, or a value of the wrong kind, is one line naming it."""
+    """``--match-set FIELD=VALUE`` items over the stored-data planner's MatchConfig
+    (``planners.stored_match_config``); a field MatchConfig lacks, or a value of the wrong kind, is one line
+    naming it."""
     from dataclasses import fields, replace
 
+    from hardware.planners import stored_match_config
     from reassembly.matching.config import MatchConfig
 
+    cfg, kw = stored_match_config(), {}
     if not items:
-        return None
+        return cfg
     known = {f.name: f for f in fields(MatchConfig)}
-    cfg, kw = MatchConfig(), {}
     for item in items:
         name, sep, text = item.partition("=")
         if not sep or name not in known:
@@ -615,8 +617,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    "plan (sim only) to test frames, turn-over and execution apart from matching")
     p.add_argument("--no-faces", action="store_true", help="--plan stored without the face term (a control)")
     p.add_argument("--match-set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="--plan stored: a reassembly MatchConfig field for the record pairs, e.g. "
-                        "face_refine_by_misfit=true (repeatable; for ablations)")
+                   help="--plan stored: a reassembly MatchConfig field for the record pairs, over the planner's "
+                        "own (face_refine_by_misfit=true), e.g. face_refine_by_misfit=false (repeatable; ablations)")
     p.add_argument("--no-touch-align", action="store_true",
                    help="--plan stored: find each piece from its record by the camera alone, not refined onto the "
                         "sampling grasp's touches (a control)")

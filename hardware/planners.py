@@ -116,6 +116,13 @@ def plan(detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,
 
 
 
+def stored_match_config() -> Any:
+    """The MatchConfig the stored-data planner matches record pairs with (``StoredDataPlanner.match_config``)."""
+    from reassembly.matching.config import MatchConfig
+
+    return MatchConfig(face_refine_by_misfit=True)
+
+
 @dataclass
 class StoredDataPlanner:
     """Plans on what the indexing stage stored, not on what this run's camera and one grasp saw.
@@ -139,7 +146,11 @@ class StoredDataPlanner:
     icp_max_dist_mm: float = 3.0
     # The camera fit refined onto the sampling grasp's touch points (hardware.touch_alignment); None: off.
     touch_align: TouchAlignConfig | None = field(default_factory=TouchAlignConfig)
-    match_config: Any = None  # reassembly MatchConfig for the record pairs (None: its defaults)
+    # The record pairs' MatchConfig: the reassembly defaults with the face refinement kept when it lowers
+    # the reliefs' misfit (face_refine_by_misfit), chosen on the demo's tuning seeds 100-109 (clean 29 -> 31,
+    # 0.75 mm noise 24 -> 26 of 33 within 1 mm / 2 deg). exp5's tuning objects did not gain from it (52 -> 51,
+    # 50 -> 49 of 58), so the library default stays off; docs/hardware.md, session 12.
+    match_config: Any = field(default_factory=lambda: stored_match_config())
     kind: str = "stored"
     uses_identities: bool = True
     uses_touches: bool = True
