@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -112,6 +113,29 @@ def test_optuna_sweep_gives_each_job_its_own_dir(ours_root: Path, tmp_path: Path
 
 @pytest.mark.train
 @pytest.mark.slow
+def test_cosine_time_factor_follows_the_clock_not_the_steps() -> None:
+    """The factor is read from the timer at each call: 1 at the start, 0.5 at half the budget, 0 at its end,
+    whatever step count it is called with (a resumed run's timer carries the clock on)."""
+    from training.lit.segmentation import cosine_time_factor
+
+    class FakeTimer:
+        elapsed, total = 0.0, 100.0
+
+        def time_elapsed(self, stage: str) -> float:
+            return self.elapsed
+
+        def time_remaining(self, stage: str) -> float:
+            return self.total - self.elapsed
+
+    timer = FakeTimer()
+    factor = cosine_time_factor(timer)
+    for elapsed, want in ((0.0, 1.0), (25.0, 0.5 * (1 + math.cos(math.pi / 4))), (50.0, 0.5), (100.0, 0.0)):
+        timer.elapsed = elapsed
+        assert factor(0) == pytest.approx(want) and factor(10_000) == pytest.approx(want)
+    timer.elapsed = 150.0  # past the budget (remaining < 0): held at the end
+    assert factor(0) == pytest.approx(0.0, abs=1e-9)
+
+
 def test_cosine_time_decays_over_the_wall_clock_budget(train_cfg, ours_root: Path) -> None:  # noqa: ANN001
     """optim.scheduler=cosine_time: the lr falls along a cosine of the elapsed share of trainer.max_time."""
     lr0 = 1e-3
@@ -119,7 +143,9 @@ def test_cosine_time_decays_over_the_wall_clock_budget(train_cfg, ours_root: Pat
               "test_after_fit=false"]
     metrics = run(train_cfg(ours_root, "optim.scheduler=cosine_time", *common))
     assert metrics["time/wall_min"] >= 0.1  # the budget, not an epoch count, ended it
-    assert metrics["lr-Adam"] < 0.5 * lr0  # last logged at the start of an epoch late in the budget
+    # The logged lr is the one at the start of the last epoch: how far it fell depends on how many epochs
+    # the 12 s held, i.e. on the machine's load (one epoch on a loaded CI run), so it may not have risen only.
+    assert metrics["lr-Adam"] <= lr0 * (1 + 1e-6)
     flat = run(train_cfg(ours_root, "optim.scheduler=null", *common))  # negative control: no schedule
     assert flat["lr-Adam"] == pytest.approx(lr0)
     with pytest.raises(TransFragInputError, match="optim.scheduler='cosine_time': needs trainer.max_time"):

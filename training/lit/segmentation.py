@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import lightning as L
@@ -20,6 +21,19 @@ def batch_iou(logits: torch.Tensor, target: torch.Tensor, threshold: float = 0.5
     union = (p | t).sum(1).float()
     return torch.where(union > 0, inter / union.clamp(min=1), torch.ones_like(union))
 
+
+
+def cosine_time_factor(timer: Any) -> Callable[[int], float]:
+    """The lr factor of ``optim.scheduler=cosine_time``: half a cosine over the elapsed share of the
+    budget, read from ``timer`` (Lightning's ``Timer``: ``time_elapsed`` / ``time_remaining`` of "train")
+    at every step, so it follows the clock, not the step count."""
+
+    def factor(_step: int) -> float:
+        elapsed, left = timer.time_elapsed("train"), timer.time_remaining("train") or 0.0
+        done = min(max(elapsed / max(elapsed + left, 1e-9), 0.0), 1.0)
+        return 0.5 * (1.0 + math.cos(math.pi * done))
+
+    return factor
 
 class SegmentationModule(L.LightningModule):
     """Hyper-parameters are plain dicts so checkpoints load with ``torch.load(weights_only=True)``."""
@@ -91,11 +105,7 @@ class SegmentationModule(L.LightningModule):
             if timer is None or timer.time_remaining("train") is None:
                 raise ValueError("optim.scheduler=cosine_time needs trainer.max_time (the budget it decays over)")
 
-            def factor(_step: int) -> float:
-                elapsed, left = timer.time_elapsed("train"), timer.time_remaining("train") or 0.0
-                done = min(max(elapsed / max(elapsed + left, 1e-9), 0.0), 1.0)
-                return 0.5 * (1.0 + math.cos(math.pi * done))
-
+            factor = cosine_time_factor(timer)
             return {"optimizer": opt, "lr_scheduler": {"scheduler": torch.optim.lr_scheduler.LambdaLR(opt, factor),
                                                        "interval": "step"}}
         raise ValueError(f"optim.scheduler={sched!r} must be null, cosine or cosine_time")
