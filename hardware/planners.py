@@ -150,7 +150,7 @@ class StoredDataPlanner:
     # the reliefs' misfit (face_refine_by_misfit), chosen on the demo's tuning seeds 100-109 (clean 29 -> 31,
     # 0.75 mm noise 24 -> 26 of 33 within 1 mm / 2 deg). exp5's tuning objects did not gain from it (52 -> 51,
     # 50 -> 49 of 58), so the library default stays off; docs/hardware.md, session 12.
-    match_config: Any = field(default_factory=lambda: stored_match_config())
+    match_config: Any = field(default_factory=stored_match_config)
     kind: str = "stored"
     uses_identities: bool = True
     uses_touches: bool = True

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from reassembly import _validate as v
+from reassembly.geometry import apply_transform, invert_transform, make_transform
 
 
 @dataclass(frozen=True)
@@ -86,20 +87,21 @@ class TouchAlignment:
 
 
 def _rigid(tx: float, ty: float, theta: float, centre: np.ndarray) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    R = np.array([[c, -s], [s, c]])
-    M = np.eye(3)
-    M[:2, :2] = R
-    M[:2, 2] = centre - R @ centre + np.array([tx, ty])
+    """Rotation by ``theta`` about ``centre``, then the translation (tx, ty)."""
+    M = make_transform(theta)
+    M[:2, 2] = centre - M[:2, :2] @ centre + np.array([tx, ty])
     return M
 
 
-def _nearest_on_outline(tree: cKDTree, outline: np.ndarray, normals: np.ndarray, p: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per point: the nearest outline vertex (of the 0.1 mm resampled outline), its unit normal and the
-    distance to it."""
-    d, i = tree.query(p)
-    return outline[i], normals[i], d
+def _press_residuals(M: np.ndarray, p: np.ndarray, tree: cKDTree, dense: np.ndarray, inward: np.ndarray,
+                     gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One press's touch points ``p`` (table mm) against the outline as ``M`` places it: their signed offsets
+    along the nearest outline vertex's normal (of the 0.1 mm resampled outline), and that vertex and
+    normal in table mm; points farther than ``gate`` from the outline are left out."""
+    d, i = tree.query(apply_transform(invert_transform(M), p))  # nearest in the camera-fit frame
+    ok = d <= gate
+    q, nrm = apply_transform(M, dense[i[ok]]), inward[i[ok]] @ M[:2, :2].T
+    return np.einsum("ij,ij->i", p[ok] - q, nrm), q, nrm
 
 
 def refine_with_touches(outline_mm: np.ndarray, touches: Sequence[np.ndarray],
@@ -160,17 +162,14 @@ def refine_with_touches(outline_mm: np.ndarray, touches: Sequence[np.ndarray],
         H = prior.copy()
         g = -prior @ _params(M, centre)  # pulls the accumulated correction back towards the camera fit
         sq, n = 0.0, 0
+        cur = apply_transform(M, centre[None])[0]
         for p, ps in zip(kept, press_sigma, strict=True):
-            q_pts = _apply(np.linalg.inv(M), p)  # touch points in the camera-fit frame
-            q, nrm, d = _nearest_on_outline(tree, dense, inward, q_pts)
-            ok = d <= cfg.gate_mm
-            if ok.sum() < cfg.min_points:
+            r, q, nrm = _press_residuals(M, p, tree, dense, inward, cfg.gate_mm)
+            if len(r) < cfg.min_points:
                 continue
-            q, nrm, pp = _apply(M, q[ok]), _rotate(M, nrm[ok]), p[ok]
-            r = np.einsum("ij,ij->i", pp - q, nrm)  # signed offset along the outline's normal
-            lever = q - _apply(M, centre[None])[0]
+            lever = q - cur
             J = np.column_stack([nrm[:, 0], nrm[:, 1], lever[:, 0] * nrm[:, 1] - lever[:, 1] * nrm[:, 0]])
-            w = 1.0 / (ps ** 2 * len(r))
+            w = 1.0 / (ps ** 2 * len(r))  # one measurement per press
             H += w * J.T @ J
             g += w * J.T @ r
             sq += float(np.sum(r ** 2))
@@ -180,10 +179,10 @@ def refine_with_touches(outline_mm: np.ndarray, touches: Sequence[np.ndarray],
         if rms_before is None:
             rms_before = float(np.sqrt(sq / n))
         step = np.linalg.solve(H, g)
-        cur = _apply(M, centre[None])[0]
         M = _rigid(step[0], step[1], step[2], cur) @ M
-    after = _touch_rms(M, kept, tree, dense, inward, cfg.gate_mm)
-    shift = float(np.linalg.norm(_apply(M, centre[None])[0] - centre))
+    res = [_press_residuals(M, p, tree, dense, inward, cfg.gate_mm)[0] for p in kept]
+    after = float(np.sqrt(np.mean(np.concatenate(res) ** 2))) if sum(map(len, res)) else None
+    shift = float(np.linalg.norm(apply_transform(M, centre[None])[0] - centre))
     meta = {"gyration_mm": round(gyration, 3), "centre": centre.tolist(), "camera_sigma_mm": round(cam, 4),
             "press_sigma_mm": [round(x, 4) for x in press_sigma]}
     out = TouchAlignment(M, True, "refined", len(kept), int(sum(len(p) for p in kept)), rms_before, after, meta)
@@ -197,22 +196,3 @@ def _params(M: np.ndarray, centre: np.ndarray) -> np.ndarray:
     """(tx, ty, theta) of M about ``centre`` (the translation of the centre, the rotation angle)."""
     moved = M[:2, :2] @ centre + M[:2, 2]
     return np.array([*(moved - centre), np.arctan2(M[1, 0], M[0, 0])])
-
-
-def _apply(M: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return p @ M[:2, :2].T + M[:2, 2]
-
-
-def _rotate(M: np.ndarray, n: np.ndarray) -> np.ndarray:
-    return n @ M[:2, :2].T
-
-
-def _touch_rms(M: np.ndarray, kept: list[np.ndarray], tree: cKDTree, dense: np.ndarray, inward: np.ndarray,
-               gate: float) -> float | None:
-    res = []
-    for p in kept:
-        q, nrm, d = _nearest_on_outline(tree, dense, inward, _apply(np.linalg.inv(M), p))
-        ok = d <= gate
-        res.append(np.einsum("ij,ij->i", _apply(np.linalg.inv(M), p)[ok] - q[ok], nrm[ok]))
-    r = np.concatenate(res) if res else np.zeros(0)
-    return float(np.sqrt(np.mean(r ** 2))) if len(r) else None

@@ -45,6 +45,11 @@ class TouchOutlineConfig:
     def touch_weight(self) -> float:
         return self.vision_sigma_mm**2 / (self.vision_sigma_mm**2 + self.touch_sigma_mm**2)
 
+    @property
+    def fused_sigma_mm(self) -> float:
+        """The error of a point moved by ``touch_weight``: the two sources' combined sd."""
+        return 1.0 / np.sqrt(1.0 / self.vision_sigma_mm**2 + 1.0 / self.touch_sigma_mm**2)
+
 
 def touched_edge_points(patches: Sequence[FacePatch]) -> np.ndarray:
     """(M, 2) top-view edge points, fragment mm: per touched column, the press line moved back by the

@@ -195,7 +195,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
             tcfg = TouchOutlineConfig(vision_sigma_mm=vision_sigma)
             contour, moved = fuse_touched_edge(contour, fused, patches + rim_patches, tcfg)
             rep["outline_points_moved_by_touch"] = int(moved.sum())
-            sigma[moved] = 1.0 / np.sqrt(1.0 / vision_sigma ** 2 + 1.0 / tcfg.touch_sigma_mm ** 2)
+            sigma[moved] = tcfg.fused_sigma_mm
         # Each stored point's expected error, for whoever aligns a later view to the record.
         rep["outline_sigma_mm"] = np.round(sigma, 3).tolist()
         touched = touched_outline(contour, patches, touch_tol)

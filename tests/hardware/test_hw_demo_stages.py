@@ -110,7 +110,8 @@ def test_demo_refuses_bad_noise_and_scale(toy_dataset: Path, tmp_path: Path, cap
     from hardware.demo import main
 
     out = tmp_path / "demo"
-    assert main(["--dataset", str(toy_dataset), "--out", str(out), "-q", *args]) == 2
+    # --oracle: the refusals under test, not whatever models/ this checkout holds
+    assert main(["--dataset", str(toy_dataset), "--out", str(out), "--oracle", "-q", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and msg in err and "\n" not in err
     assert not (out / "rig" / "fragments.sqlite").exists()  # refused before anything was indexed

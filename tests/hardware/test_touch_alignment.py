@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.touch_alignment import TouchAlignConfig, _apply, _rigid, refine_with_touches
+from hardware.touch_alignment import TouchAlignConfig, _rigid, refine_with_touches
+from reassembly.geometry import apply_transform
 
 
 def _jagged(rng: np.random.Generator, n: int = 600) -> tuple[np.ndarray, np.ndarray]:
@@ -18,7 +19,7 @@ def _jagged(rng: np.random.Generator, n: int = 600) -> tuple[np.ndarray, np.ndar
 
 def _error_at_centre(correction: np.ndarray, truth: np.ndarray, outline: np.ndarray) -> float:
     c = outline.mean(axis=0)[None]
-    return float(np.linalg.norm(_apply(correction, c) - _apply(truth, c)))
+    return float(np.linalg.norm(apply_transform(correction, c) - apply_transform(truth, c)))
 
 
 def test_touches_pull_the_camera_fit_onto_the_piece() -> None:
@@ -27,7 +28,7 @@ def test_touches_pull_the_camera_fit_onto_the_piece() -> None:
     rng = np.random.default_rng(0)
     outline, t = _jagged(rng)
     truth = _rigid(0.4, -0.3, np.radians(0.5), outline.mean(axis=0))
-    lying = _apply(truth, outline)
+    lying = apply_transform(truth, outline)
     presses = [lying[np.abs(np.angle(np.exp(1j * (t - a)))) < np.radians(12)] for a in (0.0, np.pi, np.pi / 2)]
     cfg = TouchAlignConfig(grasp_sigma_mm=0.05, record_sigma_mm=0.05)
     res = refine_with_touches(outline, presses, cfg, camera_sigma_mm=0.5)
