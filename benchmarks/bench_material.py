@@ -20,6 +20,7 @@ docs/training.md (per-part lr 1e-3, per-frame tactile standardisation); ``materi
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import tempfile
 import time
@@ -152,17 +153,31 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument("--staged-epochs", type=int, default=None, help="epochs of fused_staged (default --epochs)")
     ap.add_argument("--experiment", default="material_scratch", help="conf/experiment/<name>.yaml")
+    ap.add_argument("--keep-work", action="store_true",
+                    help="keep the variants' checkpoints and logs (a temporary folder, ~1 GB; deleted otherwise)")
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
-    from training.train_material import run
-
-    work = Path(tempfile.mkdtemp(prefix="bench_material_"))
-    figures: dict[str, Any] = {"config": {**vars(args), "work_dir": str(work)}, "variants": {}}
-    reports_png: dict[str, dict[str, Any]] = {}
-    test_ids: list[str] | None = None
     if "fused_staged" in args.variants and not {"visual", "tactile"} <= set(
             args.variants[: args.variants.index("fused_staged")]):
         ap.error("--variants: fused_staged needs visual and tactile before it")
+    torch.set_num_threads(args.threads)
+    work = Path(tempfile.mkdtemp(prefix="bench_material_"))
+    try:
+        _run_variants(args, work)
+    finally:
+        # Each run's checkpoints are ~1 GB: ten runs of this benchmark once filled /tmp (28 GB).
+        if args.keep_work:
+            print(f"kept the work folder {work}")
+        else:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _run_variants(args: argparse.Namespace, work: Path) -> None:
+    """Train, evaluate and report every variant of ``args.variants`` under ``work``."""
+    from training.train_material import run
+
+    figures: dict[str, Any] = {"config": {**vars(args), "work_dir": str(work)}, "variants": {}}
+    reports_png: dict[str, dict[str, Any]] = {}
+    test_ids: list[str] | None = None
     best: dict[str, Path] = {}
     for variant in args.variants:
         extra = None
