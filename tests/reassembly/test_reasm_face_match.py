@@ -273,3 +273,31 @@ def test_the_winner_takes_a_refinement_that_lowers_the_misfit_even_if_the_face_s
     T_out, _ = _face_refined(es, es, off, sb, ev, MatchConfig(face_refine_by_misfit=by_misfit))
     err = np.linalg.norm(T_out[:2, 2] - T[:2, 2])
     assert (err < 0.2) if by_misfit else np.allclose(T_out, off)
+
+
+def _offset_pair(offset_mm: float):
+    """Mates' patches of one face whose centres lie ``offset_mm`` apart along it (two presses of a short
+    shared edge), B's frame placed so that the pair transform is the identity."""
+    s = (np.arange(120) - 59.5) * STEP
+    z = (np.arange(24) - 11.5) * STEP
+    field = lambda ss, zz: _relief(np.random.default_rng(7), ss, zz)  # noqa: E731 - one shared face
+    pa = FacePatch(field(s, z), STEP, s[0], z[0], np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]))
+    # B presses from the other side, its centre offset_mm further along the face; its column k at B's s
+    # lies at A's s = offset_mm - s_b (its axis runs the other way).
+    pb = FacePatch(-field(offset_mm - s, z), STEP, s[0], z[0], np.array([offset_mm, 0.0]), np.array([-1.0, 0.0]),
+                   np.array([0.0, -1.0]))
+    return pa, pb
+
+
+def test_face_proposals_reach_mates_whose_presses_lie_half_a_pad_apart() -> None:
+    from reassembly.geometry import transform_error
+    from reassembly.matching.face import FaceEvidence
+
+    pa, pb = _offset_pair(7.5)
+    assert face_score([pa], [pb], np.eye(3)).score > 0.9  # they interlock at the truth
+    errs = [transform_error(T, np.eye(3), at=np.zeros(2)) for T in FaceEvidence([pa], [pb]).hypotheses()]
+    assert errs and min(r + t for r, t in errs) < 0.3
+    # Negative control: the session-12 search (6 mm) stops at its bound and proposes nothing near the truth.
+    old = [transform_error(T, np.eye(3), at=np.zeros(2))
+           for T in FaceEvidence([pa], [pb], propose_slide_mm=6.0).hypotheses()]
+    assert all(r + t > 1.0 for r, t in old)
