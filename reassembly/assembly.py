@@ -139,7 +139,8 @@ def compute_pair_matches(fragments: Mapping[str, FusedContour], parents: Mapping
         for b in ids[i + 1:]:
             if parents is not None and parents.get(a) != parents.get(b):
                 continue
-            ev = FaceEvidence(faces.get(a, []), faces.get(b, [])) if faces is not None else None
+            ev = FaceEvidence(faces.get(a, []), faces.get(b, []), propose_slide_mm=cfg.face_propose_slide_mm) \
+                if faces is not None else None
             out[(a, b)] = match_pair(fragments[a], fragments[b], cfg,
                                      None if fracture is None else fracture.get(a),
                                      None if fracture is None else fracture.get(b), ev)

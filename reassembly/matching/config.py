@@ -76,6 +76,12 @@ class MatchConfig:
     # against 29 / 18, exp5 seed-5 objects 0-11 51 / 49 of 58 against 52 / 50 (docs/reassembly.md, session 11).
     face_refine_by_misfit: bool = False
     face_propose: bool = True  # the faces propose candidate poses too (FaceEvidence.hypotheses)
+    # ... each patch pair slid along the edge by up to this to its best agreement: half the Mini's 18.6 mm
+    # pad, so two presses of one shared face whose centres lie that far apart (still overlapping by half a
+    # pad) propose it. 6 mm before session 13: on a 14.5 mm shared edge the mates' patch centres lay
+    # 6.2-7.1 mm apart, the search stopped at its bound and the pair was matched 21 deg off. Re-matching the
+    # record pairs of demo tuning seeds 100-109: mates matched right 78 -> 79 of 89, none lost (12 mm: 78).
+    face_propose_slide_mm: float = 9.0
     # > 0: the faces choose among candidates (those within this of the best face score, if that is at
     # least face_choose_min) and the outline terms pick the pose among them (pairwise._pick); 0: one
     # mixed score decides. 0.1 set on the seed-5 tuning objects: panes' right pairs 0.54 -> 0.57, AUC
@@ -120,7 +126,8 @@ class MatchConfig:
                    "window_len_mm", "window_stride_mm", "max_window_rms_mm", "angle_bin_deg", "translation_bin_mm",
                    "icp_max_dist_mm", "overlap_raster_mm", "junction_tol_mm", "junction_angle_deg",
                    "rim_radius_tol", "rim_max_rms_mm", "rim_slide_sigma_mm", "rim_centre_tol_mm", "rim_centre_weight",
-                   "band_mm", "line_angle_deg", "line_offset_mm", "line_gap_mm", "face_touched_tol_mm")
+                   "band_mm", "line_angle_deg", "line_offset_mm", "line_gap_mm", "face_touched_tol_mm",
+                   "face_propose_slide_mm")
         v.unit_interval(self, "alpha", "extrema_prominence", "max_overlap", "min_coverage", "min_band_coverage",
                         "face_weight", "face_choose_margin", "face_choose_min", "face_turned_away_min_touched")
         v.non_negative(self, "min_contact_mm")

@@ -43,11 +43,8 @@ class FaceEvidence:
     use_gap: bool = True  # the recess fixes the pose across the face
     use_gap_slope: bool = True  # ... and the gap's turn along it the rotation
     # Pose proposals from the faces alone (``hypotheses``): patch pairs put face to face, slid along
-    # the edge by up to ``propose_slide_mm``, that agree at least ``propose_min_ncc``. Half the Mini's
-    # 18.6 mm pad: two presses of one shared face whose centres lie that far apart still overlap by half
-    # a pad. (6 mm before session 13: on a 14.5 mm shared edge the mates' patch centres lay 6.2-7.1 mm
-    # apart, the search stopped at its bound and the pair was matched 21 deg off; demo tuning seeds
-    # 100-109: mates matched right 78 -> 79 of 89, none lost; 12 mm lost one.)
+    # the edge by up to ``propose_slide_mm``, that agree at least ``propose_min_ncc``. The matcher sets the
+    # slide from ``MatchConfig.face_propose_slide_mm`` (why 9 mm: there).
     propose_slide_mm: float = 9.0
     propose_min_ncc: float = 0.5
     propose_top: int = 6

@@ -295,7 +295,11 @@ def test_face_proposals_reach_mates_whose_presses_lie_half_a_pad_apart() -> None
 
     pa, pb = _offset_pair(7.5)
     assert face_score([pa], [pb], np.eye(3)).score > 0.9  # they interlock at the truth
-    errs = [transform_error(T, np.eye(3), at=np.zeros(2)) for T in FaceEvidence([pa], [pb]).hypotheses()]
+    from reassembly.matching.config import MatchConfig
+
+    slide = MatchConfig().face_propose_slide_mm
+    errs = [transform_error(T, np.eye(3), at=np.zeros(2))
+            for T in FaceEvidence([pa], [pb], propose_slide_mm=slide).hypotheses()]
     assert errs and min(r + t for r, t in errs) < 0.3
     # Negative control: the session-12 search (6 mm) stops at its bound and proposes nothing near the truth.
     old = [transform_error(T, np.eye(3), at=np.zeros(2))
