@@ -246,7 +246,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     try:  # checked before the rig connects or anything is written
         icfg = IndexConfig(mm_per_px=a.index_mm_per_px,
                            mask_noise_mm=a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm,
-                           press_intact=a.index_rim)
+                           press_intact=a.index_rim, stitch_presses=a.index_stitch)
     except ValueError as e:
         raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm: {e}") from None
     match_cfg = match_config_from(a.match_set)  # refused here, before anything is indexed
@@ -630,6 +630,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="the intact outline in stage 1: pressed like the fracture edges and fused (press), as the "
                         "index image shows it (image, the paper's protocol), or pressed only when the index image "
                         "is less accurate than a press (auto)")
+    p.add_argument("--index-stitch", action="store_true",
+                   help="stage 1's presses registered to each other where they overlap before they redraw the "
+                        "outline and go into the face store (reassembly.press_stitching; off: no placement gain "
+                        "measured on the tuning seeds)")
     p.add_argument("--index-mm-per-px", type=float, default=0.25, help="scale of the index stage's images")
     p.add_argument("--touch", choices=("fuse", "fuse-noreg", "fuse-anchor", "off"), default="fuse",
                    help="side-press touch points in the contours: fused with the bounded pose correction "

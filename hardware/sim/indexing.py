@@ -48,12 +48,20 @@ class IndexConfig:
     # (TouchOutlineConfig.touch_sigma_mm, 0.3 mm): on an exact 0.25 mm/px silhouette the fusion would move
     # the rim by 15 % of the press error and cost a grasp per ~25 mm of rim for nothing.
     press_intact: bool | str = "auto"
+    # Register the presses to each other where they overlap (reassembly.press_stitching) before they redraw the
+    # outline and go into the face store. Off by default: on demo tuning seeds 100-109 (0.75 mm noise) it took
+    # the presses' error across the edge from 0.315 to 0.197 mm sd (seed 100) and the stored outline's p90 error
+    # from 0.47 to 0.40 mm, but placed 27 of 33 either way (session 13; redrawing the outline with the corrected
+    # presses while storing the uncorrected ones placed 23).
+    stitch_presses: bool = False
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
             raise ValueError(f"IndexConfig.mm_per_px: must be a finite number > 0, got {self.mm_per_px!r}")
         if not (np.isfinite(self.mask_noise_mm) and self.mask_noise_mm >= 0):
             raise ValueError(f"IndexConfig.mask_noise_mm: must be a finite number >= 0, got {self.mask_noise_mm!r}")
+        if not isinstance(self.stitch_presses, bool):
+            raise ValueError(f"IndexConfig.stitch_presses: must be true or false, got {self.stitch_presses!r}")
         if self.press_intact not in (True, False, "auto", "press", "image"):
             raise ValueError(f"IndexConfig.press_intact: must be true, false, 'auto', 'press' or 'image', got "
                              f"{self.press_intact!r}")
@@ -193,7 +201,14 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         if cfg.fuse_touch:  # the outline redrawn where the presses touched it (touch_outline.py)
             fused = np.ones_like(broken) if press_rim else broken
             tcfg = TouchOutlineConfig(vision_sigma_mm=vision_sigma)
-            contour, moved = fuse_touched_edge(contour, fused, patches + rim_patches, tcfg)
+            used = patches + rim_patches
+            if cfg.stitch_presses and used:
+                from reassembly.press_stitching import stitch_presses
+
+                st = stitch_presses(used)
+                used, patches = st.patches, st.patches[:len(patches)]  # the face store takes them corrected too
+                rep["stitching"] = st.summary()
+            contour, moved = fuse_touched_edge(contour, fused, used, tcfg)
             rep["outline_points_moved_by_touch"] = int(moved.sum())
             sigma[moved] = tcfg.fused_sigma_mm
         # Each stored point's expected error, for whoever aligns a later view to the record.

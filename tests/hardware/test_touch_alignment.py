@@ -109,3 +109,26 @@ def test_index_presses_the_rim_only_where_the_image_is_worse_than_a_press() -> N
     assert IndexConfig(press_intact=True).presses_intact()
     with pytest.raises(ValueError, match="IndexConfig.press_intact"):
         IndexConfig(press_intact="sometimes")
+
+
+@pytest.mark.slow
+def test_index_stitching_moves_the_stored_presses_towards_their_true_poses(toy_dataset: Path, tmp_path: Path) -> None:
+    """``stitch_presses``: the same presses (same draws), registered to each other where they overlap; the face
+    store keeps them so, and their error across the edge (belief - truth) shrinks. Off: stored as posed."""
+    from hardware.sim.indexing import IndexConfig, index_scene
+    from hardware.sim.scene import SimScene
+
+    scene = SimScene.from_dataset(toy_dataset, None, np.eye(4))
+    runs = {on: index_scene(scene, tmp_path / f"st{int(on)}.sqlite", np.random.default_rng(3),
+                            IndexConfig(mask_noise_mm=0.75, stitch_presses=on)) for on in (False, True)}
+
+    def errors(frags: list) -> np.ndarray:
+        return np.array([(p.centre_mm - np.asarray(p.meta["true_centre_mm"])) @ p.normal for f in frags
+                         for p in f.patches])
+
+    assert all("stitching" not in f.report for f in runs[False])
+    assert sum(f.report["stitching"]["pairs"] for f in runs[True]) > 0
+    off, on = errors(runs[False]), errors(runs[True])
+    assert len(off) == len(on) and np.std(on) < np.std(off)
+    with pytest.raises(ValueError, match="IndexConfig.stitch_presses"):
+        IndexConfig(stitch_presses="outline")
