@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, verification_summary, write_result  # noqa: E402
+from common import RESULTS, bootstrap_share, verification_summary, write_result  # noqa: E402
 
 from core.materials import MATERIALS  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
@@ -227,21 +227,6 @@ def retrieval_summary(rows: list[dict]) -> dict:
     }
 
 
-def _placed_ci(per_object: dict[str, tuple[int, int]], rng: np.random.Generator,
-               n_boot: int = 2000) -> list[float] | None:
-    """95 % bootstrap interval over objects of the pooled placed share ((placed, n) per object)."""
-    keys = sorted(per_object)
-    if len(keys) < 2:
-        return None
-    ok = np.array([per_object[k][0] for k in keys], float)
-    n = np.array([per_object[k][1] for k in keys], float)
-    boots = []
-    for _ in range(n_boot):
-        i = rng.integers(0, len(keys), len(keys))
-        boots.append(ok[i].sum() / max(n[i].sum(), 1.0))
-    return [float(x) for x in np.percentile(boots, [2.5, 97.5])]
-
-
 def assemble(rows: list[dict], db_frags: dict[str, SimFragment], contours: dict, use: dict | None,
              png: Path | None, faces: dict | None = None) -> dict:
     """Plan the assembly of every identified fragment, grouped by its database parent object.
@@ -294,7 +279,7 @@ def assemble(rows: list[dict], db_frags: dict[str, SimFragment], contours: dict,
             "n_with_faces": None if fr_faces is None else sum(1 for v in fr_faces.values() if v),
             "placed_within_1mm_2deg": within / max(len(known), 1),
             "placed_pieces": f"{within} of {len(known)}",
-            "placed_ci95_bootstrap_objects": _placed_ci({k: (c[0], c[1]) for k, c in per_object.items()},
+            "placed_ci95_bootstrap_objects": bootstrap_share({k: (c[0], c[1]) for k, c in per_object.items()},
                                                         np.random.default_rng(1)),
             "placed_per_object": {k: f"{c[0]} of {c[1]}" for k, c in sorted(per_object.items())},
             "true_pairs": len(right),

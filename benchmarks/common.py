@@ -136,6 +136,23 @@ def verification_summary(assemblies: list, errors: dict[str, tuple[float, float]
     return out
 
 
+def bootstrap_share(per_cluster: dict[Any, tuple[int, int]], rng: np.random.Generator,
+                    n_boot: int = 2000) -> list[float] | None:
+    """95 % interval of a pooled share ((hits, n) per cluster: an object, a scene) from resampling clusters.
+
+    None with fewer than two clusters: one scene says nothing about the spread between scenes."""
+    keys = sorted(per_cluster)
+    if len(keys) < 2:
+        return None
+    hits = np.array([per_cluster[k][0] for k in keys], float)
+    n = np.array([per_cluster[k][1] for k in keys], float)
+    boots = []
+    for _ in range(n_boot):
+        i = rng.integers(0, len(keys), len(keys))
+        boots.append(hits[i].sum() / max(n[i].sum(), 1.0))
+    return [float(x) for x in np.percentile(boots, [2.5, 97.5])]
+
+
 def bootstrap_auc(pos: list[tuple[int, float]], neg: list[tuple[int, float]], rng: np.random.Generator,
                   n_boot: int = 1000) -> dict:
     """AUC with a 95 % interval from resampling objects (cluster bootstrap); items are (object, score)."""

@@ -1,0 +1,174 @@
+"""`make demo` over many seeds, clean and with mask noise: the issue-12 demo figures as one resumable script.
+
+    python benchmarks/bench_demo_seeds.py --seeds 0-4 [--modes clean noisy] [--work outputs/bench_demo]
+                                          [--name demo_seeds] [--demo-arg=--match-set --demo-arg=F=V ...]
+
+Each seed's scene is generated once (``python -m hardware.demo --oracle --seed N --out WORK/scenes/sN``: the
+Blender render and the sim rig's ground truth); every mode then reruns the demo on that scene
+(``--dataset WORK/scenes/sN/scene``, into ``WORK/NAME/MODE/sN``), ``noisy`` with ``--mask-noise-mm 0.75``
+on the index image and the table.
+A run whose ``report.json`` exists with the same demo arguments is kept, so a killed job resumes where it
+stopped; a run of other arguments is redone.  Nothing here is timed: the demo's own stage times are in each
+report.
+
+Figures per mode, from the runs' ``report.json`` (``hardware.sim.report``): pieces within 1 mm / 2 deg of the
+truth, the same for matching alone (stored records against the truth in the index frame), each piece's
+alignment to its record, and the pair-score AUC of mates against strangers; every share with a 95 % interval
+from resampling seeds (a cluster bootstrap: the pieces of one scene are not independent).  Writes
+``benchmarks/results/<name>.json`` and ``<name>.png`` (every run's report picture, a row per seed).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import RESULTS, bootstrap_auc, bootstrap_share, write_result  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+MODES: dict[str, list[str]] = {"clean": [], "noisy": ["--mask-noise-mm", "0.75"]}
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``0-4``, ``0,2,5`` or ``100-109,3``: the seeds in the order given, each once."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            lo, _, hi = part.partition("-")
+            rng = range(int(lo), int(hi) + 1) if hi else [int(lo)]
+        except ValueError:
+            raise SystemExit(f"error: --seeds: {part!r} is not N or N-M") from None
+        if hi and int(hi) < int(lo):
+            raise SystemExit(f"error: --seeds: {part!r} has its end before its start")
+        out += [s for s in rng if s not in out]
+    if not out:
+        raise SystemExit("error: --seeds: no seed given")
+    return out
+
+
+def _demo(args: list[str], log: Path) -> None:
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("w") as fh:
+        rc = subprocess.run([sys.executable, "-m", "hardware.demo", "--oracle", "-q", *args], cwd=ROOT,
+                            stdout=fh, stderr=subprocess.STDOUT, check=False).returncode
+    if rc != 0:
+        raise SystemExit(f"error: demo run failed (exit {rc}), see {log}")
+
+
+def run_one(work: Path, name: str, seed: int, mode: str, demo_args: list[str]) -> dict[str, Any]:
+    """The report of one demo run (``WORK/NAME/MODE/sN``), reused when it exists with the same arguments."""
+    scene = work / "scenes" / f"s{seed}"
+    if not (scene / "scene").is_dir() or not (scene / "report.json").is_file():
+        _demo(["--seed", str(seed), "--out", str(scene)], work / "scenes" / f"s{seed}.log")
+    out = work / name / mode / f"s{seed}"
+    args = ["--dataset", str(scene / "scene"), "--seed", str(seed), "--out", str(out), *MODES[mode], *demo_args]
+    stamp = out / "bench_args.json"
+    if (out / "report.json").is_file() and stamp.is_file() and json.loads(stamp.read_text()) == args:
+        return json.loads((out / "report.json").read_text())
+    _demo(args, work / name / mode / f"s{seed}.log")
+    stamp.write_text(json.dumps(args))  # last: a run killed before this is redone
+    return json.loads((out / "report.json").read_text())
+
+
+def seed_row(rep: dict[str, Any]) -> dict[str, Any]:
+    """One run's figures: placement and matching-alone counts, alignment, and its graded pairs."""
+    p, m = rep["placement"], rep.get("matching_in_index_frame") or {}
+    pairs = (rep.get("pairs") or {}).get("per_pair") or []
+    return {"within": int(p["within_1mm_2deg"]), "expected": int(p["expected_placements"]),
+            "matching_within": int(m.get("within_1mm_2deg", 0)), "placeable": int(m.get("placeable", 0)),
+            "alignment_median_rms_mm": (rep.get("alignment") or {}).get("median_rms_mm"),
+            "mates": [float(q["total"]) for q in pairs if q.get("grade") == "mate"],
+            "strangers": [float(q["total"]) for q in pairs if q.get("grade") == "stranger"]}
+
+
+def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict[str, Any]:
+    """Pooled shares over the seeds with seed-cluster bootstrap intervals."""
+    seeds = sorted(rows)
+    placed = {s: (rows[s]["within"], rows[s]["expected"]) for s in seeds}
+    matched = {s: (rows[s]["matching_within"], rows[s]["placeable"]) for s in seeds}
+    w, n = sum(v[0] for v in placed.values()), sum(v[1] for v in placed.values())
+    mw, mn = sum(v[0] for v in matched.values()), sum(v[1] for v in matched.values())
+    al = [rows[s]["alignment_median_rms_mm"] for s in seeds if rows[s]["alignment_median_rms_mm"] is not None]
+    pos = [(s, v) for s in seeds for v in rows[s]["mates"]]
+    neg = [(s, v) for s in seeds for v in rows[s]["strangers"]]
+    return {
+        "placed": f"{w} of {n}", "placed_share": w / n if n else None, "placed_ci95": bootstrap_share(placed, rng),
+        "matching_alone": f"{mw} of {mn}", "matching_alone_share": mw / mn if mn else None,
+        "matching_alone_ci95": bootstrap_share(matched, rng),
+        "alignment_median_rms_mm_per_seed": {"median": float(np.median(al)) if al else None,
+                                             "min": min(al) if al else None, "max": max(al) if al else None},
+        "pair_auc_mates_vs_strangers": bootstrap_auc(pos, neg, rng) if pos and neg else None,
+        "per_seed": {str(s): {k: v for k, v in rows[s].items() if k not in ("mates", "strangers")} for s in seeds},
+    }
+
+
+def contact_sheet(runs: Path, seeds: list[int], modes: list[str], png: Path, tile_w: int = 480) -> Path | None:
+    """Every run's report picture, a row per seed and a column per mode."""
+    import cv2
+
+    rows = []
+    for s in seeds:
+        tiles = []
+        for mode in modes:
+            img = cv2.imread(str(runs / mode / f"s{s}" / "report.png"), cv2.IMREAD_COLOR)
+            if img is None:
+                img = np.full((tile_w * 3 // 4, tile_w, 3), 255, np.uint8)
+            img = cv2.resize(img, (tile_w, max(1, round(img.shape[0] * tile_w / img.shape[1]))))
+            cv2.putText(img, f"seed {s} {mode}", (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 200), 2)
+            tiles.append(img)
+        h = max(t.shape[0] for t in tiles)
+        rows.append(np.hstack([np.pad(t, ((0, h - t.shape[0]), (0, 0), (0, 0)), constant_values=255)
+                               for t in tiles]))
+    if not rows:
+        return None
+    png.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(png), np.vstack(rows))
+    return png
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", default="0-4", help="N-M or a comma list (default 0-4, the report seeds)")
+    ap.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
+    ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_demo",
+                    help="WORK/scenes/sN: each seed's scene, shared by every mode and --name; "
+                         "WORK/NAME/MODE/sN: the runs")
+    ap.add_argument("--name", default="demo_seeds", help="result file name (benchmarks/results/<name>.json)")
+    ap.add_argument("--demo-arg", action="append", default=[], dest="demo_args",
+                    help="passed to every demo run, e.g. --demo-arg=--match-set --demo-arg=face_propose_slide_mm=6")
+    ap.add_argument("--boot-seed", type=int, default=0, help="the bootstrap's generator")
+    a = ap.parse_args(argv)
+    seeds = parse_seeds(a.seeds)
+    a.work = a.work.resolve()  # the demo runs from the repository root
+    rows: dict[str, dict[int, dict[str, Any]]] = {m: {} for m in a.modes}
+    jobs = [(s, m) for s in seeds for m in a.modes]
+    for s, m in tqdm(jobs, desc="demo runs", unit="run"):
+        rows[m][s] = seed_row(run_one(a.work, a.name, s, m, a.demo_args))
+    rng = np.random.default_rng(a.boot_seed)
+    figures: dict[str, Any] = {"seeds": seeds, "demo_args": a.demo_args, "boot_seed": a.boot_seed,
+                               "tolerance": "1 mm / 2 deg", "runs": str(a.work / a.name),
+                               "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}
+    png = contact_sheet(a.work / a.name, seeds, a.modes, RESULTS / f"{a.name}.png")
+    figures["picture"] = str(png) if png else None
+    out = write_result(a.name, figures)
+    for m in a.modes:
+        f = figures["modes"][m]
+        print(f"{m}: placed {f['placed']} CI95 {f['placed_ci95']}; matching alone {f['matching_alone']} "
+              f"CI95 {f['matching_alone_ci95']}; per seed "
+              + ", ".join(f"{s}: {r['within']}/{r['expected']}" for s, r in f["per_seed"].items()))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,96 @@
+"""benchmarks/bench_demo_seeds.py: the demo over seeds, resumable, with seed-cluster intervals.
+
+The demo itself is replaced by a fake that writes a report (a real run is ~45 s; tests/hardware runs it)."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+def _load():
+    sys.path.insert(0, str(BENCH))
+    sys.modules.pop("common", None)  # re-read TRANSFRAG_BENCH_RESULTS
+    spec = importlib.util.spec_from_file_location("bench_demo_seeds", BENCH / "bench_demo_seeds.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _report(within: int, expected: int, mates: list[float], strangers: list[float]) -> dict:
+    pairs = [{"grade": "mate", "total": v} for v in mates] + [{"grade": "stranger", "total": v} for v in strangers]
+    return {"placement": {"within_1mm_2deg": within, "expected_placements": expected},
+            "matching_in_index_frame": {"within_1mm_2deg": expected, "placeable": expected},
+            "alignment": {"median_rms_mm": 0.1 * expected}, "pairs": {"per_pair": pairs}}
+
+
+def test_seed_lists_parse_and_bad_ones_name_the_option() -> None:
+    ex = _load()
+    assert ex.parse_seeds("0-2,7,1") == [0, 1, 2, 7]
+    for bad in ("x", "4-2", ""):
+        with pytest.raises(SystemExit, match="--seeds"):
+            ex.parse_seeds(bad)
+
+
+def test_pooled_shares_and_a_seed_cluster_interval() -> None:
+    ex = _load()
+    rows = {0: ex.seed_row(_report(3, 3, [0.9, 0.8], [0.2])), 1: ex.seed_row(_report(0, 4, [0.7], [0.3, 0.1])),
+            2: ex.seed_row(_report(2, 2, [0.6], [0.4]))}
+    out = ex.summarise(rows, np.random.default_rng(0))
+    assert out["placed"] == "5 of 9" and out["placed_share"] == pytest.approx(5 / 9)
+    lo, hi = out["placed_ci95"]
+    # Seed 1 places nothing and seeds 0 and 2 everything: resampling seeds spans most of [0, 1].
+    assert lo < 5 / 9 < hi and lo <= 0.3 and hi >= 0.8
+    assert out["matching_alone"] == "9 of 9" and out["pair_auc_mates_vs_strangers"]["auc"] == 1.0
+    assert out["alignment_median_rms_mm_per_seed"]["max"] == pytest.approx(0.4)
+    # One scene gives no interval: its pieces are not independent draws.
+    assert ex.summarise({0: rows[0]}, np.random.default_rng(0))["placed_ci95"] is None
+
+
+def _fake_demo(calls: list[list[str]]):
+    def run(args: list[str], log: Path) -> None:
+        calls.append(args)
+        out = Path(args[args.index("--out") + 1])
+        out.mkdir(parents=True, exist_ok=True)
+        if "--dataset" not in args:
+            (out / "scene").mkdir()
+        seed = int(args[args.index("--seed") + 1])
+        (out / "report.json").write_text(json.dumps(_report(seed % 3, 2, [0.9], [0.1])))
+    return run
+
+
+def test_runs_resume_and_rerun_when_their_arguments_change(tmp_path: Path, monkeypatch) -> None:
+    ex = _load()
+    calls: list[list[str]] = []
+    monkeypatch.setattr(ex, "_demo", _fake_demo(calls))
+    ex.run_one(tmp_path, "a", 3, "noisy", [])
+    assert len(calls) == 2 and "--mask-noise-mm" in calls[1]  # the scene, then the run on it
+    ex.run_one(tmp_path, "a", 3, "noisy", [])
+    assert len(calls) == 2  # finished with the same arguments: kept
+    ex.run_one(tmp_path, "a", 3, "noisy", ["--no-faces"])
+    assert len(calls) == 3 and calls[2][-1] == "--no-faces"  # other arguments: redone, scene reused
+    (tmp_path / "a" / "noisy" / "s3" / "bench_args.json").unlink()  # killed before its stamp
+    ex.run_one(tmp_path, "a", 3, "noisy", ["--no-faces"])
+    assert len(calls) == 4
+
+
+def test_main_writes_the_figures_per_mode_and_the_contact_sheet(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path / "results"))
+    ex = _load()
+    calls: list[list[str]] = []
+    monkeypatch.setattr(ex, "_demo", _fake_demo(calls))
+    assert ex.main(["--seeds", "0-2", "--work", str(tmp_path / "w"), "--name", "t"]) == 0
+    assert len(calls) == 3 + 6  # three scenes, two modes each
+    doc = json.loads((tmp_path / "results" / "t.json").read_text())
+    assert doc["command"] and doc["machine"]["cpu_count"] >= 1
+    fig = doc["figures"]
+    assert fig["seeds"] == [0, 1, 2] and set(fig["modes"]) == {"clean", "noisy"}
+    assert fig["modes"]["noisy"]["demo_flags"] == ["--mask-noise-mm", "0.75"]
+    assert fig["modes"]["clean"]["placed"] == "3 of 6"  # seed % 3 pieces within: 0 + 1 + 2
+    assert (tmp_path / "results" / "t.png").is_file()  # blank tiles: the fake writes no report picture
