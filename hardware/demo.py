@@ -246,9 +246,9 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     try:  # checked before the rig connects or anything is written
         icfg = IndexConfig(mm_per_px=a.index_mm_per_px,
                            mask_noise_mm=a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm,
-                           press_intact=a.index_rim, stitch_presses=a.index_stitch)
+                           press_intact=a.index_rim, stitch_presses=a.index_stitch, relief_draw=a.index_relief_draw)
     except ValueError as e:
-        raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm: {e}") from None
+        raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm / --index-relief-draw: {e}") from None
     match_cfg = match_config_from(a.match_set)  # refused here, before anything is indexed
     rig = build_rig(cfg)
     if segmenter is None:  # only reachable on the simulated rig
@@ -289,6 +289,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
             raise RigConfigError(f"stage 1 (index): {e}") from None
         times["stage1_index"] = time.perf_counter() - t
         index_info = {"mm_per_px": icfg.mm_per_px, "mask_noise_mm": icfg.mask_noise_mm,
+                      "relief_draw": icfg.relief_draw,
                       "intact_rim": "pressed" if icfg.presses_intact() else "as imaged", **index_summary(indexed),
                       "pose": "indexing station: each piece face up as in the intact object, seeded yaw "
                               f"(seed [{a.seed}, 7]); stage 2's scatter is the rendered scene's layout"}
@@ -635,6 +636,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         "outline and go into the face store (reassembly.press_stitching; off: no placement gain "
                         "measured on the tuning seeds)")
     p.add_argument("--index-mm-per-px", type=float, default=0.25, help="scale of the index stage's images")
+    p.add_argument("--index-relief-draw", type=int, default=0,
+                   help="another draw of the simulated fracture faces' relief (0: the scene's own), to measure "
+                        "how much a figure owes to one draw")
     p.add_argument("--touch", choices=("fuse", "fuse-noreg", "fuse-anchor", "off"), default="fuse",
                    help="side-press touch points in the contours: fused with the bounded pose correction "
                         "(default), fused as posed, fused and the vision outline shifted onto the touches, "

@@ -54,12 +54,17 @@ class IndexConfig:
     # from 0.47 to 0.40 mm, but placed 27 of 33 either way (session 13; redrawing the outline with the corrected
     # presses while storing the uncorrected ones placed 23).
     stitch_presses: bool = False
+    # Which draw of the fracture faces' relief (0: the scene's own). The relief is part of the simulated world,
+    # not of the scene file; other draws measure how much a figure owes to one draw (demo --index-relief-draw).
+    relief_draw: int = 0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
             raise ValueError(f"IndexConfig.mm_per_px: must be a finite number > 0, got {self.mm_per_px!r}")
         if not (np.isfinite(self.mask_noise_mm) and self.mask_noise_mm >= 0):
             raise ValueError(f"IndexConfig.mask_noise_mm: must be a finite number >= 0, got {self.mask_noise_mm!r}")
+        if isinstance(self.relief_draw, bool) or not isinstance(self.relief_draw, int) or self.relief_draw < 0:
+            raise ValueError(f"IndexConfig.relief_draw: must be an integer >= 0, got {self.relief_draw!r}")
         if not isinstance(self.stitch_presses, bool):
             raise ValueError(f"IndexConfig.stitch_presses: must be true or false, got {self.stitch_presses!r}")
         if self.press_intact not in (True, False, "auto", "press", "image"):
@@ -93,15 +98,23 @@ class IndexedFragment:
     report: dict[str, Any] = field(default_factory=dict)
 
 
-def _relief(scene: SimScene, object_id: str | None, material: str | None) -> Any:
+def relief_seed(scene: SimScene, object_id: str | None, draw: int = 0) -> int:
+    """The seed of an object's relief field: from the scene's own seed (its stem for a scene without one) and
+    the object, never from where the scene lies. Until session 14 it hashed the folder's path, so a copied or
+    regenerated scene got other faces (demo report seeds, 0.75 mm noise: 4 of 19 placed in one folder, 9 in
+    another, the scenes identical byte for byte)."""
+    key = f"{scene.seed if scene.seed is not None else scene.stem}/{object_id}"
+    return zlib.crc32((key if draw == 0 else f"{key}/draw{draw}").encode())
+
+
+def _relief(scene: SimScene, object_id: str | None, material: str | None, draw: int = 0) -> Any:
     """The object's fracture-face relief (one field per object: mates get complementary faces)."""
     from datagen.geometry.relief import RELIEF_AMPLITUDE_MM, FaceRelief
 
     if material not in RELIEF_AMPLITUDE_MM:
         raise ValueError(f"indexing: fragment material {material!r} has no relief amplitude "
                          f"(known: {', '.join(sorted(RELIEF_AMPLITUDE_MM))})")
-    seed = zlib.crc32(f"{scene.root.resolve()}/{object_id}".encode())
-    return FaceRelief.random(RELIEF_AMPLITUDE_MM[material], np.random.default_rng(seed))
+    return FaceRelief.random(RELIEF_AMPLITUDE_MM[material], np.random.default_rng(relief_seed(scene, object_id, draw)))
 
 
 def index_pose_fragment(scene: SimScene, fid: str, rng: np.random.Generator, cfg: IndexConfig,
@@ -182,7 +195,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
     for fid in sorted(scene.fragments):
         f = scene.fragments[fid]
         if f.object_id not in reliefs:
-            reliefs[f.object_id] = _relief(scene, f.object_id, f.material)
+            reliefs[f.object_id] = _relief(scene, f.object_id, f.material, cfg.relief_draw)
         t = time.perf_counter()
         frag = index_pose_fragment(scene, fid, rng, cfg, reliefs[f.object_id])
         contour = frag.contour_mm(0.5)

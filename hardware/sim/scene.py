@@ -56,6 +56,8 @@ class SimScene:
     K: np.ndarray
     world_to_cam: np.ndarray
     fragments: dict[str, SimFragment]
+    # The generator's seed of this image (meta "seed"): what identifies the scene wherever its folder lies.
+    seed: int | None = None
 
     @property
     def cam_in_base(self) -> np.ndarray:
@@ -83,4 +85,5 @@ class SimScene:
                                                   int(f.get("instance_id", 0)))
         cam = meta["camera"]
         return cls(root, meta["stem"], np.asarray(world_in_base, dtype=np.float64),
-                   pixel_centre_K(cam["K"]), np.asarray(cam["world_to_cam"], dtype=np.float64), frags)
+                   pixel_centre_K(cam["K"]), np.asarray(cam["world_to_cam"], dtype=np.float64), frags,
+                   None if meta.get("seed") is None else int(meta["seed"]))

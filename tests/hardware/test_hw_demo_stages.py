@@ -115,3 +115,29 @@ def test_demo_refuses_bad_noise_and_scale(toy_dataset: Path, tmp_path: Path, cap
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and msg in err and "\n" not in err
     assert not (out / "rig" / "fragments.sqlite").exists()  # refused before anything was indexed
+
+
+def test_fracture_face_relief_belongs_to_the_scene_not_to_its_folder(toy_dataset: Path, tmp_path: Path) -> None:
+    """The same scene copied elsewhere gets the same simulated faces; another relief draw gets other ones.
+
+    Negative control: the seed used until session 14 hashed the folder's path, and differs between the copies."""
+    import shutil
+    import zlib
+
+    from hardware.sim.indexing import IndexConfig, _relief, relief_seed
+    from hardware.sim.scene import SimScene
+
+    copy = tmp_path / "elsewhere" / "scene"
+    shutil.copytree(toy_dataset, copy)
+    a, b = (SimScene.from_dataset(root, None, np.eye(4)) for root in (toy_dataset, copy))
+    obj = next(iter(a.fragments.values())).object_id
+    assert a.seed == b.seed is not None
+    assert relief_seed(a, obj) == relief_seed(b, obj)
+    pts = np.random.default_rng(0).uniform(-0.02, 0.02, (50, 3))
+    material = next(iter(a.fragments.values())).material
+    assert np.array_equal(_relief(a, obj, material).field(pts), _relief(b, obj, material).field(pts))
+    assert not np.allclose(_relief(a, obj, material, 1).field(pts), _relief(a, obj, material).field(pts))
+    old = [zlib.crc32(f"{s.root.resolve()}/{obj}".encode()) for s in (a, b)]
+    assert old[0] != old[1]
+    with pytest.raises(ValueError, match="IndexConfig.relief_draw"):
+        IndexConfig(relief_draw=-1)
