@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -69,12 +70,14 @@ def run_one(work: Path, name: str, seed: int, mode: str, demo_args: list[str]) -
     """The report of one demo run (``WORK/NAME/MODE/sN``), reused when it exists with the same arguments."""
     scene = work / "scenes" / f"s{seed}"
     if not (scene / "scene").is_dir() or not (scene / "report.json").is_file():
+        shutil.rmtree(scene, ignore_errors=True)  # a killed run's half folder: the demo wants a fresh database
         _demo(["--seed", str(seed), "--out", str(scene)], work / "scenes" / f"s{seed}.log")
     out = work / name / mode / f"s{seed}"
     args = ["--dataset", str(scene / "scene"), "--seed", str(seed), "--out", str(out), *MODES[mode], *demo_args]
     stamp = out / "bench_args.json"
     if (out / "report.json").is_file() and stamp.is_file() and json.loads(stamp.read_text()) == args:
         return json.loads((out / "report.json").read_text())
+    shutil.rmtree(out, ignore_errors=True)
     _demo(args, work / name / mode / f"s{seed}.log")
     stamp.write_text(json.dumps(args))  # last: a run killed before this is redone
     return json.loads((out / "report.json").read_text())

@@ -75,9 +75,12 @@ def test_runs_resume_and_rerun_when_their_arguments_change(tmp_path: Path, monke
     assert len(calls) == 2  # finished with the same arguments: kept
     ex.run_one(tmp_path, "a", 3, "noisy", ["--no-faces"])
     assert len(calls) == 3 and calls[2][-1] == "--no-faces"  # other arguments: redone, scene reused
-    (tmp_path / "a" / "noisy" / "s3" / "bench_args.json").unlink()  # killed before its stamp
+    run = tmp_path / "a" / "noisy" / "s3"
+    (run / "bench_args.json").unlink()  # killed before its stamp, its database half written
+    (run / "rig").mkdir()
+    (run / "rig" / "fragments.sqlite").write_bytes(b"half")
     ex.run_one(tmp_path, "a", 3, "noisy", ["--no-faces"])
-    assert len(calls) == 4
+    assert len(calls) == 4 and not (run / "rig").exists()  # redone in a fresh folder
 
 
 def test_main_writes_the_figures_per_mode_and_the_contact_sheet(tmp_path: Path, monkeypatch) -> None:
