@@ -16,6 +16,9 @@ truth, the same for matching alone (stored records against the truth in the inde
 alignment to its record, and the pair-score AUC of mates against strangers; every share with a 95 % interval
 from resampling seeds (a cluster bootstrap: the pieces of one scene are not independent).  Writes
 ``benchmarks/results/<name>.json`` and ``<name>.png`` (every run's report picture, a row per seed).
+
+``--pool NAME ...`` runs nothing and pools earlier results (say one per ``--index-relief-draw``) into ``--name``:
+a seed's runs stay one cluster of the bootstrap, since they share the scene's geometry.
 """
 from __future__ import annotations
 
@@ -112,7 +115,41 @@ def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict
                                              "min": min(al) if al else None, "max": max(al) if al else None},
         "pair_auc_mates_vs_strangers": bootstrap_auc(pos, neg, rng) if pos and neg else None,
         "per_seed": {str(s): {k: v for k, v in rows[s].items() if k not in ("mates", "strangers")} for s in seeds},
+        "pairs": {"mates": len(pos), "strangers": len(neg)},
     }
+
+
+def merge_rows(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """One seed's runs of several relief draws (or settings) as one cluster: counts summed, pair scores
+    pooled, the alignment the median of the runs' medians."""
+    al = [r["alignment_median_rms_mm"] for r in rows if r["alignment_median_rms_mm"] is not None]
+    out: dict[str, Any] = {k: sum(r[k] for r in rows) for k in ("within", "expected", "matching_within", "placeable")}
+    out["alignment_median_rms_mm"] = float(np.median(al)) if al else None
+    out["mates"] = [v for r in rows for v in r["mates"]]
+    out["strangers"] = [v for r in rows for v in r["strangers"]]
+    out["runs"] = len(rows)
+    return out
+
+
+def pool(names: list[str], modes: list[str]) -> tuple[list[int], dict[str, dict[int, dict[str, Any]]]]:
+    """The runs of earlier results (``RESULTS/<name>.json``), merged per seed: a seed's scene is one cluster
+    whatever relief draws ran on it."""
+    per: dict[str, dict[int, list[dict[str, Any]]]] = {m: {} for m in modes}
+    for name in names:
+        path = RESULTS / f"{name}.json"
+        if not path.is_file():
+            raise SystemExit(f"error: --pool: {path} does not exist (run bench_demo_seeds.py --name {name} first)")
+        fig = json.loads(path.read_text())["figures"]
+        for m in modes:
+            if m not in fig["modes"]:
+                raise SystemExit(f"error: --pool: {path} has no {m!r} runs")
+            for s in fig["seeds"]:
+                rep = Path(fig["runs"]) / m / f"s{s}" / "report.json"
+                if not rep.is_file():
+                    raise SystemExit(f"error: --pool: {rep} is missing (its runs were moved or deleted)")
+                per[m].setdefault(int(s), []).append(seed_row(json.loads(rep.read_text())))
+    seeds = sorted({s for m in modes for s in per[m]})
+    return seeds, {m: {s: merge_rows(v) for s, v in per[m].items()} for m in modes}
 
 
 def contact_sheet(runs: Path, seeds: list[int], modes: list[str], png: Path, tile_w: int = 480) -> Path | None:
@@ -150,19 +187,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--demo-arg", action="append", default=[], dest="demo_args",
                     help="passed to every demo run, e.g. --demo-arg=--match-set --demo-arg=face_propose_slide_mm=6")
     ap.add_argument("--boot-seed", type=int, default=0, help="the bootstrap's generator")
+    ap.add_argument("--pool", nargs="+", metavar="NAME",
+                    help="run nothing: pool the runs of these earlier results (e.g. one per relief draw) into "
+                         "--name, a seed's runs one cluster")
     a = ap.parse_args(argv)
-    seeds = parse_seeds(a.seeds)
-    a.work = a.work.resolve()  # the demo runs from the repository root
-    rows: dict[str, dict[int, dict[str, Any]]] = {m: {} for m in a.modes}
-    jobs = [(s, m) for s in seeds for m in a.modes]
-    for s, m in tqdm(jobs, desc="demo runs", unit="run"):
-        rows[m][s] = seed_row(run_one(a.work, a.name, s, m, a.demo_args))
     rng = np.random.default_rng(a.boot_seed)
-    figures: dict[str, Any] = {"seeds": seeds, "demo_args": a.demo_args, "boot_seed": a.boot_seed,
-                               "tolerance": "1 mm / 2 deg", "runs": str(a.work / a.name),
-                               "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}
-    png = contact_sheet(a.work / a.name, seeds, a.modes, RESULTS / f"{a.name}.png")
-    figures["picture"] = str(png) if png else None
+    if a.pool:
+        seeds, rows = pool(a.pool, a.modes)
+        figures: dict[str, Any] = {"seeds": seeds, "pooled_from": a.pool, "boot_seed": a.boot_seed,
+                                   "tolerance": "1 mm / 2 deg",
+                                   "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}
+    else:
+        seeds = parse_seeds(a.seeds)
+        a.work = a.work.resolve()  # the demo runs from the repository root
+        rows = {m: {} for m in a.modes}
+        jobs = [(s, m) for s in seeds for m in a.modes]
+        for s, m in tqdm(jobs, desc="demo runs", unit="run"):
+            rows[m][s] = seed_row(run_one(a.work, a.name, s, m, a.demo_args))
+        figures = {"seeds": seeds, "demo_args": a.demo_args, "boot_seed": a.boot_seed,
+                   "tolerance": "1 mm / 2 deg", "runs": str(a.work / a.name),
+                   "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}
+        png = contact_sheet(a.work / a.name, seeds, a.modes, RESULTS / f"{a.name}.png")
+        figures["picture"] = str(png) if png else None
     out = write_result(a.name, figures)
     for m in a.modes:
         f = figures["modes"][m]

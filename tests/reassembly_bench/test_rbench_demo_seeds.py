@@ -97,3 +97,22 @@ def test_main_writes_the_figures_per_mode_and_the_contact_sheet(tmp_path: Path, 
     assert fig["modes"]["noisy"]["demo_flags"] == ["--mask-noise-mm", "0.75"]
     assert fig["modes"]["clean"]["placed"] == "3 of 6"  # seed % 3 pieces within: 0 + 1 + 2
     assert (tmp_path / "results" / "t.png").is_file()  # blank tiles: the fake writes no report picture
+
+
+def test_pooling_two_draws_keeps_each_seed_one_cluster(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path / "results"))
+    ex = _load()
+    monkeypatch.setattr(ex, "_demo", _fake_demo([]))
+    w = str(tmp_path / "w")
+    assert ex.main(["--seeds", "0-2", "--work", w, "--name", "d0", "--modes", "clean"]) == 0
+    assert ex.main(["--seeds", "1-3", "--work", w, "--name", "d1", "--modes", "clean",
+                    "--demo-arg=--index-relief-draw", "--demo-arg=1"]) == 0
+    assert ex.main(["--pool", "d0", "d1", "--name", "both", "--modes", "clean"]) == 0
+    fig = json.loads((tmp_path / "results" / "both.json").read_text())["figures"]
+    c = fig["modes"]["clean"]
+    assert fig["seeds"] == [0, 1, 2, 3] and fig["pooled_from"] == ["d0", "d1"]
+    # seed % 3 within of 2 per run: seeds 0, 1, 2 from d0 and 1, 2, 3 from d1.
+    assert c["placed"] == "6 of 12" and c["per_seed"]["1"]["runs"] == 2 and c["per_seed"]["1"]["within"] == 2
+    assert c["pairs"] == {"mates": 6, "strangers": 6}
+    with pytest.raises(SystemExit, match="noisy"):
+        ex.main(["--pool", "d0", "--name", "x"])  # d0 ran clean only
