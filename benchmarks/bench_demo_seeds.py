@@ -93,6 +93,8 @@ def seed_row(rep: dict[str, Any]) -> dict[str, Any]:
     return {"within": int(p["within_1mm_2deg"]), "expected": int(p["expected_placements"]),
             "matching_within": int(m.get("within_1mm_2deg", 0)), "placeable": int(m.get("placeable", 0)),
             "alignment_median_rms_mm": (rep.get("alignment") or {}).get("median_rms_mm"),
+            # every placed piece's error against the truth: how near the tolerance the misses lie
+            "errors": [[float(q["translation_mm"]), float(q["rotation_deg"])] for q in p.get("per_fragment") or []],
             "mates": [float(q["total"]) for q in pairs if q.get("grade") == "mate"],
             "strangers": [float(q["total"]) for q in pairs if q.get("grade") == "stranger"]}
 
@@ -114,9 +116,22 @@ def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict
         "alignment_median_rms_mm_per_seed": {"median": float(np.median(al)) if al else None,
                                              "min": min(al) if al else None, "max": max(al) if al else None},
         "pair_auc_mates_vs_strangers": bootstrap_auc(pos, neg, rng) if pos and neg else None,
-        "per_seed": {str(s): {k: v for k, v in rows[s].items() if k not in ("mates", "strangers")} for s in seeds},
+        "placement_error": _error_quantiles([e for s in seeds for e in rows[s]["errors"]]),
+        "per_seed": {str(s): {k: v for k, v in rows[s].items() if k not in ("mates", "strangers", "errors")}
+                     for s in seeds},
         "pairs": {"mates": len(pos), "strangers": len(neg)},
     }
+
+
+def _error_quantiles(errors: list[list[float]]) -> dict[str, Any] | None:
+    """Quantiles of the placed pieces' errors, and the shares within the tolerance and within twice it."""
+    if not errors:
+        return None
+    e = np.asarray(errors, float)
+    q = {f"p{k}": [float(np.percentile(e[:, 0], k)), float(np.percentile(e[:, 1], k))] for k in (25, 50, 75)}
+    return {"n": len(e), "quantiles_mm_deg": q,
+            "share_within_1mm_2deg": float(np.mean((e[:, 0] <= 1.0) & (e[:, 1] <= 2.0))),
+            "share_within_2mm_4deg": float(np.mean((e[:, 0] <= 2.0) & (e[:, 1] <= 4.0)))}
 
 
 def merge_rows(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -125,6 +140,7 @@ def merge_rows(rows: list[dict[str, Any]]) -> dict[str, Any]:
     al = [r["alignment_median_rms_mm"] for r in rows if r["alignment_median_rms_mm"] is not None]
     out: dict[str, Any] = {k: sum(r[k] for r in rows) for k in ("within", "expected", "matching_within", "placeable")}
     out["alignment_median_rms_mm"] = float(np.median(al)) if al else None
+    out["errors"] = [v for r in rows for v in r["errors"]]
     out["mates"] = [v for r in rows for v in r["mates"]]
     out["strangers"] = [v for r in rows for v in r["strangers"]]
     out["runs"] = len(rows)

@@ -25,7 +25,8 @@ def _load():
 
 def _report(within: int, expected: int, mates: list[float], strangers: list[float]) -> dict:
     pairs = [{"grade": "mate", "total": v} for v in mates] + [{"grade": "stranger", "total": v} for v in strangers]
-    return {"placement": {"within_1mm_2deg": within, "expected_placements": expected},
+    per = [{"translation_mm": 0.5 if i < within else 1.5, "rotation_deg": 0.5} for i in range(expected)]
+    return {"placement": {"within_1mm_2deg": within, "expected_placements": expected, "per_fragment": per},
             "matching_in_index_frame": {"within_1mm_2deg": expected, "placeable": expected},
             "alignment": {"median_rms_mm": 0.1 * expected}, "pairs": {"per_pair": pairs}}
 
@@ -49,6 +50,8 @@ def test_pooled_shares_and_a_seed_cluster_interval() -> None:
     assert lo < 5 / 9 < hi and lo <= 0.3 and hi >= 0.8
     assert out["matching_alone"] == "9 of 9" and out["pair_auc_mates_vs_strangers"]["auc"] == 1.0
     assert out["alignment_median_rms_mm_per_seed"]["max"] == pytest.approx(0.4)
+    err = out["placement_error"]
+    assert err["n"] == 9 and err["share_within_1mm_2deg"] == pytest.approx(5 / 9) and err["share_within_2mm_4deg"] == 1.0
     # One scene gives no interval: its pieces are not independent draws.
     assert ex.summarise({0: rows[0]}, np.random.default_rng(0))["placed_ci95"] is None
 
