@@ -80,9 +80,9 @@ def test_faces_stored_read_back_and_used_retrieval_unchanged(tmp_path: Path) -> 
 
 def test_placed_ci_bootstraps_over_objects() -> None:
     ex = _load()
-    ci = ex._placed_ci({"A": (5, 5), "B": (0, 5)}, np.random.default_rng(0))
+    ci = ex.bootstrap_share({"A": (5, 5), "B": (0, 5)}, np.random.default_rng(0))
     assert ci is not None and ci[0] == 0.0 and ci[1] == 1.0
-    assert ex._placed_ci({"A": (3, 4)}, np.random.default_rng(0)) is None
+    assert ex.bootstrap_share({"A": (3, 4)}, np.random.default_rng(0)) is None
 
 
 def test_classifier_card_confusion_drives_the_fallback(tmp_path: Path) -> None:
