@@ -51,7 +51,8 @@ def test_pooled_shares_and_a_seed_cluster_interval() -> None:
     assert out["matching_alone"] == "9 of 9" and out["pair_auc_mates_vs_strangers"]["auc"] == 1.0
     assert out["alignment_median_rms_mm_per_seed"]["max"] == pytest.approx(0.4)
     err = out["placement_error"]
-    assert err["n"] == 9 and err["share_within_1mm_2deg"] == pytest.approx(5 / 9) and err["share_within_2mm_4deg"] == 1.0
+    assert err["n"] == 9 and err["share_within_1mm_2deg"] == pytest.approx(5 / 9)
+    assert err["share_within_2mm_4deg"] == 1.0
     # One scene gives no interval: its pieces are not independent draws.
     assert ex.summarise({0: rows[0]}, np.random.default_rng(0))["placed_ci95"] is None
 
