@@ -32,6 +32,7 @@ from common import (  # noqa: E402
     RESULTS,
     ObjectParts,
     bootstrap_auc,
+    bootstrap_share,
     source_fingerprint,
     verification_summary,
     write_result,
@@ -236,12 +237,11 @@ def _run_summary(rows: list[dict]) -> dict:
     n = [r["n_fragments"] for r in rows]
     out["placed_pieces"] = f"{round(sum(p * k for p, k in zip(placed, n, strict=True)))} of {sum(n)}"
     if len(rows) > 1:  # bootstrap over objects of the pooled placed share
-        rng = np.random.default_rng(1)
         w = np.array(n, float)
         v = np.array(placed, float) * w
-        boots = [v[i].sum() / w[i].sum() for i in (rng.integers(0, len(rows), len(rows)) for _ in range(2000))]
         out["placed_share_pooled"] = float(v.sum() / w.sum())
-        out["placed_share_ci95"] = [float(x) for x in np.percentile(boots, [2.5, 97.5])]
+        out["placed_share_ci95"] = bootstrap_share({i: (v[i], w[i]) for i in range(len(rows))},
+                                                   np.random.default_rng(1))
     return out
 
 
