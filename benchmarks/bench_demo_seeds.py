@@ -207,12 +207,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="run nothing: pool the runs of these earlier results (e.g. one per relief draw) into "
                          "--name, a seed's runs one cluster")
     a = ap.parse_args(argv)
-    rng = np.random.default_rng(a.boot_seed)
     if a.pool:
         seeds, rows = pool(a.pool, a.modes)
-        figures: dict[str, Any] = {"seeds": seeds, "pooled_from": a.pool, "boot_seed": a.boot_seed,
-                                   "tolerance": "1 mm / 2 deg",
-                                   "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}
+        source: dict[str, Any] = {"pooled_from": a.pool}
     else:
         seeds = parse_seeds(a.seeds)
         a.work = a.work.resolve()  # the demo runs from the repository root
@@ -220,9 +217,11 @@ def main(argv: list[str] | None = None) -> int:
         jobs = [(s, m) for s in seeds for m in a.modes]
         for s, m in tqdm(jobs, desc="demo runs", unit="run"):
             rows[m][s] = seed_row(run_one(a.work, a.name, s, m, a.demo_args))
-        figures = {"seeds": seeds, "demo_args": a.demo_args, "boot_seed": a.boot_seed,
-                   "tolerance": "1 mm / 2 deg", "runs": str(a.work / a.name),
-                   "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}
+        source = {"demo_args": a.demo_args, "runs": str(a.work / a.name)}
+    rng = np.random.default_rng(a.boot_seed)
+    figures: dict[str, Any] = {"seeds": seeds, **source, "boot_seed": a.boot_seed, "tolerance": "1 mm / 2 deg",
+                               "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}
+    if not a.pool:
         png = contact_sheet(a.work / a.name, seeds, a.modes, RESULTS / f"{a.name}.png")
         figures["picture"] = str(png) if png else None
     out = write_result(a.name, figures)
