@@ -11,6 +11,7 @@ run:
   dry_run: false                  # log every command, move nothing
   resume: false                   # continue the run in out_dir from its log
   max_fragments: 8
+  locating_grasp: false           # one more grasp per piece at another angle, to find where it lies (stored plan)
 
 models:
   segmenter: null                 # exported TransFragNet model.onnx (training/export.py)

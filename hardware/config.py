@@ -78,6 +78,9 @@ class RunConfig:
     dry_run: bool = False
     resume: bool = False
     max_fragments: int = 8
+    # One more grasp per piece, before its sampling grasp, at another angle (hardware.locating): its two
+    # touches fix where the piece lies along the sampling grasp's pads. Used by the stored-data planner.
+    locating_grasp: bool = False
 
 
 @dataclass(frozen=True)
@@ -289,7 +292,7 @@ def parse_rig_config(cfg: Mapping[str, Any]) -> RigConfig:
                     reason="must be finite, 0..0.05 m", error=RigConfigError)
     ru = top.sub("run", required=False)
     run = RunConfig(**_fields(ru, RunConfig, {"out_dir": str, "seed": int, "dry_run": bool, "resume": bool,
-                                              "max_fragments": int})) if ru else RunConfig()
+                                              "max_fragments": int, "locating_grasp": bool})) if ru else RunConfig()
     # numpy's generators take no negative seed
     validate.number("run.seed", run.seed, low=0, integer=True, reason="must be >= 0", error=RigConfigError)
     validate.number("run.max_fragments", run.max_fragments, low=1, integer=True, reason="must be >= 1",

@@ -221,6 +221,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     else:
         raise RigConfigError("--model: the real rig needs an exported segmenter (--model SEG.onnx or --smoke)")
     overrides = [*a.overrides, f"run.out_dir={out / 'rig'}", f"run.seed={a.seed}"]
+    if a.locating_grasp:
+        overrides.append("run.locating_grasp=true")
     if sim:
         overrides.append(f"rig.sim.dataset={dataset}")
     for key, val in (("segmenter", seg_info.get("path")), ("classifier", a.material_model),
@@ -350,7 +352,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         report.update(_score(out, dataset, rig, steps, seg_info, initial, indexed))
     times["total"] = time.perf_counter() - t0
     report["phase_seconds"] = {k: round(v, 2) for k, v in times.items()}
-    report["stages"] = _stage_times(times, report["step_times"], index_info)
+    report["stages"] = _stage_times(times, report["step_times"], index_info, steps)
     (out / "report.json").write_text(json.dumps(report, indent=1))
     return report
 
@@ -369,10 +371,19 @@ def _models_report(chosen: dict[str, Any], seg_info: dict[str, Any], cfg: Any) -
 
 
 def _stage_times(times: dict[str, float], steps: dict[str, dict[str, float]],
-                 index_info: dict[str, Any] | None) -> dict[str, Any]:
-    """The paper's four stages: compute seconds here, and the rig seconds the index stage would cost."""
+                 index_info: dict[str, Any] | None, run_steps: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The paper's four stages: compute seconds here, and the rig seconds the index stage would cost;
+    stage 3 also counts its grasps (one sampling grasp per piece, a locating grasp with run.locating_grasp)."""
+    from reassembly.edge_sampling import EdgeSamplingConfig
+
     def total(*keys: str) -> float:
         return round(sum(steps.get(k, {}).get("total_s", 0.0) for k in keys), 2)
+
+    run_steps = run_steps or {}
+    sampling = sum(k.startswith("sample/") for k in run_steps)
+    locating = sum(k.startswith("locate/") and v.get("result", {}).get("pose") is not None
+                   for k, v in run_steps.items())
+    per_grasp = EdgeSamplingConfig().seconds_per_grasp
 
     return {
         "1_index": {"seconds": round(times.get("stage1_index", 0.0), 2),
@@ -380,8 +391,10 @@ def _stage_times(times: dict[str, float], steps: dict[str, dict[str, float]],
                     "grasps": index_info["grasps"] if index_info else None},
         "2_scatter": {"seconds": round(times.get("generate_scene", 0.0), 2),
                       "note": "the scattered layout is the generator's render (its seed): a new pose per piece"},
-        "3_find_identify": {"seconds": total("observe", "detect", "grasp", "sample", "reconstruct", "classify",
-                                             "database")},
+        "3_find_identify": {"seconds": total("observe", "detect", "grasp", "locate", "sample", "reconstruct",
+                                             "classify", "database"),
+                            "sampling_grasps": sampling, "locating_grasps": locating,
+                            "rig_seconds_assumed": round(per_grasp * (sampling + locating), 1)},
         "4_reassemble_place": {"seconds": total("plan", "execute"), "plan_seconds": total("plan")}}
 
 
@@ -508,6 +521,10 @@ def format_summary(r: dict[str, Any]) -> str:
     st4 = r.get("stages")
     if st4:
         lines.append("stage seconds: " + ", ".join(f"{k} {v['seconds']}" for k, v in st4.items()))
+        s3 = st4.get("3_find_identify", {})
+        if s3.get("locating_grasps"):
+            lines.append(f"stage 3 grasps: {s3['sampling_grasps']} sampling + {s3['locating_grasps']} locating, "
+                         f"{s3['rig_seconds_assumed']} s rig time (assumed)")
     s = r["loop_summary"]
     lines.append(f"loop: {s['fragments']} fragments, {s['placed']} placed, {len(s['unplaced'])} unplaced by the "
                  f"plan, {len(s.get('not_caught', []))} not caught at pick, {s['refused_commands']} refused commands")
@@ -623,6 +640,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--no-touch-align", action="store_true",
                    help="--plan stored: find each piece from its record by the camera alone, not refined onto the "
                         "sampling grasp's touches (a control)")
+    p.add_argument("--locating-grasp", action="store_true",
+                   help="--plan stored: one more grasp per piece at another angle before its sampling grasp, whose "
+                        "touches fix where the piece lies (run.locating_grasp; hardware.locating)")
     p.add_argument("--mask-noise-mm", type=float, default=0.0,
                    help="degrade the oracle masks with exp5's smooth boundary noise of this size (mm)")
     p.add_argument("--index-mask-noise-mm", type=float, default=None,

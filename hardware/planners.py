@@ -17,6 +17,7 @@ from hardware.table import (
     PAD_HALF_WIDTH_MM,
     TABLE_Z,
     centring_shift_mm,
+    grasp_line,
     pixel_to_table,
     reflect_fused_about_grasp,
     reflection_about_grasp,
@@ -154,6 +155,7 @@ class StoredDataPlanner:
     kind: str = "stored"
     uses_identities: bool = True
     uses_touches: bool = True
+    uses_locating: bool = True
 
     @property
     def note(self) -> str:
@@ -188,7 +190,7 @@ class StoredDataPlanner:
 
     def align(self, seen_mm: np.ndarray, ident: dict[str, Any], pose: np.ndarray,
               record_mm: np.ndarray, touches: list[dict[str, Any]] | None = None,
-              record_sigma_mm: np.ndarray | None = None) -> dict[str, Any]:
+              record_sigma_mm: np.ndarray | None = None, locate: dict[str, Any] | None = None) -> dict[str, Any]:
         """Where the piece lies, from its record: ``A`` (record mm -> table mm as the piece lies after the
         sampling grasp; a reflection when it lies face down relative to its index pose, ``mirrored``),
         ``icp_rms_mm``, ``shift`` (the grasp's centring, mm) and ``lying`` (the record's outline there).
@@ -197,7 +199,11 @@ class StoredDataPlanner:
         retrieval's transform; the centring shift is then computed on the record's outline placed there
         (the index image is sharper than the table camera's). With ``touches`` (the sampling grasp's
         touch records, table mm, taken after the centring) and ``touch_align`` on, the result is moved
-        onto the touched edge (``hardware.touch_alignment``); ``touch_alignment`` says how far."""
+        onto the touched edge (``hardware.touch_alignment``); ``touch_alignment`` says how far.
+
+        With ``locate`` (the piece's locating grasp, ``hardware.locating``: its ``pose`` and ``touches``,
+        taken before the sampling grasp) the piece is moved by that grasp's centring first, then by the
+        sampling grasp's; its touches are carried through the second centring and fitted with the others."""
         from hardware.touch_alignment import refine_with_touches
         from reassembly.geometry import apply_transform, invert_transform
         from reassembly.icp import icp_2d
@@ -209,18 +215,29 @@ class StoredDataPlanner:
         res = icp_2d(np.asarray(seen_mm, dtype=float), record_mm, init=M0, max_dist=self.icp_max_dist_mm,
                      trim_fraction=0.05)
         seen_from_record = invert_transform(np.asarray(res.transform))  # record mm -> table mm, before the grasp
-        shift = centring_shift_mm(apply_transform(seen_from_record, record_mm), pose, PAD_HALF_WIDTH_MM)
-        lying = np.eye(3)
-        lying[:2, 2] = shift
-        lying = lying @ seen_from_record  # record -> table, as the piece lies after the grasp
+        before = seen_from_record
+        locate_shift = np.zeros(2)
+        if locate is not None:  # the locating grasp came first and centred the piece between its pads
+            locate_shift = centring_shift_mm(apply_transform(before, record_mm), np.asarray(locate["pose"]),
+                                             PAD_HALF_WIDTH_MM)
+            before = _translation(locate_shift) @ before
+        shift = centring_shift_mm(apply_transform(before, record_mm), pose, PAD_HALF_WIDTH_MM)
+        lying = _translation(shift) @ before  # record -> table, as the piece lies after the sampling grasp
         refined = None
         if touches and self.touch_align is not None:
             pts = [np.asarray(t["points_mm"], dtype=float) for t in touches if t.get("points_mm")]
+            n_sampling = len(pts)
+            # The locating grasp's touches were taken before the sampling grasp's centring moved the piece
+            # along its closing axis; the predicted amount carries the camera's error there, a shared unknown.
+            pts += [np.asarray(t["points_mm"], dtype=float) + shift
+                    for t in (locate or {}).get("touches", []) if t.get("points_mm")]
             # The fit's error scales with its residual (measured ratio ~0.6-0.7, hardware.touch_alignment).
             refined = refine_with_touches(apply_transform(lying, record_mm), pts, self.touch_align,
-                                          outline_sigma_mm=record_sigma_mm, camera_sigma_mm=0.7 * float(res.rmse))
+                                          outline_sigma_mm=record_sigma_mm, camera_sigma_mm=0.7 * float(res.rmse),
+                                          slide_axis=grasp_line(pose)[1],
+                                          sliding=[k >= n_sampling for k in range(len(pts))])
             lying = refined.correction @ lying
-        return {"A": lying, "mirrored": mirrored, "icp_rms_mm": float(res.rmse), "shift": shift,
+        return {"A": lying, "mirrored": mirrored, "icp_rms_mm": float(res.rmse), "shift": shift + locate_shift,
                 "lying": apply_transform(lying, record_mm),
                 "touch_alignment": None if refined is None else refined.to_json()}
 
@@ -237,7 +254,8 @@ class StoredDataPlanner:
 
     def __call__(self, detections: list[Detection], K: np.ndarray, cam_in_base: np.ndarray,
                  grasps: dict[str, dict[str, Any]], identities: dict[str, dict[str, Any]],
-                 touches: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, Any]:
+                 touches: dict[str, list[dict[str, Any]]] | None = None,
+                 locating: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
         from reassembly.assembly import compute_pair_matches, plan_assembly
         from reassembly.contour import FusedContour
         from reassembly.face_store import FaceStore
@@ -271,7 +289,8 @@ class StoredDataPlanner:
                 seen = self.seen_contour_mm(dets[did].mask, K, cam_in_base, half_t)
                 align[did] = {"record": r, **self.align(seen, identities[did], np.asarray(grasps[did]["pose"]),
                                                         prof.contour_mm, (touches or {}).get(did),
-                                                        prof.report.get("outline_sigma_mm"))}
+                                                        prof.report.get("outline_sigma_mm"),
+                                                        (locating or {}).get(did))}
                 lying[did], shifts[did] = align[did]["lying"], align[did]["shift"]
         contours = {r: FusedContour.from_points(p.contour_mm) for r, p in stored.items()}
         use = {r: p.broken for r, p in stored.items()}
@@ -305,6 +324,7 @@ class StoredDataPlanner:
                 "note": self.note, "planner": self.kind,
                 "identified": how,
                 "alignment": {did: {"record": a["record"], "mirrored_vs_record": a["mirrored"],
+                                    "locating_grasp": did in (locating or {}),
                                     "icp_rms_mm": round(a["icp_rms_mm"], 4),
                                     "touch_alignment": a["touch_alignment"],
                                     "record_to_table": np.round(a["A"], 6).tolist()} for did, a in align.items()},
@@ -313,3 +333,10 @@ class StoredDataPlanner:
                                        "face": None if m.scores.face is None else float(m.scores.face),
                                        "transform": np.round(m.transform, 6).tolist()}
                           for (a, b), m in sorted(pairs.items())}}
+
+
+def _translation(t: np.ndarray) -> np.ndarray:
+    """The 3x3 map that moves table mm by ``t``."""
+    M = np.eye(3)
+    M[:2, 2] = t
+    return M

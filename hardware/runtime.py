@@ -169,6 +169,26 @@ def reconstruct_profiles(rig: Rig, sample: dict[str, Any], log_: RunLog, contact
     return out
 
 
+def locate(rig: Rig, det: Detection, K: np.ndarray, cam_in_base: np.ndarray, sampling: np.ndarray,
+           log_: RunLog, contact: Any = None) -> dict[str, Any]:
+    """The locating grasp (``hardware.locating``) of one piece before its sampling grasp: planned across the
+    camera outline at another angle than ``sampling``, pressed, reconstructed. Returns its pose, width,
+    angle and touch records (table mm, as the piece lay after this grasp), or ``pose`` None and why."""
+    from hardware.locating import plan_locating_grasp
+
+    planned = plan_locating_grasp(table_contour_mm(det.mask, K, cam_in_base), sampling,
+                                  rig.config.geometry.stroke_m * 1000.0)
+    if planned is None:
+        return {"pose": None, "reason": "no angle's extent under the pads fits the stroke"}
+    pose, width, angle = planned
+    sample = sample_edges(rig, pose, width, log_, f"{det.id}_locate")
+    recon = reconstruct_profiles(rig, sample, log_, contact)
+    return {"pose": pose, "width": width, "angle_deg": angle, "grip_state": sample["grip_state"],
+            "touches": touches_from_log(recon), **({"sim_truth": sample["sim_truth"]} if "sim_truth" in sample else {}),
+            "sides": {s: {k: recon[s].get(k) for k in ("ok", "reason", "touch_reason") if k in recon[s]}
+                      for s in SIDES}}
+
+
 def classify(classifier: Any, rgb: np.ndarray, det: Detection, tactile: np.ndarray | None) -> str | None:
     """The material label of ``det`` from the optional exported classifier (None without one)."""
     if classifier is None:
@@ -339,12 +359,24 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
         grasps: dict[str, dict[str, Any]] = {}
         touches: dict[str, list[dict[str, Any]]] = {}
         identities: dict[str, dict[str, Any]] = {}  # id -> the database step's result (retrieval)
+        locating: dict[str, dict[str, Any]] = {}  # id -> its locating grasp (run.locating_grasp)
+        # Only a planner that composes the locating grasp's centring with the sampling grasp's may have the
+        # piece moved by it; any other would plan on where the piece was before.
+        locate_on = cfg.run.locating_grasp and use_touch and bool(getattr(planner, "uses_locating", False))
+        if cfg.run.locating_grasp and not locate_on:
+            log.warning("run.locating_grasp: skipped (%s)", "touch is off" if not use_touch
+                        else "this planner does not use locating grasps")
         for d in dets:
             def _grasp(d: Detection = d) -> dict[str, Any]:
                 pose, width = plan_sampling(d, K, cam, rig)
                 return {"pose": pose, "width": width}
 
             grasps[d.id] = runlog.step(f"grasp/{d.id}", _grasp)
+            if locate_on:
+                loc = runlog.step(f"locate/{d.id}", lambda d=d: locate(rig, d, K, cam, np.asarray(grasps[d.id]["pose"]),
+                                                                      runlog, contact))
+                if loc.get("pose") is not None:
+                    locating[d.id] = loc
             sample = runlog.step(f"sample/{d.id}", lambda d=d: sample_edges(rig, np.asarray(grasps[d.id]["pose"]),
                                                                             grasps[d.id]["width"], runlog, d.id))
             recon = runlog.step(f"reconstruct/{d.id}", lambda s=sample: reconstruct_profiles(rig, s, runlog, contact))
@@ -363,6 +395,8 @@ def run(rig: Rig, segmenter: Any, classifier: Any = None, db: Any = None, runlog
                 return plan(dets, K, cam, grasps, PAD_HALF_WIDTH_MM, touches=touches if use_touch else None,
                             **(plan_options or {}))
             if getattr(planner, "uses_identities", False):  # matches on what the database stored
+                if locate_on:
+                    return planner(dets, K, cam, grasps, identities=identities, touches=touches, locating=locating)
                 if getattr(planner, "uses_touches", False):
                     return planner(dets, K, cam, grasps, identities=identities,
                                    touches=touches if use_touch else None)

@@ -83,7 +83,8 @@ class TouchAlignment:
                 "camera_sigma_mm": self.meta.get("camera_sigma_mm"),
                 "rotation_deg": round(float(np.degrees(np.arctan2(self.correction[1, 0], self.correction[0, 0]))), 4),
                 "touch_rms_before_mm": None if self.rms_before_mm is None else round(self.rms_before_mm, 4),
-                "touch_rms_after_mm": None if self.rms_after_mm is None else round(self.rms_after_mm, 4)}
+                "touch_rms_after_mm": None if self.rms_after_mm is None else round(self.rms_after_mm, 4),
+                **({"slide_mm": self.meta["slide_mm"]} if self.meta.get("slide_mm") is not None else {})}
 
 
 def _rigid(tx: float, ty: float, theta: float, centre: np.ndarray) -> np.ndarray:
@@ -106,11 +107,16 @@ def _press_residuals(M: np.ndarray, p: np.ndarray, tree: cKDTree, dense: np.ndar
 
 def refine_with_touches(outline_mm: np.ndarray, touches: Sequence[np.ndarray],
                         config: TouchAlignConfig | None = None, outline_sigma_mm: np.ndarray | None = None,
-                        camera_sigma_mm: float | None = None) -> TouchAlignment:
+                        camera_sigma_mm: float | None = None, slide_axis: np.ndarray | None = None,
+                        sliding: Sequence[bool] | None = None) -> TouchAlignment:
     """The rigid correction that moves ``outline_mm`` (closed, table mm, as the camera fit placed the record)
     onto the touch points (one (M, 2) array per press, table mm). ``outline_sigma_mm`` (N,): the stored
     outline's error per point (the index stage's, ``EdgeProfile.report["outline_sigma_mm"]``): a press
-    weighs by its grasp error and the record's error where it touched. Raises on malformed input."""
+    weighs by its grasp error and the record's error where it touched. Raises on malformed input.
+
+    ``sliding`` flags presses taken before a later grasp's centring moved the piece along ``slide_axis``
+    (unit, table) by an amount the caller predicted from the camera fit: those presses share one more
+    unknown, the error of that prediction, with the camera's sd as its prior (``meta["slide_mm"]``)."""
     from reassembly.geometry import resample_polyline, tangents_and_inward_normals
 
     cfg = config or TouchAlignConfig()
@@ -118,6 +124,16 @@ def refine_with_touches(outline_mm: np.ndarray, touches: Sequence[np.ndarray],
     if outline.ndim != 2 or outline.shape[1] != 2 or len(outline) < 8 or not np.isfinite(outline).all():
         raise ValueError(f"refine_with_touches.outline_mm: expected a finite (N >= 8, 2) outline, got "
                          f"shape {outline.shape}")
+    flags = [False] * len(touches) if sliding is None else [bool(f) for f in sliding]
+    if len(flags) != len(touches):
+        raise ValueError(f"refine_with_touches.sliding: expected {len(touches)} flags, got {len(flags)}")
+    axis = np.zeros(2)
+    if any(flags):
+        axis = np.asarray(slide_axis if slide_axis is not None else (np.nan, np.nan), dtype=float)
+        if axis.shape != (2,) or not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9:
+            raise ValueError(f"refine_with_touches.slide_axis: expected a finite non-zero (2,) axis for the "
+                             f"sliding presses, got {slide_axis!r}")
+        axis = axis / np.linalg.norm(axis)
     presses = []
     for k, t in enumerate(touches):
         t = np.asarray(t, dtype=float)
@@ -142,33 +158,42 @@ def refine_with_touches(outline_mm: np.ndarray, touches: Sequence[np.ndarray],
     dense_sigma = sig[cKDTree(outline).query(dense)[1]]
     centre = dense.mean(axis=0)
     gyration = float(np.sqrt(np.mean(np.sum((dense - centre) ** 2, axis=1))))
-    kept, press_sigma = [], []
-    for p in presses:
+    kept, press_sigma, slides = [], [], []
+    for p, f in zip(presses, flags, strict=True):
         d, i = tree.query(p)
         p, i = p[d <= cfg.gate_mm], i[d <= cfg.gate_mm]
         if len(p) >= cfg.min_points:
             kept.append(p)
+            slides.append(f)
             # The record's error is smooth along the outline and the grasp's pose error is one per press:
             # both are shared by the press's points, so the press is one measurement of its offset.
             press_sigma.append(float(np.hypot(cfg.grasp_sigma_mm, np.sqrt(np.mean(dense_sigma[i] ** 2)))))
     if not kept:
         none.reason = f"no press with >= {cfg.min_points} points within {cfg.gate_mm} mm of the outline"
         return none
-    # Prior information: translation and rotation (as arc length at the radius of gyration) at the camera's sd.
-    prior = np.diag([1.0 / cam ** 2, 1.0 / cam ** 2, gyration ** 2 / (cfg.rotation_prior_ratio * cam) ** 2])
-    M = np.eye(3)
+    # Prior information: translation and rotation (as arc length at the radius of gyration) at the camera's sd,
+    # and the sliding presses' shared slide (when any) at the camera's sd too.
+    prior = np.diag([1.0 / cam ** 2, 1.0 / cam ** 2, gyration ** 2 / (cfg.rotation_prior_ratio * cam) ** 2,
+                     1.0 / cam ** 2])
+    M, slide = np.eye(3), 0.0
     rms_before = None
+
+    def moved(p: np.ndarray, f: bool) -> np.ndarray:
+        return p + slide * axis if f else p
+
     for _ in range(cfg.iterations):
         H = prior.copy()
-        g = -prior @ _params(M, centre)  # pulls the accumulated correction back towards the camera fit
+        g = -prior @ np.array([*_params(M, centre), slide])  # pulls the correction back towards the camera fit
         sq, n = 0.0, 0
         cur = apply_transform(M, centre[None])[0]
-        for p, ps in zip(kept, press_sigma, strict=True):
-            r, q, nrm = _press_residuals(M, p, tree, dense, inward, cfg.gate_mm)
+        for p, ps, f in zip(kept, press_sigma, slides, strict=True):
+            r, q, nrm = _press_residuals(M, moved(p, f), tree, dense, inward, cfg.gate_mm)
             if len(r) < cfg.min_points:
                 continue
             lever = q - cur
-            J = np.column_stack([nrm[:, 0], nrm[:, 1], lever[:, 0] * nrm[:, 1] - lever[:, 1] * nrm[:, 0]])
+            # Columns: minus the residual's derivative in (tx, ty, theta, slide).
+            J = np.column_stack([nrm[:, 0], nrm[:, 1], lever[:, 0] * nrm[:, 1] - lever[:, 1] * nrm[:, 0],
+                                 -(nrm @ axis) if f else np.zeros(len(r))])
             w = 1.0 / (ps ** 2 * len(r))  # one measurement per press
             H += w * J.T @ J
             g += w * J.T @ r
@@ -180,11 +205,13 @@ def refine_with_touches(outline_mm: np.ndarray, touches: Sequence[np.ndarray],
             rms_before = float(np.sqrt(sq / n))
         step = np.linalg.solve(H, g)
         M = _rigid(step[0], step[1], step[2], cur) @ M
-    res = [_press_residuals(M, p, tree, dense, inward, cfg.gate_mm)[0] for p in kept]
+        slide += float(step[3])
+    res = [_press_residuals(M, moved(p, f), tree, dense, inward, cfg.gate_mm)[0]
+           for p, f in zip(kept, slides, strict=True)]
     after = float(np.sqrt(np.mean(np.concatenate(res) ** 2))) if sum(map(len, res)) else None
     shift = float(np.linalg.norm(apply_transform(M, centre[None])[0] - centre))
     meta = {"gyration_mm": round(gyration, 3), "centre": centre.tolist(), "camera_sigma_mm": round(cam, 4),
-            "press_sigma_mm": [round(x, 4) for x in press_sigma]}
+            "press_sigma_mm": [round(x, 4) for x in press_sigma], "slide_mm": round(slide, 4) if any(slides) else None}
     out = TouchAlignment(M, True, "refined", len(kept), int(sum(len(p) for p in kept)), rms_before, after, meta)
     if shift > cfg.max_correction_mm:
         return TouchAlignment(np.eye(3), False, f"correction {shift:.2f} mm > max_correction_mm "

@@ -263,7 +263,9 @@ def alignment_metrics(steps: dict[str, Any], det_to_gt: dict[str, str | None], s
                      "centroid_mm": round(float(np.linalg.norm(est.mean(axis=0) - truth.mean(axis=0))), 3),
                      "offset_mm": np.round(est.mean(axis=0) - truth.mean(axis=0), 3).tolist(),
                      "centre_mm": np.round(truth.mean(axis=0), 1).tolist(),
-                     "rotation_deg": round(abs(ang), 3), "icp_rms_mm": a.get("icp_rms_mm")})
+                     "rotation_deg": round(abs(ang), 3), "icp_rms_mm": a.get("icp_rms_mm"),
+                     "touch_presses": (a.get("touch_alignment") or {}).get("presses"),
+                     "locating_grasp": bool(a.get("locating_grasp", False))})
     return {"n": len(rows), "median_rms_mm": round(float(np.median([r["rms_mm"] for r in rows])), 3) if rows
             else None, "median_rotation_deg": round(float(np.median([r["rotation_deg"] for r in rows])), 3)
             if rows else None, "per_fragment": rows}
