@@ -34,30 +34,10 @@ import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, bootstrap_auc, bootstrap_share, write_result  # noqa: E402
+from common import RESULTS, bootstrap_auc, bootstrap_share, parse_seeds, write_result  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES: dict[str, list[str]] = {"clean": [], "noisy": ["--mask-noise-mm", "0.75"]}
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``0-4``, ``0,2,5`` or ``100-109,3``: the seeds in the order given, each once."""
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        try:
-            lo, _, hi = part.partition("-")
-            rng = range(int(lo), int(hi) + 1) if hi else [int(lo)]
-        except ValueError:
-            raise SystemExit(f"error: --seeds: {part!r} is not N or N-M") from None
-        if hi and int(hi) < int(lo):
-            raise SystemExit(f"error: --seeds: {part!r} has its end before its start")
-        out += [s for s in rng if s not in out]
-    if not out:
-        raise SystemExit("error: --seeds: no seed given")
-    return out
 
 
 def _demo(args: list[str], log: Path) -> None:

@@ -15,9 +15,11 @@ detected gap; per scene the detected gaps' IoU against the true missing region. 
 the masks with smooth boundary noise (``degrade_mask``, amplitude fixed a priori) as a stand-in for a
 segmentation network's masks. Seed 4 (default) is the tuning seed; report with another (e.g. 40).
 
-Usage: python benchmarks/bench_exp4_partial.py [--quick] [--seed S]
+Usage: python benchmarks/bench_exp4_partial.py [--quick] [--seed S | --seeds A-B]
 Writes benchmarks/results/exp4_partial.json and exp4_partial.png (``_quick`` with --quick, ``_seedS``
-for a seed other than 4).
+for a seed other than 4). ``--seeds A-B`` pools the six objects of every seed in A..B
+(``exp4_partial_seedsA_B``, without the before-widening pass) with 95 % intervals from resampling the
+objects (one object of one seed is one cluster: its pieces share its gap detection).
 """
 from __future__ import annotations
 
@@ -25,13 +27,14 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, write_result  # noqa: E402
+from common import RESULTS, bootstrap_share, parse_seeds, write_result  # noqa: E402
 
 from reassembly.geometry import apply_transform, iou, mask_to_contour  # noqa: E402
 from reassembly.partial import gap_fit, reassemble_partial, refit_primitive  # noqa: E402
@@ -208,13 +211,64 @@ def _summary(cases: list[dict]) -> dict:
     }
 
 
+def pooled_intervals(cases: list[dict], rng: np.random.Generator) -> dict:
+    """95 % intervals of the pooled IoU and Chamfer means and the within-1 mm / 2 deg share, resampling the
+    object cases (a pooled mean is a ratio of sums, as a share is: ``bootstrap_share`` serves both)."""
+    def per_case(value: Any) -> dict:
+        return {k: (sum(value(r) for r in c["matches"]), len(c["matches"])) for k, c in enumerate(cases)}
+
+    return {"iou_mean_ci95": bootstrap_share(per_case(lambda r: r["iou"]), rng),
+            "chamfer_px_mean_ci95": bootstrap_share(per_case(lambda r: r["chamfer_px"]), rng),
+            "within_1mm_2deg_ci95": bootstrap_share(
+                per_case(lambda r: float(r["rot_err_deg"] <= 2.0 and r["trans_err_mm"] <= 1.0)), rng)}
+
+
+def main_seeds(seeds: list[int], mpp: float, px_per_mm: float) -> int:
+    """Every seed's six objects, clean and noisy, pooled with intervals (see the module docstring)."""
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    name = f"exp4_partial_seeds{seeds[0]}_{seeds[-1]}"
+    out: dict[str, dict] = {}
+    bar = tqdm(total=2 * len(seeds) * len(CASES), desc="exp4 cases", unit="case")
+    for pname, noise in {"clean": 0.0, "noisy_masks": NOISE_PX}.items():
+        cases, per_seed = [], {}
+        for seed in seeds:
+            mine = []
+            for i, (kind, material) in enumerate(CASES):
+                r, _ = run_case(i, kind, material, seed, mpp, noise)
+                mine.append({**r, "seed": seed})
+                bar.update(1)
+            cases += mine
+            sm = _summary(mine)
+            per_seed[str(seed)] = {k: sm.get(k) for k in ("n_matches", "iou_mean", "chamfer_px_mean",
+                                                          "within_1mm_2deg_share", "correct_gap_share")}
+        out[pname] = {"noise_px": noise, "summary": {**_summary(cases),
+                                                     **pooled_intervals(cases, np.random.default_rng(0))},
+                      "per_seed": per_seed, "cases": cases}
+    bar.close()
+    figures = {"seeds": seeds, "px_per_mm": px_per_mm, "paper": PAPER, "boot_seed": 0, **out,
+               "wall_seconds": time.perf_counter() - t0}
+    print(write_result(name, figures))
+    for pname, o in out.items():
+        s = o["summary"]
+        print(pname, {k: s[k] for k in ("n_matches", "iou_mean", "iou_mean_ci95", "chamfer_px_mean",
+                                        "chamfer_px_mean_ci95", "within_1mm_2deg_share", "within_1mm_2deg_ci95")})
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="2 cases, clean masks only (< 1 min)")
     ap.add_argument("--seed", type=int, default=4)
+    ap.add_argument("--seeds", help="N-M or a comma list: pool these seeds' objects with intervals (report seeds)")
     ap.add_argument("--px-per-mm", type=float, default=2.0, help="camera scale of the rendered masks")
     args = ap.parse_args(argv)
     mpp = 1.0 / args.px_per_mm
+    if args.seeds:
+        if args.quick:
+            raise SystemExit("--seeds: not with --quick")
+        return main_seeds(parse_seeds(args.seeds), mpp, args.px_per_mm)
     cases = CASES[:2] if args.quick else CASES
     passes = {"clean": 0.0} if args.quick else {"clean": 0.0, "noisy_masks": NOISE_PX}
     name = "exp4_partial_quick" if args.quick else "exp4_partial"

@@ -136,6 +136,26 @@ def verification_summary(assemblies: list, errors: dict[str, tuple[float, float]
     return out
 
 
+def parse_seeds(text: str) -> list[int]:
+    """``0-4``, ``0,2,5`` or ``100-109,3``: the seeds in the order given, each once."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            lo, _, hi = part.partition("-")
+            rng = range(int(lo), int(hi) + 1) if hi else [int(lo)]
+        except ValueError:
+            raise SystemExit(f"error: --seeds: {part!r} is not N or N-M") from None
+        if hi and int(hi) < int(lo):
+            raise SystemExit(f"error: --seeds: {part!r} has its end before its start")
+        out += [s for s in rng if s not in out]
+    if not out:
+        raise SystemExit("error: --seeds: no seed given")
+    return out
+
+
 def bootstrap_share(per_cluster: dict[Any, tuple[int, int]], rng: np.random.Generator,
                     n_boot: int = 2000) -> list[float] | None:
     """95 % interval of a pooled share ((hits, n) per cluster: an object, a scene) from resampling clusters.

@@ -46,3 +46,27 @@ def test_object_checkpoints_are_reused_only_with_the_same_settings_and_code(tmp_
     assert common.source_fingerprint("reassembly") == settings["code"]  # deterministic
     # Asked to, it takes another code's checkpoint (merging shards started before an unrelated edit).
     assert common.ObjectParts(tmp_path / ".p.parts", other, ("code",)).load(3) == ({"placed": 4}, None)
+
+
+def test_exp4_pools_seeds_with_object_intervals(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--seeds 4,40`` on two of the six objects: both seeds' pieces are pooled, each seed's own figures
+    are kept, and the intervals bracket the pooled means (objects resampled); bad seed lists are refused."""
+    monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path))
+    ex = _load("bench_exp4_partial")
+    monkeypatch.setattr(ex, "CASES", ex.CASES[:2])
+    assert ex.main(["--seeds", "4,40"]) == 0
+    fig = json.loads((tmp_path / "exp4_partial_seeds4_40.json").read_text())["figures"]
+    assert fig["seeds"] == [4, 40]
+    for name in ("clean", "noisy_masks"):
+        p = fig[name]
+        s = p["summary"]
+        assert set(p["per_seed"]) == {"4", "40"} and len(p["cases"]) == 4
+        assert s["n_matches"] == sum(v["n_matches"] for v in p["per_seed"].values())
+        lo, hi = s["iou_mean_ci95"]
+        assert lo <= s["iou_mean"] <= hi and lo > 0.0
+        lo, hi = s["chamfer_px_mean_ci95"]
+        assert lo <= s["chamfer_px_mean"] <= hi
+    with pytest.raises(SystemExit, match="--seeds"):
+        ex.main(["--seeds", "9-3"])
+    with pytest.raises(SystemExit, match="--quick"):
+        ex.main(["--seeds", "4", "--quick"])
