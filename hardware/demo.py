@@ -246,11 +246,17 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     from hardware.sim.indexing import IndexConfig
 
     try:  # checked before the rig connects or anything is written
+        from simworld.face_presses import FacePressConfig
+
+        presses = None if a.index_press_noise is None else FacePressConfig(pose_noise_mm=a.index_press_noise[0],
+                                                                           pose_noise_deg=a.index_press_noise[1])
         icfg = IndexConfig(mm_per_px=a.index_mm_per_px,
                            mask_noise_mm=a.mask_noise_mm if a.index_mask_noise_mm is None else a.index_mask_noise_mm,
-                           press_intact=a.index_rim, stitch_presses=a.index_stitch, relief_draw=a.index_relief_draw)
+                           press_intact=a.index_rim, stitch_presses=a.index_stitch, relief_draw=a.index_relief_draw,
+                           presses=presses)
     except ValueError as e:
-        raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm / --index-relief-draw: {e}") from None
+        raise RigConfigError(f"--index-mm-per-px / --index-mask-noise-mm / --index-relief-draw / "
+                             f"--index-press-noise: {e}") from None
     match_cfg = match_config_from(a.match_set)  # refused here, before anything is indexed
     rig = build_rig(cfg)
     if segmenter is None:  # only reachable on the simulated rig
@@ -292,6 +298,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         times["stage1_index"] = time.perf_counter() - t
         index_info = {"mm_per_px": icfg.mm_per_px, "mask_noise_mm": icfg.mask_noise_mm,
                       "relief_draw": icfg.relief_draw,
+                      "press_pose_noise": {"mm": (icfg.presses or FacePressConfig()).pose_noise_mm,
+                                           "deg": (icfg.presses or FacePressConfig()).pose_noise_deg},
                       "intact_rim": "pressed" if icfg.presses_intact() else "as imaged", **index_summary(indexed),
                       "pose": "indexing station: each piece face up as in the intact object, seeded yaw "
                               f"(seed [{a.seed}, 7]); stage 2's scatter is the rendered scene's layout"}
@@ -656,6 +664,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         "outline and go into the face store (reassembly.press_stitching; off: no placement gain "
                         "measured on the tuning seeds)")
     p.add_argument("--index-mm-per-px", type=float, default=0.25, help="scale of the index stage's images")
+    p.add_argument("--index-press-noise", type=float, nargs=2, default=None, metavar=("MM", "DEG"),
+                   help="the simulated index presses' pose error (sd; default 0.3 mm 1.0 deg): a sensitivity of the "
+                        "figures to the rig's precision; the outline fusion weighs the presses by it")
     p.add_argument("--index-relief-draw", type=int, default=0,
                    help="another draw of the simulated fracture faces' relief (0: the scene's own), to measure "
                         "how much a figure owes to one draw")

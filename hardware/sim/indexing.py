@@ -76,12 +76,18 @@ class IndexConfig:
         """The index image's outline error: its mask noise, at least half a pixel."""
         return max(self.mask_noise_mm, 0.5 * self.mm_per_px)
 
+    @property
+    def touch_sigma_mm(self) -> float:
+        """A press's outline error as the fusion weighs it: the press model's pose error (0.3 mm by default,
+        ``TouchOutlineConfig.touch_sigma_mm``), at least the gel's own 0.05 mm."""
+        from simworld.face_presses import FacePressConfig
+
+        return max(float((self.presses or FacePressConfig()).pose_noise_mm), 0.05)
+
     def presses_intact(self) -> bool:
         """Whether the intact outline is pressed (``press_intact`` resolved)."""
-        from reassembly.touch_outline import TouchOutlineConfig
-
         if self.press_intact == "auto":
-            return self.vision_sigma_mm > TouchOutlineConfig().touch_sigma_mm
+            return self.vision_sigma_mm > self.touch_sigma_mm
         return self.press_intact in (True, "press")
 
 
@@ -213,7 +219,7 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
         sigma = np.full(len(contour), vision_sigma)
         if cfg.fuse_touch:  # the outline redrawn where the presses touched it (touch_outline.py)
             fused = np.ones_like(broken) if press_rim else broken
-            tcfg = TouchOutlineConfig(vision_sigma_mm=vision_sigma)
+            tcfg = TouchOutlineConfig(vision_sigma_mm=vision_sigma, touch_sigma_mm=cfg.touch_sigma_mm)
             used = patches + rim_patches
             if cfg.stitch_presses and used:
                 from reassembly.press_stitching import stitch_presses

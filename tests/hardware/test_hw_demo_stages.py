@@ -104,6 +104,7 @@ def test_noisy_oracle_masks_move_the_boundary_only(toy_dataset: Path) -> None:
     (["--mask-noise-mm", "0.75", "--index-mm-per-px", "0"], "IndexConfig.mm_per_px"),
     (["--match-set", "nope=1"], "--match-set: 'nope=1' is not FIELD=VALUE"),
     (["--match-set", "face_weight=2"], "MatchConfig.face_weight: must lie in [0, 1]"),
+    (["--index-press-noise", "-0.1", "1"], "FacePressConfig.pose_noise_mm"),
 ])
 def test_demo_refuses_bad_noise_and_scale(toy_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
                                           args: list[str], msg: str) -> None:
@@ -141,3 +142,17 @@ def test_fracture_face_relief_belongs_to_the_scene_not_to_its_folder(toy_dataset
     assert old[0] != old[1]
     with pytest.raises(ValueError, match="IndexConfig.relief_draw"):
         IndexConfig(relief_draw=-1)
+
+
+def test_the_press_pose_error_is_the_sims_and_the_fusions() -> None:
+    """--index-press-noise sets the simulated presses' pose error, and the outline fusion weighs the presses by
+    the same figure (the default is the press model's 0.3 mm, as before); the rim is pressed only while the
+    index image is worse than a press."""
+    from hardware.sim.indexing import IndexConfig
+    from simworld.face_presses import FacePressConfig
+
+    assert IndexConfig().touch_sigma_mm == pytest.approx(0.3)
+    fine = IndexConfig(mask_noise_mm=0.2, presses=FacePressConfig(pose_noise_mm=0.1, pose_noise_deg=0.3))
+    assert fine.touch_sigma_mm == pytest.approx(0.1) and fine.presses_intact()
+    assert not IndexConfig(mask_noise_mm=0.2).presses_intact()
+    assert IndexConfig(presses=FacePressConfig(pose_noise_mm=0.0)).touch_sigma_mm == pytest.approx(0.05)
