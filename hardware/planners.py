@@ -121,7 +121,11 @@ def stored_match_config() -> Any:
     """The MatchConfig the stored-data planner matches record pairs with (``StoredDataPlanner.match_config``)."""
     from reassembly.matching.config import MatchConfig
 
-    return MatchConfig(face_refine_by_misfit=True)
+    # face_turned_away_min_touched: a pose that brings pressed faces together with none of them facing gets
+    # face score 0. Screened by re-planning the demo tuning runs (benchmarks/replan_demo_runs.py, session 15):
+    # clean pair AUC 0.965 -> 0.978 (seeds 100-109) and 0.923 -> 0.938 (fresh seeds 110-119), noisy unchanged,
+    # the same pieces placed within 1 mm / 2 deg in the record frame (0.3 and 0.6 alike on 100-109).
+    return MatchConfig(face_refine_by_misfit=True, face_turned_away_min_touched=0.3)
 
 
 @dataclass
