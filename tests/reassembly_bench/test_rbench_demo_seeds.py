@@ -3,24 +3,11 @@
 The demo itself is replaced by a fake that writes a report (a real run is ~45 s; tests/hardware runs it)."""
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
-
-
-def _load():
-    sys.path.insert(0, str(BENCH))
-    sys.modules.pop("common", None)  # re-read TRANSFRAG_BENCH_RESULTS
-    spec = importlib.util.spec_from_file_location("bench_demo_seeds", BENCH / "bench_demo_seeds.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _report(within: int, expected: int, mates: list[float], strangers: list[float]) -> dict:
@@ -31,16 +18,16 @@ def _report(within: int, expected: int, mates: list[float], strangers: list[floa
             "alignment": {"median_rms_mm": 0.1 * expected}, "pairs": {"per_pair": pairs}}
 
 
-def test_seed_lists_parse_and_bad_ones_name_the_option() -> None:
-    ex = _load()
+def test_seed_lists_parse_and_bad_ones_name_the_option(bench_module) -> None:
+    ex = bench_module("bench_demo_seeds")
     assert ex.parse_seeds("0-2,7,1") == [0, 1, 2, 7]
     for bad in ("x", "4-2", ""):
         with pytest.raises(SystemExit, match="--seeds"):
             ex.parse_seeds(bad)
 
 
-def test_pooled_shares_and_a_seed_cluster_interval() -> None:
-    ex = _load()
+def test_pooled_shares_and_a_seed_cluster_interval(bench_module) -> None:
+    ex = bench_module("bench_demo_seeds")
     rows = {0: ex.seed_row(_report(3, 3, [0.9, 0.8], [0.2])), 1: ex.seed_row(_report(0, 4, [0.7], [0.3, 0.1])),
             2: ex.seed_row(_report(2, 2, [0.6], [0.4]))}
     out = ex.summarise(rows, np.random.default_rng(0))
@@ -69,8 +56,8 @@ def _fake_demo(calls: list[list[str]]):
     return run
 
 
-def test_runs_resume_and_rerun_when_their_arguments_change(tmp_path: Path, monkeypatch) -> None:
-    ex = _load()
+def test_runs_resume_and_rerun_when_their_arguments_change(tmp_path: Path, monkeypatch, bench_module) -> None:
+    ex = bench_module("bench_demo_seeds")
     calls: list[list[str]] = []
     monkeypatch.setattr(ex, "_demo", _fake_demo(calls))
     ex.run_one(tmp_path, "a", 3, "noisy", [])
@@ -87,9 +74,9 @@ def test_runs_resume_and_rerun_when_their_arguments_change(tmp_path: Path, monke
     assert len(calls) == 4 and not (run / "rig").exists()  # redone in a fresh folder
 
 
-def test_main_writes_the_figures_per_mode_and_the_contact_sheet(tmp_path: Path, monkeypatch) -> None:
+def test_main_writes_the_figures_per_mode_and_the_contact_sheet(tmp_path: Path, monkeypatch, bench_module) -> None:
     monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path / "results"))
-    ex = _load()
+    ex = bench_module("bench_demo_seeds")
     calls: list[list[str]] = []
     monkeypatch.setattr(ex, "_demo", _fake_demo(calls))
     assert ex.main(["--seeds", "0-2", "--work", str(tmp_path / "w"), "--name", "t"]) == 0
@@ -103,9 +90,9 @@ def test_main_writes_the_figures_per_mode_and_the_contact_sheet(tmp_path: Path, 
     assert (tmp_path / "results" / "t.png").is_file()  # blank tiles: the fake writes no report picture
 
 
-def test_pooling_two_draws_keeps_each_seed_one_cluster(tmp_path: Path, monkeypatch) -> None:
+def test_pooling_two_draws_keeps_each_seed_one_cluster(tmp_path: Path, monkeypatch, bench_module) -> None:
     monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path / "results"))
-    ex = _load()
+    ex = bench_module("bench_demo_seeds")
     monkeypatch.setattr(ex, "_demo", _fake_demo([]))
     w = str(tmp_path / "w")
     assert ex.main(["--seeds", "0-2", "--work", w, "--name", "d0", "--modes", "clean"]) == 0

@@ -2,24 +2,11 @@
 report with the same matcher, moves with another, and refuses folders that hold no runs."""
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
-
-
-def _load():
-    sys.path.insert(0, str(BENCH))
-    sys.modules.pop("common", None)  # re-read TRANSFRAG_BENCH_RESULTS
-    spec = importlib.util.spec_from_file_location("replan_demo_runs", BENCH / "replan_demo_runs.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture(scope="module")
@@ -37,9 +24,9 @@ def toy_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.slow
 def test_replan_reproduces_the_run_and_moves_with_the_matcher(toy_run: Path, tmp_path: Path,
-                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+                                                             monkeypatch: pytest.MonkeyPatch, bench_module) -> None:
     monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path))
-    rp = _load()
+    rp = bench_module("replan_demo_runs")
     assert rp.main([str(toy_run), "--name", "same", "--modes", "clean"]) == 0
     same = json.loads((tmp_path / "same.json").read_text())["figures"]["modes"]["clean"]
     report = json.loads((toy_run / "clean" / "s0" / "report.json").read_text())
