@@ -298,8 +298,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         times["stage1_index"] = time.perf_counter() - t
         index_info = {"mm_per_px": icfg.mm_per_px, "mask_noise_mm": icfg.mask_noise_mm,
                       "relief_draw": icfg.relief_draw,
-                      "press_pose_noise": {"mm": (icfg.presses or FacePressConfig()).pose_noise_mm,
-                                           "deg": (icfg.presses or FacePressConfig()).pose_noise_deg},
+                      "press_pose_noise": {"mm": icfg.press_model.pose_noise_mm,
+                                           "deg": icfg.press_model.pose_noise_deg},
                       "intact_rim": "pressed" if icfg.presses_intact() else "as imaged", **index_summary(indexed),
                       "pose": "indexing station: each piece face up as in the intact object, seeded yaw "
                               f"(seed [{a.seed}, 7]); stage 2's scatter is the rendered scene's layout"}

@@ -209,7 +209,7 @@ class StoredDataPlanner:
         taken before the sampling grasp) the piece is moved by that grasp's centring first, then by the
         sampling grasp's; its touches are carried through the second centring and fitted with the others."""
         from hardware.touch_alignment import refine_with_touches
-        from reassembly.geometry import apply_transform, invert_transform
+        from reassembly.geometry import apply_transform, invert_transform, make_transform
         from reassembly.icp import icp_2d
 
         c = next(c for c in ident["candidates"] if c["id"] == ident["id"])
@@ -224,9 +224,9 @@ class StoredDataPlanner:
         if locate is not None:  # the locating grasp came first and centred the piece between its pads
             locate_shift = centring_shift_mm(apply_transform(before, record_mm), np.asarray(locate["pose"]),
                                              PAD_HALF_WIDTH_MM)
-            before = _translation(locate_shift) @ before
+            before = make_transform(0.0, *locate_shift) @ before
         shift = centring_shift_mm(apply_transform(before, record_mm), pose, PAD_HALF_WIDTH_MM)
-        lying = _translation(shift) @ before  # record -> table, as the piece lies after the sampling grasp
+        lying = make_transform(0.0, *shift) @ before  # record -> table, as the piece lies after the sampling grasp
         refined = None
         if touches and self.touch_align is not None:
             pts = [np.asarray(t["points_mm"], dtype=float) for t in touches if t.get("points_mm")]
@@ -337,10 +337,3 @@ class StoredDataPlanner:
                                        "face": None if m.scores.face is None else float(m.scores.face),
                                        "transform": np.round(m.transform, 6).tolist()}
                           for (a, b), m in sorted(pairs.items())}}
-
-
-def _translation(t: np.ndarray) -> np.ndarray:
-    """The 3x3 map that moves table mm by ``t``."""
-    M = np.eye(3)
-    M[:2, 2] = t
-    return M

@@ -77,12 +77,17 @@ class IndexConfig:
         return max(self.mask_noise_mm, 0.5 * self.mm_per_px)
 
     @property
+    def press_model(self) -> Any:
+        """``presses`` resolved: the simworld.face_presses.FacePressConfig the stage presses with."""
+        from simworld.face_presses import FacePressConfig
+
+        return self.presses or FacePressConfig()
+
+    @property
     def touch_sigma_mm(self) -> float:
         """A press's outline error as the fusion weighs it: the press model's pose error (0.3 mm by default,
         ``TouchOutlineConfig.touch_sigma_mm``), at least the gel's own 0.05 mm."""
-        from simworld.face_presses import FacePressConfig
-
-        return max(float((self.presses or FacePressConfig()).pose_noise_mm), 0.05)
+        return max(float(self.press_model.pose_noise_mm), 0.05)
 
     def presses_intact(self) -> bool:
         """Whether the intact outline is pressed (``press_intact`` resolved)."""
@@ -189,10 +194,10 @@ def index_scene(scene: SimScene, db_path: str | Path, rng: np.random.Generator,
     from reassembly.face_match import touched_outline
     from reassembly.face_store import EdgeProfile, FaceStore
     from reassembly.touch_outline import TouchOutlineConfig, fuse_touched_edge
-    from simworld.face_presses import FacePressConfig, sample_face_presses
+    from simworld.face_presses import sample_face_presses
 
     cfg = cfg or IndexConfig()
-    presses = cfg.presses or FacePressConfig()
+    presses = cfg.press_model
     press_rim = cfg.presses_intact()
     reliefs: dict[str | None, Any] = {}
     out = []
