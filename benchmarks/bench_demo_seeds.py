@@ -84,6 +84,9 @@ def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict
     seeds = sorted(rows)
     placed = {s: (rows[s]["within"], rows[s]["expected"]) for s in seeds}
     matched = {s: (rows[s]["matching_within"], rows[s]["placeable"]) for s in seeds}
+    # Placed within the tolerance against the pieces anyone could place: a piece none of whose mates is on
+    # the table (the generator drops pieces under its 20 mm minimum) is in "expected" but has no mate.
+    of_placeable = {s: (min(rows[s]["within"], rows[s]["placeable"]), rows[s]["placeable"]) for s in seeds}
     w, n = sum(v[0] for v in placed.values()), sum(v[1] for v in placed.values())
     mw, mn = sum(v[0] for v in matched.values()), sum(v[1] for v in matched.values())
     al = [rows[s]["alignment_median_rms_mm"] for s in seeds if rows[s]["alignment_median_rms_mm"] is not None]
@@ -91,6 +94,10 @@ def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict
     neg = [(s, v) for s in seeds for v in rows[s]["strangers"]]
     return {
         "placed": f"{w} of {n}", "placed_share": w / n if n else None, "placed_ci95": bootstrap_share(placed, rng),
+        "placed_of_placeable": f"{sum(v[0] for v in of_placeable.values())} of {mn}",
+        "placed_of_placeable_share": sum(v[0] for v in of_placeable.values()) / mn if mn else None,
+        # its own stream (spawned: the other intervals' draws, and so the earlier results, stay as they were)
+        "placed_of_placeable_ci95": bootstrap_share(of_placeable, np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])),
         "matching_alone": f"{mw} of {mn}", "matching_alone_share": mw / mn if mn else None,
         "matching_alone_ci95": bootstrap_share(matched, rng),
         "alignment_median_rms_mm_per_seed": {"median": float(np.median(al)) if al else None,
@@ -207,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     out = write_result(a.name, figures)
     for m in a.modes:
         f = figures["modes"][m]
-        print(f"{m}: placed {f['placed']} CI95 {f['placed_ci95']}; matching alone {f['matching_alone']} "
+        print(f"{m}: placed {f['placed']} CI95 {f['placed_ci95']} ({f['placed_of_placeable']} placeable); "
+              f"matching alone {f['matching_alone']} "
               f"CI95 {f['matching_alone_ci95']}; per seed "
               + ", ".join(f"{s}: {r['within']}/{r['expected']}" for s, r in f["per_seed"].items()))
     print(f"wrote {out}")
