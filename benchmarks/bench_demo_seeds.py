@@ -87,6 +87,7 @@ def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict
     # Placed within the tolerance against the pieces anyone could place: a piece none of whose mates is on
     # the table (the generator drops pieces under its 20 mm minimum) is in "expected" but has no mate.
     of_placeable = {s: (min(rows[s]["within"], rows[s]["placeable"]), rows[s]["placeable"]) for s in seeds}
+    own_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
     w, n = sum(v[0] for v in placed.values()), sum(v[1] for v in placed.values())
     mw, mn = sum(v[0] for v in matched.values()), sum(v[1] for v in matched.values())
     al = [rows[s]["alignment_median_rms_mm"] for s in seeds if rows[s]["alignment_median_rms_mm"] is not None]
@@ -97,7 +98,7 @@ def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict
         "placed_of_placeable": f"{sum(v[0] for v in of_placeable.values())} of {mn}",
         "placed_of_placeable_share": sum(v[0] for v in of_placeable.values()) / mn if mn else None,
         # its own stream (spawned: the other intervals' draws, and so the earlier results, stay as they were)
-        "placed_of_placeable_ci95": bootstrap_share(of_placeable, np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])),
+        "placed_of_placeable_ci95": bootstrap_share(of_placeable, own_rng),
         "matching_alone": f"{mw} of {mn}", "matching_alone_share": mw / mn if mn else None,
         "matching_alone_ci95": bootstrap_share(matched, rng),
         "alignment_median_rms_mm_per_seed": {"median": float(np.median(al)) if al else None,

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -141,6 +142,51 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dic
         "pairs": rows,
         "false_pair_terms": false_terms,
     }, plan, best
+
+
+@dataclass
+class BuiltObject:
+    """One benchmark object as every run sees it: the fragments, their presses, fused contours, broken-outline
+    labels and side-press face patches (None without the faces run)."""
+
+    obj: SimObject
+    profiles: dict
+    fused: dict
+    fused_use: dict
+    faces: dict | None
+    cover: dict
+    t_tactile: float
+    t_faces: float
+
+
+def build_object(name: str, kind: str, material: str, seed: int, k: int, mm_per_px: float,
+                 pieces: tuple[int, int], sampling: TactileSampling,
+                 face_cfg: FacePressConfig | None) -> BuiltObject:
+    """Object ``k`` of a run with ``seed``, from its own streams (also for diagnostics that rebuild it)."""
+    rng = np.random.default_rng([seed, k])  # one stream per object: results do not shift with --quick
+    obj = break_object(name, kind, material, rng, "complete", mm_per_px, pieces)
+    t0 = time.perf_counter()
+    profiles = {f.id: sample_edge_profiles(f, rng, sampling) for f in obj.fragments}
+    fused = {f.id: fused_contour(f, profiles[f.id]) for f in obj.fragments}
+    t_tactile = time.perf_counter() - t0
+    faces, t_faces, cover = None, 0.0, {}
+    if face_cfg is not None:
+        t0 = time.perf_counter()
+        frng = np.random.default_rng([seed, k, 7])  # its own stream: the other runs are unchanged by it
+        faces = {f.id: sample_face_presses(f, frng, face_cfg, report=cover.setdefault(f.id, {}))
+                 for f in obj.fragments}
+        t_faces = time.perf_counter() - t0
+    # Ground-truth broken-outline labels on the fused contour too (as for the vision-only baseline):
+    # the matcher needs the whole broken outline, of which the presses touch only part.
+    fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm) for f in obj.fragments}
+    return BuiltObject(obj, profiles, fused, fused_use, faces, cover, t_tactile, t_faces)
+
+
+def object_name(k: int, kinds: list[str]) -> tuple[str, str, str]:
+    """(name, material, kind) of object ``k``: materials cycle, kinds change every len(MATERIALS) objects."""
+    material, kind = MATERIALS[k % len(MATERIALS)], kinds[(k // len(MATERIALS)) % len(kinds)]
+    name = f"{material}_{kind}" if k < len(MATERIALS) * len(kinds) else f"{material}_{kind}_{k}"
+    return name, material, kind
 
 
 def _run_blocks(entry: dict) -> list[dict]:
@@ -299,8 +345,7 @@ def main(argv: list[str] | None = None) -> int:
     per_object, tiles = {}, []
     t_start = time.perf_counter()
     for k in range(n_obj):
-        material, kind = MATERIALS[k % len(MATERIALS)], kinds[(k // len(MATERIALS)) % len(kinds)]
-        name = f"{material}_{kind}" if k < len(MATERIALS) * len(kinds) else f"{material}_{kind}_{k}"
+        name, material, kind = object_name(k, kinds)
         if shard is not None and k % shard[1] != shard[0]:
             continue
         done = parts.load(k)
@@ -313,24 +358,11 @@ def main(argv: list[str] | None = None) -> int:
                 tiles.append(tile)
             print(f"[{k + 1}/{n_obj}] {name}: resumed", flush=True)
             continue
-        rng = np.random.default_rng([args.seed, k])  # one stream per object: results do not shift with --quick
-        obj = break_object(name, kind, material, rng, "complete", args.mm_per_px, pieces)
-        t0 = time.perf_counter()
-        profiles = {f.id: sample_edge_profiles(f, rng, sampling) for f in obj.fragments}
-        fused = {f.id: fused_contour(f, profiles[f.id]) for f in obj.fragments}
-        t_tactile = time.perf_counter() - t0
-        faces, t_faces = None, 0.0
-        if "visual_tactile_faces" in wanted:
-            t0 = time.perf_counter()
-            frng = np.random.default_rng([args.seed, k, 7])  # its own stream: the other runs are unchanged by it
-            cover: dict = {}
-            faces = {f.id: sample_face_presses(f, frng, face_cfg, report=cover.setdefault(f.id, {}))
-                     for f in obj.fragments}
-            t_faces = time.perf_counter() - t0
+        built = build_object(name, kind, material, args.seed, k, args.mm_per_px, pieces, sampling,
+                             face_cfg if "visual_tactile_faces" in wanted else None)
+        obj, profiles, fused, fused_use, faces = built.obj, built.profiles, built.fused, built.fused_use, built.faces
+        t_tactile, t_faces, cover = built.t_tactile, built.t_faces, built.cover
         vis = {f.id: vision_contour(f) for f in obj.fragments}
-        # Ground-truth broken-outline labels on the fused contour too (as for the vision-only baseline):
-        # the matcher needs the whole broken outline, of which the presses touch only part.
-        fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm) for f in obj.fragments}
         res_by_run: dict = {}
         plan = best = None
         if "visual_tactile" in wanted:
