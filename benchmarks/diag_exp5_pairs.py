@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_exp5_complete import MATE_MM, ROT_TOL, TRANS_TOL, build_object, object_name  # noqa: E402
 from common import write_result  # noqa: E402
 
+from reassembly.face_match import touched_outline  # noqa: E402
 from reassembly.icp import icp_2d  # noqa: E402
 from reassembly.matching.config import MatchConfig  # noqa: E402
 from reassembly.matching.edgeset import edge_set_from_contour  # noqa: E402
@@ -63,12 +64,33 @@ def diagnose_pair(fa, fb, frag_a, frag_b, use_a, use_b, patches_a, patches_b, cf
     Gr = res.transform if res.n_inliers >= 3 else G
     rg, tg = pose_error(Gr, G, frag_b)
     found, truth = _keys(A, B, m.transform, ev, cfg), _keys(A, B, Gr, ev, cfg)
+    fs = ev.score(G)  # the faces at the exact truth: did both sides press the shared wall where they meet?
+    wall = _shared_wall(frag_a, frag_b, G)
+    touched = [float(touched_outline(w, pt).mean()) if len(w) else 0.0
+               for w, pt in ((wall[0], patches_a), (wall[1], patches_b))]
     return {"rot_err_deg": float(r), "trans_err_mm": float(t), "correct": bool(r <= ROT_TOL and t <= TRANS_TOL),
             "accepted": bool(m.accepted), "method": m.method, "found": found, "truth_refined": truth,
             "truth_refined_err": [float(rg), float(tg)],
             "miss": None if (r <= ROT_TOL and t <= TRANS_TOL) else
             ("search" if truth["key"] > found["key"] else "score"),
-            "patches": [len(patches_a), len(patches_b)]}
+            "patches": [len(patches_a), len(patches_b)],
+            "faces_at_truth": {"score": None if not np.isfinite(fs.score) else float(fs.score), "pairs": fs.n_pairs,
+                               "overlap_mm2": float(fs.overlap_mm2)},
+            # the share of the shared wall (as each fragment's outline has it) within 0.5 mm of a pressed column
+            "wall_touched_share": touched}
+
+
+def _shared_wall(frag_a, frag_b, G: np.ndarray, tol_mm: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The points of A's and of B's outline (own frames) that lie within ``tol_mm`` of the other at the truth."""
+    from scipy.spatial import cKDTree
+
+    from reassembly.geometry import apply_transform, invert_transform
+
+    ca, cb = frag_a.contour_mm(0.5), frag_b.contour_mm(0.5)
+    cb_in_a = apply_transform(G, cb)
+    da, _ = cKDTree(cb_in_a).query(ca)
+    db, _ = cKDTree(apply_transform(invert_transform(G), ca)).query(cb)
+    return ca[da <= tol_mm], cb[db <= tol_mm]
 
 
 def main(argv: list[str] | None = None) -> int:
