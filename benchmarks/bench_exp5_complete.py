@@ -43,6 +43,7 @@ from core.cli import ArgumentParser, report  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
 from reassembly.assembly import assembly_errors, compute_pair_matches, plan_assembly  # noqa: E402
 from reassembly.assembly_render import render_assembly  # noqa: E402
+from reassembly.matching.config import MatchConfig, with_overrides  # noqa: E402
 from simworld.face_presses import FacePressConfig, sample_face_presses  # noqa: E402
 from simworld.scenes import (  # noqa: E402
     MATE_MIN_SHARED_MM,
@@ -98,11 +99,13 @@ def _terms(m) -> dict:
     return {k: (0.0 if not m.accepted else v) for k, v in vals.items()}
 
 
-def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dict | None = None) -> dict:
-    """Pairwise scores on true neighbours, transform errors, and the assembly's placement errors."""
+def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dict | None = None,
+                    config: MatchConfig | None = None) -> dict:
+    """Pairwise scores on true neighbours, transform errors, and the assembly's placement errors.
+    ``config``: the matcher's settings (default: the library's)."""
     frags = {f.id: f for f in obj.fragments}
     t0 = time.perf_counter()
-    pairs = compute_pair_matches(contours, None, None, use, faces)
+    pairs = compute_pair_matches(contours, None, config, use, faces)
     pair_s = (time.perf_counter() - t0) / max(len(pairs), 1)
     shared = shared_outline_mm(obj.fragments)
     rows, false_totals, false_terms = [], [], []
@@ -218,7 +221,8 @@ def _label_resumed(entry: dict, obj: SimObject) -> None:
 
 
 def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.random.Generator,
-                  faces: dict | None = None, wanted: list[str] | tuple[str, ...] = ALL_RUNS) -> dict:
+                  faces: dict | None = None, wanted: list[str] | tuple[str, ...] = ALL_RUNS,
+                  config: MatchConfig | None = None) -> dict:
     """The runs again with segmentation-like visual masks; the presses (and their pose errors) are kept."""
     from dataclasses import replace
 
@@ -235,7 +239,7 @@ def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.rando
     for run, contours, use, fc in runs:
         if run not in wanted:
             continue
-        res, _, _ = evaluate_object(obj, contours, use, fc)  # ground truth (neighbours, poses) from the clean object
+        res, _, _ = evaluate_object(obj, contours, use, fc, config)  # truth (neighbours, poses): the clean object
         out[run] = {k: v for k, v in res.items() if k not in ("placement_errors",)}
     return out
 
@@ -307,10 +311,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shard", default=None, metavar="I/N",
                     help="compute only objects k with k %% N == I into the checkpoints and stop; a run without "
                          "--shard then takes every checkpoint and writes the result (parallel runs on one machine)")
+    ap.add_argument("--match-set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a MatchConfig setting for every run (repeatable; part of the checkpoints' settings)")
     ap.add_argument("--trust-checkpoints", action="store_true",
                     help="take checkpoints written by other code (their source fingerprint is not compared): "
                          "for merging shards that were started before an unrelated edit")
     args = ap.parse_args(argv)
+    try:
+        match_cfg = with_overrides(MatchConfig(), args.match_set) if args.match_set else None
+    except ValueError as e:
+        return report(f"--match-set: {e}")
     shard = None
     if args.shard is not None:
         try:
@@ -339,7 +349,12 @@ def main(argv: list[str] | None = None) -> int:
     # An object's result depends on its own stream [seed, k], not on how many objects the run has: the
     # checkpoints of a 30-object run serve a 40-object one with the same settings (hence one folder per seed).
     parts_name = "exp5_complete_quick" if args.quick else f"exp5_complete_seed{args.seed}"
-    settings = {k: v for k, v in vars(args).items() if k not in ("out", "shard", "objects", "trust_checkpoints")}
+    if args.match_set:  # a screened setting: its own result file and checkpoints
+        tag = "_" + "_".join(x.replace("=", "-") for x in args.match_set)
+        run_name, parts_name = run_name + tag, parts_name + tag
+    # (an empty --match-set stays out of the settings: checkpoints written before the option still serve)
+    settings = {k: v for k, v in vars(args).items()
+                if k not in ("out", "shard", "objects", "trust_checkpoints") and not (k == "match_set" and not v)}
     settings["code"] = source_fingerprint("core", "datagen", "reassembly", "simworld", Path(__file__))
     parts = ObjectParts(args.out / f".{parts_name}.parts", settings, ("code",) if args.trust_checkpoints else ())
     per_object, tiles = {}, []
@@ -366,18 +381,18 @@ def main(argv: list[str] | None = None) -> int:
         res_by_run: dict = {}
         plan = best = None
         if "visual_tactile" in wanted:
-            res_by_run["visual_tactile"], plan, best = evaluate_object(obj, fused, fused_use)
+            res_by_run["visual_tactile"], plan, best = evaluate_object(obj, fused, fused_use, None, match_cfg)
         if "vision_only" in wanted:
             res_by_run["vision_only"], plan_v, best_v = evaluate_object(
-                obj, {i: v[0] for i, v in vis.items()}, {i: v[1] for i, v in vis.items()})
+                obj, {i: v[0] for i, v in vis.items()}, {i: v[1] for i, v in vis.items()}, None, match_cfg)
             plan, best = (plan, best) if plan is not None else (plan_v, best_v)
         if faces is not None and "visual_tactile_faces" in wanted:
-            res_by_run["visual_tactile_faces"], plan, best = evaluate_object(obj, fused, fused_use, faces)
+            res_by_run["visual_tactile_faces"], plan, best = evaluate_object(obj, fused, fused_use, faces, match_cfg)
             # the picture shows the run with every cue
         degraded = None
         if args.mask_noise_mm > 0:
             degraded = degraded_pass(obj, profiles, args.mask_noise_mm / args.mm_per_px,
-                                     np.random.default_rng([args.seed, k, 99]), faces, wanted)
+                                     np.random.default_rng([args.seed, k, 99]), faces, wanted, match_cfg)
         n_prof = sum(len(p) for p in profiles.values())
         accepted = sum(a.accepted for c in fused.values() for a in c.alignments)
         per_object[name] = {
@@ -436,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
             summary["degraded_masks"][run].update(_auc_summary(rows))
     figures = {
         "seed": args.seed, "mask_noise_mm": args.mask_noise_mm, "quick": args.quick, "mm_per_px": args.mm_per_px,
-        "objects": n_obj, "kinds": kinds,
+        "objects": n_obj, "kinds": kinds, "match_set": args.match_set,
         "tolerance": {"rot_deg": ROT_TOL, "trans_mm": TRANS_TOL},
         "tactile_sampling": {k: v for k, v in vars(sampling).items() if k != "sim"},
         "side_presses": None if "visual_tactile_faces" not in wanted else {**{k: v for k, v in vars(face_cfg).items()

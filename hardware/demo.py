@@ -590,33 +590,11 @@ def match_config_from(items: Sequence[str]) -> Any:
     """``--match-set FIELD=VALUE`` items over the stored-data planner's MatchConfig
     (``planners.stored_match_config``); a field MatchConfig lacks, or a value of the wrong kind, is one line
     naming it."""
-    from dataclasses import fields, replace
-
     from hardware.planners import stored_match_config
-    from reassembly.matching.config import MatchConfig
+    from reassembly.matching.config import with_overrides
 
-    cfg, kw = stored_match_config(), {}
-    if not items:
-        return cfg
-    known = {f.name: f for f in fields(MatchConfig)}
-    for item in items:
-        name, sep, text = item.partition("=")
-        if not sep or name not in known:
-            raise RigConfigError(f"--match-set: {item!r} is not FIELD=VALUE with a MatchConfig field")
-        cur = getattr(cfg, name)
-        try:
-            if isinstance(cur, bool):
-                if text.lower() not in ("true", "false"):
-                    raise ValueError(text)
-                kw[name] = text.lower() == "true"
-            elif isinstance(cur, int | float):
-                kw[name] = type(cur)(text)
-            else:
-                raise ValueError(text)
-        except ValueError:
-            raise RigConfigError(f"--match-set: {name} takes a {type(cur).__name__}, got {text!r}") from None
     try:
-        return replace(cfg, **kw)
+        return with_overrides(stored_match_config(), items)
     except ValueError as e:
         raise RigConfigError(f"--match-set: {e}") from None
 

@@ -1,7 +1,8 @@
 """Configuration of pairwise contour matching (weights, sigmas, search parameters)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields, replace
 
 from reassembly import _validate as v
 
@@ -135,3 +136,27 @@ class MatchConfig:
                        "line_top")
         if self.window_points < 3:
             v.fail(self, "window_points", "must be >= 3", self.window_points)
+
+
+def with_overrides(base: MatchConfig, items: Sequence[str]) -> MatchConfig:
+    """``base`` with ``FIELD=VALUE`` items applied (command-line overrides for screening a setting). A field
+    MatchConfig lacks, a value of the wrong kind, or one the config refuses raises ValueError in one line."""
+    known = {f.name for f in fields(MatchConfig)}
+    kw: dict = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in known:
+            raise ValueError(f"{item!r} is not FIELD=VALUE with a MatchConfig field")
+        cur = getattr(base, name)
+        try:
+            if isinstance(cur, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError(text)
+                kw[name] = text.lower() == "true"
+            elif isinstance(cur, int | float):
+                kw[name] = type(cur)(text)
+            else:
+                raise ValueError(text)
+        except ValueError:
+            raise ValueError(f"{name} takes a {type(cur).__name__}, got {text!r}") from None
+    return replace(base, **kw)
