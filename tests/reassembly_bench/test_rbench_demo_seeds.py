@@ -107,3 +107,20 @@ def test_pooling_two_draws_keeps_each_seed_one_cluster(tmp_path: Path, monkeypat
     assert c["pairs"] == {"mates": 6, "strangers": 6}
     with pytest.raises(SystemExit, match="noisy"):
         ex.main(["--pool", "d0", "--name", "x"])  # d0 ran clean only
+
+
+def test_placeable_share_counts_only_pieces_with_a_mate_and_leaves_the_other_intervals_alone(bench_module) -> None:
+    ex = bench_module("bench_demo_seeds")
+    reps = [_report(3, 4, [0.9], [0.2]), _report(1, 3, [0.7], [0.3]), _report(2, 2, [0.6], [0.4])]
+    reps[0]["matching_in_index_frame"]["placeable"] = 3  # one piece of seed 0 has no mate on the table
+    reps[1]["matching_in_index_frame"]["placeable"] = 2
+    rows = {s: ex.seed_row(r) for s, r in enumerate(reps)}
+    out = ex.summarise(rows, np.random.default_rng(0))
+    assert out["placed"] == "6 of 9" and out["placed_of_placeable"] == "6 of 7"
+    assert out["placed_of_placeable_share"] == pytest.approx(6 / 7)
+    lo, hi = out["placed_of_placeable_ci95"]
+    assert lo <= 6 / 7 <= hi <= 1.0
+    # Its own stream: the placed interval is what the same generator gave before the share existed.
+    rng = np.random.default_rng(0)
+    placed = {s: (rows[s]["within"], rows[s]["expected"]) for s in rows}
+    assert out["placed_ci95"] == ex.bootstrap_share(placed, rng)
