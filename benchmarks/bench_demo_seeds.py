@@ -90,13 +90,13 @@ def summarise(rows: dict[int, dict[str, Any]], rng: np.random.Generator) -> dict
     own_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
     w, n = sum(v[0] for v in placed.values()), sum(v[1] for v in placed.values())
     mw, mn = sum(v[0] for v in matched.values()), sum(v[1] for v in matched.values())
+    pw = sum(v[0] for v in of_placeable.values())
     al = [rows[s]["alignment_median_rms_mm"] for s in seeds if rows[s]["alignment_median_rms_mm"] is not None]
     pos = [(s, v) for s in seeds for v in rows[s]["mates"]]
     neg = [(s, v) for s in seeds for v in rows[s]["strangers"]]
     return {
         "placed": f"{w} of {n}", "placed_share": w / n if n else None, "placed_ci95": bootstrap_share(placed, rng),
-        "placed_of_placeable": f"{sum(v[0] for v in of_placeable.values())} of {mn}",
-        "placed_of_placeable_share": sum(v[0] for v in of_placeable.values()) / mn if mn else None,
+        "placed_of_placeable": f"{pw} of {mn}", "placed_of_placeable_share": pw / mn if mn else None,
         # its own stream (spawned: the other intervals' draws, and so the earlier results, stay as they were)
         "placed_of_placeable_ci95": bootstrap_share(of_placeable, own_rng),
         "matching_alone": f"{mw} of {mn}", "matching_alone_share": mw / mn if mn else None,

@@ -220,16 +220,27 @@ def _label_resumed(entry: dict, obj: SimObject) -> None:
             t["shared_mm"] = mm
 
 
+def degraded_fragments(obj: SimObject, noise_px: float, rng: np.random.Generator) -> tuple[list, int]:
+    """The fragments with segmentation-like masks, and the broken-outline label tolerance (px) that goes with
+    them: the noisy outline wanders off the true broken outline."""
+    from dataclasses import replace
+
+    return ([replace(f, mask=degrade_mask(f.mask, rng, noise_px)) for f in obj.fragments],
+            2 + int(np.ceil(2 * noise_px)))
+
+
+def degraded_fused(frags: list, profiles: dict, tol: int) -> tuple[dict, dict]:
+    """Fused contours of the degraded fragments (the same presses) and their broken-outline labels."""
+    fused = {f.id: fused_contour(f, profiles[f.id]) for f in frags}
+    return fused, {f.id: f.fracture_flags(fused[f.id].points_mm, tol) for f in frags}
+
+
 def degraded_pass(obj: SimObject, profiles: dict, noise_px: float, rng: np.random.Generator,
                   faces: dict | None = None, wanted: list[str] | tuple[str, ...] = ALL_RUNS,
                   config: MatchConfig | None = None) -> dict:
     """The runs again with segmentation-like visual masks; the presses (and their pose errors) are kept."""
-    from dataclasses import replace
-
-    frags = [replace(f, mask=degrade_mask(f.mask, rng, noise_px)) for f in obj.fragments]
-    tol = 2 + int(np.ceil(2 * noise_px))  # the noisy outline wanders off the true broken outline
-    fused = {f.id: fused_contour(f, profiles[f.id]) for f in frags}
-    fused_use = {f.id: f.fracture_flags(fused[f.id].points_mm, tol) for f in frags}
+    frags, tol = degraded_fragments(obj, noise_px, rng)
+    fused, fused_use = degraded_fused(frags, profiles, tol)
     vis = {f.id: vision_contour(f)[0] for f in frags}
     vis_use = {f.id: f.fracture_flags(vis[f.id].points_mm, tol) for f in frags}
     out = {}

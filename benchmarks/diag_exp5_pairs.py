@@ -14,13 +14,20 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_exp5_complete import MATE_MM, ROT_TOL, TRANS_TOL, build_object, object_name  # noqa: E402
+from bench_exp5_complete import (  # noqa: E402
+    MATE_MM,
+    ROT_TOL,
+    TRANS_TOL,
+    build_object,
+    degraded_fragments,
+    degraded_fused,
+    object_name,
+)
 from common import write_result  # noqa: E402
 
 from reassembly.face_match import touched_outline  # noqa: E402
@@ -32,14 +39,7 @@ from reassembly.matching.flip import complement_gradients  # noqa: E402
 from reassembly.matching.pairwise import _with_face, match_pair, score_transform  # noqa: E402
 from reassembly.matching.rim import band_coverage, pair_rim  # noqa: E402
 from simworld.face_presses import FacePressConfig  # noqa: E402
-from simworld.scenes import (  # noqa: E402
-    TactileSampling,
-    degrade_mask,
-    fused_contour,
-    gt_pair_transform,
-    pose_error,
-    shared_outline_mm,  # noqa: E402
-)
+from simworld.scenes import TactileSampling, gt_pair_transform, pose_error, shared_outline_mm  # noqa: E402
 
 
 def _keys(A, B, T: np.ndarray, faces: FaceEvidence | None, cfg: MatchConfig) -> dict:
@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--objects", type=int, default=15)
     ap.add_argument("--kinds", default="dish,pane,lid")
     ap.add_argument("--only", default=None, help="comma list of object indices (default: all)")
-    ap.add_argument("--noisy", action="store_true", help="the benchmark's 0.75 mm degraded-mask pass")
+    ap.add_argument("--noisy", action="store_true", help="the benchmark's degraded-mask pass")
+    ap.add_argument("--mask-noise-mm", type=float, default=0.75, help="its boundary noise (the benchmark's default)")
     ap.add_argument("--mm-per-px", type=float, default=0.25)
     ap.add_argument("--name", default=None)
     a = ap.parse_args(argv)
@@ -112,13 +113,10 @@ def main(argv: list[str] | None = None) -> int:
         b = build_object(name, kind, material, a.seed, k, a.mm_per_px, (5, 5), TactileSampling(), FacePressConfig())
         frags = {f.id: f for f in b.obj.fragments}
         fused, use = b.fused, b.fused_use
-        if a.noisy:  # as bench_exp5_complete.degraded_pass builds it
-            rng = np.random.default_rng([a.seed, k, 99])
-            noise_px = 0.75 / a.mm_per_px
-            degraded = [replace(f, mask=degrade_mask(f.mask, rng, noise_px)) for f in b.obj.fragments]
-            tol = 2 + int(np.ceil(2 * noise_px))
-            fused = {f.id: fused_contour(f, b.profiles[f.id]) for f in degraded}
-            use = {f.id: f.fracture_flags(fused[f.id].points_mm, tol) for f in degraded}
+        if a.noisy:  # the benchmark's degraded pass, from its stream [seed, k, 99]
+            degraded, tol = degraded_fragments(b.obj, a.mask_noise_mm / a.mm_per_px,
+                                               np.random.default_rng([a.seed, k, 99]))
+            fused, use = degraded_fused(degraded, b.profiles, tol)
         shared = shared_outline_mm(b.obj.fragments)
         for (ia, ib), mm in sorted(shared.items()):
             if mm < MATE_MM:

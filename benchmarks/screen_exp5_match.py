@@ -35,7 +35,7 @@ from bench_exp5_complete import (  # noqa: E402
     evaluate_object,
     object_name,
 )
-from common import write_result  # noqa: E402
+from common import source_fingerprint, write_result  # noqa: E402
 
 from reassembly.matching.config import MatchConfig, with_overrides  # noqa: E402
 from simworld.face_presses import FacePressConfig  # noqa: E402
@@ -43,27 +43,33 @@ from simworld.scenes import TactileSampling  # noqa: E402
 
 RUN = "visual_tactile_faces"
 ROOT = Path(__file__).resolve().parents[1]
+BENCH = Path(__file__).resolve().parent / "bench_exp5_complete.py"
 
 
-def parse_variant(text: str) -> tuple[str, list[str]]:
-    """``NAME:FIELD=VALUE,FIELD=VALUE`` -> (name, the FIELD=VALUE items), checked against MatchConfig."""
+def parse_variant(text: str) -> tuple[str, list[str], MatchConfig]:
+    """``NAME:FIELD=VALUE,FIELD=VALUE`` -> (name, the FIELD=VALUE items, the library MatchConfig with them)."""
     name, sep, body = text.partition(":")
     if not sep or not name:
         raise SystemExit(f"error: --variant: expected NAME:FIELD=VALUE[,FIELD=VALUE], got {text!r}")
     items = [x for x in body.split(",") if x]
     try:
-        with_overrides(MatchConfig(), items)
+        return name, items, with_overrides(MatchConfig(), items)
     except ValueError as e:
         raise SystemExit(f"error: --variant {name}: {e}") from None
-    return name, items
 
 
 def load_or_build(cache: Path, seed: int, k: int, kinds: list[str], mm_per_px: float) -> tuple[str, BuiltObject]:
+    """Object ``k``, from the cache when this code built it there (the file name carries the sources'
+    fingerprint, as the benchmark's checkpoints do, so an edit to the simulator or the fusion rebuilds it)."""
     name, material, kind = object_name(k, kinds)
-    path = cache / f"seed{seed}_k{k}_{name}.pkl"
+    code = source_fingerprint("core", "datagen", "reassembly", "simworld", BENCH)[:12]
+    path = cache / f"seed{seed}_k{k}_{name}_mm{mm_per_px:g}_{code}.pkl"
     if path.is_file():
-        with path.open("rb") as f:
-            return name, pickle.load(f)
+        try:
+            with path.open("rb") as f:
+                return name, pickle.load(f)
+        except Exception as e:  # unpickling a damaged file can raise nearly anything
+            raise SystemExit(f"error: {path}: not a readable cached object ({e}); delete it to rebuild") from None
     built = build_object(name, kind, material, seed, k, mm_per_px, (5, 5), TactileSampling(), FacePressConfig())
     cache.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=cache, suffix=".part")
@@ -85,13 +91,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--name", default=None, help="result name (default screen_exp5_seed<S>)")
     a = ap.parse_args(argv)
     kinds = [k.strip() for k in a.kinds.split(",") if k.strip()]
-    variants: list[tuple[str, list[str]]] = [("base", [])] + [parse_variant(v) for v in a.variant]
+    variants = [("base", [], MatchConfig())] + [parse_variant(v) for v in a.variant]
     cache = a.cache or ROOT / "outputs" / "exp5_objects"
-    rows: dict[str, dict[str, list[dict]]] = {n: {"clean": [], "noisy": []} for n, _ in variants}
+    rows: dict[str, dict[str, list[dict]]] = {n: {"clean": [], "noisy": []} for n, _, _ in variants}
     for k in tqdm(range(a.objects), desc="objects", unit="obj"):
         _, b = load_or_build(cache, a.seed, k, kinds, a.mm_per_px)
-        for vname, over in variants:
-            cfg = with_overrides(MatchConfig(), over)
+        for vname, _, cfg in variants:
             res, _, _ = evaluate_object(b.obj, b.fused, b.fused_use, b.faces, cfg)
             rows[vname]["clean"].append(res)
             if a.mask_noise_mm > 0:
@@ -100,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows[vname]["noisy"].append(noisy[RUN])
     figures: dict = {"seed": a.seed, "objects": a.objects, "kinds": kinds, "mask_noise_mm": a.mask_noise_mm,
                      "run": RUN, "variants": {}}
-    for vname, over in variants:
+    for vname, over, _ in variants:
         figures["variants"][vname] = {"overrides": over}
         for mode, rs in rows[vname].items():
             if not rs:

@@ -28,7 +28,8 @@ def test_bad_overrides_fail_in_one_line_naming_the_field(items, message):
 
 def test_exp5_screen_refuses_a_variant_without_a_name_or_with_a_bad_field(bench_module):
     screen = bench_module("screen_exp5_match")
-    assert screen.parse_variant("nr:face_refine=false") == ("nr", ["face_refine=false"])
+    name, items, cfg = screen.parse_variant("nr:face_refine=false")
+    assert (name, items) == ("nr", ["face_refine=false"]) and cfg == MatchConfig(face_refine=False)
     for bad in ("face_refine=false", "x:nope=1"):
         with pytest.raises(SystemExit):
             screen.parse_variant(bad)
