@@ -112,12 +112,14 @@ def evaluate_object(obj: SimObject, contours: dict, use: dict | None, faces: dic
     for (a, b), m in sorted(pairs.items()):
         if shared[(a, b)] < MATE_MM:
             false_totals.append(m.scores.total if m.accepted else 0.0)
-            false_terms.append({**_terms(m), "shared_mm": shared[(a, b)]})
+            false_terms.append({**_terms(m), "shared_mm": shared[(a, b)], "coverage": m.scores.coverage,
+                                "contact_mm": m.scores.contact_mm})
             continue
         r, t = pose_error(m.transform, gt_pair_transform(frags[a], frags[b]), frags[b])
         rows.append({"a": a, "b": b, "accepted": m.accepted, "edge": m.scores.edge, "gradient": m.scores.grad,
                      "height": m.scores.height, "total": m.scores.total, "coverage": m.scores.coverage,
                      "face": m.scores.face, "terms": _terms(m), "shared_mm": shared[(a, b)],
+                     "contact_mm": m.scores.contact_mm,
                      "rot_err_deg": r, "trans_err_mm": t, "correct": bool(r <= ROT_TOL and t <= TRANS_TOL)})
     plan = plan_assembly(contours, pairs, None, None, use)
     gt = {f.id: f.gt_pose for f in obj.fragments}

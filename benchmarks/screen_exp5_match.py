@@ -16,6 +16,8 @@ the decision's confirmation, not for the choice.
 from __future__ import annotations
 
 import argparse
+import hashlib
+import inspect
 import os
 import pickle
 import sys
@@ -43,7 +45,6 @@ from simworld.scenes import TactileSampling  # noqa: E402
 
 RUN = "visual_tactile_faces"
 ROOT = Path(__file__).resolve().parents[1]
-BENCH = Path(__file__).resolve().parent / "bench_exp5_complete.py"
 
 
 def parse_variant(text: str) -> tuple[str, list[str], MatchConfig]:
@@ -58,11 +59,27 @@ def parse_variant(text: str) -> tuple[str, list[str], MatchConfig]:
         raise SystemExit(f"error: --variant {name}: {e}") from None
 
 
+# What building an object runs: the simulator, the tactile reconstruction, the fusion and the face
+# patches; not the matcher or the planner, so that screening a matcher edit reuses the built objects.
+# tests/reassembly_bench/test_rbench_screen_cache.py checks that building loads no other project module.
+BUILD_SOURCES = ("core", "datagen", "simworld", "reassembly/tactile", "reassembly/__init__.py",
+                 "reassembly/_validate.py", "reassembly/contour.py", "reassembly/edge_sampling.py",
+                 "reassembly/face_match.py", "reassembly/geometry.py", "reassembly/icp.py", "reassembly/types.py")
+
+
+def build_fingerprint() -> str:
+    """sha256 of the sources building an object runs, and of the benchmark's own builder functions."""
+    h = hashlib.sha256(source_fingerprint(*BUILD_SOURCES).encode())
+    for fn in (build_object, object_name):
+        h.update(inspect.getsource(fn).encode())
+    return h.hexdigest()
+
+
 def load_or_build(cache: Path, seed: int, k: int, kinds: list[str], mm_per_px: float) -> tuple[str, BuiltObject]:
-    """Object ``k``, from the cache when this code built it there (the file name carries the sources'
+    """Object ``k``, from the cache when this code built it there (the file name carries the build sources'
     fingerprint, as the benchmark's checkpoints do, so an edit to the simulator or the fusion rebuilds it)."""
     name, material, kind = object_name(k, kinds)
-    code = source_fingerprint("core", "datagen", "reassembly", "simworld", BENCH)[:12]
+    code = build_fingerprint()[:12]
     path = cache / f"seed{seed}_k{k}_{name}_mm{mm_per_px:g}_{code}.pkl"
     if path.is_file():
         try:
