@@ -75,6 +75,18 @@ def build_fingerprint() -> str:
     return h.hexdigest()
 
 
+def parse_shard(text: str) -> tuple[int, int]:
+    """``I/N`` -> (I, N), with 0 <= I < N."""
+    i, sep, n = text.partition("/")
+    try:
+        shard, count = int(i), int(n)
+    except ValueError:
+        shard, count = -1, 0
+    if not sep or count < 1 or not 0 <= shard < count:
+        raise SystemExit(f"error: --shard: expected I/N with 0 <= I < N, got {text!r}")
+    return shard, count
+
+
 def load_or_build(cache: Path, seed: int, k: int, kinds: list[str], mm_per_px: float) -> tuple[str, BuiltObject]:
     """Object ``k``, from the cache when this code built it there (the file name carries the build sources'
     fingerprint, as the benchmark's checkpoints do, so an edit to the simulator or the fusion rebuilds it)."""
@@ -106,13 +118,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variant", action="append", default=[], help="NAME:FIELD=VALUE[,FIELD=VALUE] (MatchConfig)")
     ap.add_argument("--cache", type=Path, default=None, help="built objects (default outputs/exp5_objects)")
     ap.add_argument("--name", default=None, help="result name (default screen_exp5_seed<S>)")
+    ap.add_argument("--shard", default="0/1", help="I/N: only objects k with k %% N == I (run N processes)")
+    ap.add_argument("--rows", action="store_true", help="also write every object's pair rows (for re-scoring)")
     a = ap.parse_args(argv)
+    shard, n_shards = parse_shard(a.shard)
     kinds = [k.strip() for k in a.kinds.split(",") if k.strip()]
     variants = [("base", [], MatchConfig())] + [parse_variant(v) for v in a.variant]
     cache = a.cache or ROOT / "outputs" / "exp5_objects"
     rows: dict[str, dict[str, list[dict]]] = {n: {"clean": [], "noisy": []} for n, _, _ in variants}
-    for k in tqdm(range(a.objects), desc="objects", unit="obj"):
-        _, b = load_or_build(cache, a.seed, k, kinds, a.mm_per_px)
+    names: list[str] = []
+    for k in tqdm([k for k in range(a.objects) if k % n_shards == shard], desc="objects", unit="obj"):
+        name, b = load_or_build(cache, a.seed, k, kinds, a.mm_per_px)
+        names.append(name)
         for vname, _, cfg in variants:
             res, _, _ = evaluate_object(b.obj, b.fused, b.fused_use, b.faces, cfg)
             rows[vname]["clean"].append(res)
@@ -120,8 +137,8 @@ def main(argv: list[str] | None = None) -> int:
                 noisy = degraded_pass(b.obj, b.profiles, a.mask_noise_mm / a.mm_per_px,
                                       np.random.default_rng([a.seed, k, 99]), b.faces, (RUN,), cfg)
                 rows[vname]["noisy"].append(noisy[RUN])
-    figures: dict = {"seed": a.seed, "objects": a.objects, "kinds": kinds, "mask_noise_mm": a.mask_noise_mm,
-                     "run": RUN, "variants": {}}
+    figures: dict = {"seed": a.seed, "objects": a.objects, "shard": a.shard, "kinds": kinds,
+                     "mask_noise_mm": a.mask_noise_mm, "run": RUN, "variants": {}}
     for vname, over, _ in variants:
         figures["variants"][vname] = {"overrides": over}
         for mode, rs in rows[vname].items():
@@ -129,6 +146,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             s = {**_run_summary(rs), **_auc_summary(rs)}
             figures["variants"][vname][mode] = s
+            if a.rows:
+                s["rows"] = {n: {"pairs": r["pairs"], "false_pair_terms": r["false_pair_terms"],
+                                 "n_fragments": r["n_fragments"], "placed": r["placed_within_1mm_2deg"]}
+                             for n, r in zip(names, rs, strict=True)}
             auc = s["auc_mates_vs_strangers"].get("total", {}).get("auc")
             auc_all = s["auc_true_vs_false_pairs"].get("total", {}).get("auc")
             print(f"{vname:>14} {mode}: placed {s['placed_pieces']}, "

@@ -42,3 +42,13 @@ def test_the_key_leaves_the_matcher_out_and_follows_the_builder(bench_module) ->
                    for s in screen.BUILD_SOURCES)
     key = screen.build_fingerprint()
     assert len(key) == 64 and key == screen.build_fingerprint()
+
+
+def test_shards_parse_and_bad_ones_name_the_option(bench_module) -> None:
+    import pytest
+
+    screen = bench_module("screen_exp5_match")
+    assert screen.parse_shard("0/1") == (0, 1) and screen.parse_shard("2/3") == (2, 3)
+    for bad in ("3/3", "-1/2", "1", "a/b", "0/0"):
+        with pytest.raises(SystemExit, match="--shard"):
+            screen.parse_shard(bad)
