@@ -55,6 +55,9 @@ fracture:
 
 fragments:
   per_image: [1, 6]       # fragments placed on the table (a partial body counts as one)
+  # Every piece of every object on the table, or the scene is drawn again (next sub-seed): no piece
+  # under min_dimension, none without a free spot, at most per_image's max. The demo's complete reassembly.
+  require_complete: false
 
 materials:
   weights: {glass: 1.0, acrylic: 1.0, colored_crystal: 1.0, colorless_crystal: 1.0, plastic: 1.0}

@@ -41,6 +41,9 @@ log = logging.getLogger("datagen")
 
 FORMAT_VERSION = 1
 MAX_ATTEMPTS = 5
+# With fragments.require_complete, a scene is drawn again whenever a piece stays off the table: 4-6 cut
+# panes came out whole in 13 of 30 demo scenes (seeds 0-9, 100-119), so 5 draws would fail 6 % of images.
+MAX_COMPLETE_ATTEMPTS = 30
 # Keys that may change between runs into the same directory without changing any image.
 _RUN_ONLY_KEYS = ("num_images", "finalize", "shard", "render", "hydra", "prefetch", "output_dir")
 
@@ -76,13 +79,14 @@ def _image_meta(spec: SceneSpec, index: int, seed: int, global_seed: int, attemp
 
 def _sample_with_retries(cfg: Mapping[str, Any], index: int, lib: AssetLibrary) -> tuple[SceneSpec, int, int]:
     last: Exception | None = None
-    for attempt in range(MAX_ATTEMPTS):
+    attempts = MAX_COMPLETE_ATTEMPTS if cfg["fragments"].get("require_complete") else MAX_ATTEMPTS
+    for attempt in range(attempts):
         seed = image_seed(int(cfg["seed"]), index, attempt)
         try:
             return sample_scene(cfg, index, lib, np.random.default_rng(seed)), seed, attempt
         except RuntimeError as exc:  # nothing placeable: a deterministic retry with the next sub-seed
             last = exc
-    raise RuntimeError(f"image {index:06d}: no valid scene after {MAX_ATTEMPTS} attempts ({last})")
+    raise RuntimeError(f"image {index:06d}: no valid scene after {attempts} attempts ({last})")
 
 
 def _write_meshes(root: Path, spec: SceneSpec) -> None:

@@ -114,6 +114,10 @@ def _catalogue_id(section: Mapping[str, Any], rng: np.random.Generator) -> int:
     return int(rng.integers(int(first), int(last) + 1))
 
 
+class IncompleteScene(RuntimeError):
+    """``fragments.require_complete``: a piece of an object stays off the table (the scene is drawn again)."""
+
+
 def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.random.Generator) -> SceneSpec:
     """Sample the complete scene of image ``index``."""
     stem = f"{index:06d}"
@@ -124,6 +128,12 @@ def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.
     # a partially fractured body goes first: it is the scene's reference for gap matching
     order = sorted(order, key=lambda i: not candidates[i][4].is_body)
     wanted = integer(rng, cfg["fragments"]["per_image"])
+    complete = bool(cfg["fragments"].get("require_complete", False))
+    if complete:
+        wanted = len(candidates)
+        if dropped or wanted > int(cfg["fragments"]["per_image"][1]):
+            raise IncompleteScene(f"image {stem}: {len(candidates)} pieces, {len(dropped)} dropped "
+                                  f"({'; '.join(dropped) or 'more than fragments.per_image allows'})")
     layout = TableLayout(tuple(cfg["placement"]["area"]), float(cfg["placement"]["gap"]))
     fragments: list[SceneFragment] = []
     for i in order:
@@ -140,6 +150,9 @@ def sample_scene(cfg: Mapping[str, Any], index: int, lib: AssetLibrary, rng: np.
             mesh=frag.mesh, fractured_faces=np.asarray(frag.fractured_faces, bool), pose_world=placed.pose,
             to_parent=np.asarray(frag.to_parent, float), material=material, shape_class=frag.shape_class,
             fracture_mode=mode, is_body=bool(frag.is_body)))
+    if complete and len(fragments) < len(candidates):
+        raise IncompleteScene(f"image {stem}: {len(candidates) - len(fragments)} of {len(candidates)} pieces "
+                              "found no free spot on the table")
     if not fragments:
         raise RuntimeError(f"image {stem}: no fragment could be placed; widen placement.area or "
                            "lower fracture.min_dimension")

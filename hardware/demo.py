@@ -69,13 +69,18 @@ def _run(cmd: list[str], log_path: Path, what: str, timeout_s: float | None = No
 
 def generator_args(out: Path, seed: int, resolution: tuple[int, int], samples: int, fragments: tuple[int, int],
                    kinds: Sequence[str], num_images: int = 1) -> list[str]:
-    """Overrides of conf/dataset.yaml for the demo scene: one object, completely broken, overhead camera.
+    """Overrides of conf/dataset.yaml for the demo scene: one object, completely broken into ``fragments``
+    pieces, all of them on the table, overhead camera.
 
     Every kind not asked for gets weight 0 (Hydra merges a dict override into the defaults, it
-    does not replace them)."""
+    does not replace them). The object is cut into MIN-MAX cells and the scene is drawn again until every
+    piece is on the table (``fragments.require_complete``): with the dataset's 5-9 cells and at most 6
+    pieces placed, 25 of 30 demo scenes (seeds 0-9, 100-119) left pieces off (under the 20 mm minimum,
+    no free spot, or not drawn), and each piece whose mates all stayed off could not be placed by anyone."""
     weights = ",".join(f"{k}:{1.0 if k in kinds else 0.0}" for k in ALL_KINDS)
     return [f"num_images={num_images}", f"seed={seed}", f"resolution=[{resolution[0]},{resolution[1]}]",
             f"render.samples={samples}", f"fragments.per_image=[{fragments[0]},{fragments[1]}]",
+            f"fracture.seed_count=[{max(fragments[0], 2)},{fragments[1]}]", "fragments.require_complete=true",
             "objects.per_scene=[1,1]", f"objects.kinds={{{weights}}}",
             "fracture.mode_weights={complete:1.0,partial:0.0}", "camera.mode_weights={overhead:1.0,oblique:0.0}",
             # Room for the pieces of one broken object: on the dataset's 0.2 x 0.15 m, 4 of 10 demo

@@ -110,3 +110,25 @@ def test_id_range_outside_catalogue_is_an_error(make_cfg):
 
     with pytest.raises(ConfigError, match="background.ids: max 200 is above the allowed 159"):
         validate_config(make_cfg("background.ids=[0,200]"))
+
+
+def test_require_complete_draws_again_until_every_piece_is_on_the_table(make_cfg) -> None:
+    """The demo's complete reassembly: a piece under min_dimension, without a free spot or beyond the
+    per-image cap leaves its mates unplaceable, so the scene is drawn again with the next sub-seed."""
+    from datagen.pipeline import _sample_with_retries
+    from datagen.scene import IncompleteScene
+
+    base = ("objects.per_scene=[1,1]", "objects.kinds={dish:0.0,pane:1.0}", "fracture.seed_count=[4,6]",
+            "fracture.mode_weights={complete:1.0,partial:0.0}", "fragments.per_image=[1,6]",
+            "placement.area=[0.26,0.2]")
+    loose, strict = make_cfg(*base), make_cfg(*base, "fragments.require_complete=true")
+    lib = load_assets(loose["assets_manifest"])
+    # Negative control: without the flag some of these scenes keep only part of their object.
+    incomplete = [s for s in range(6)
+                  if sample_scene(loose, 0, lib, np.random.default_rng(s)).meta()["dropped"]]
+    assert incomplete
+    with pytest.raises(IncompleteScene, match="pieces"):
+        sample_scene(strict, 0, lib, np.random.default_rng(incomplete[0]))
+    spec, _, attempt = _sample_with_retries({**strict, "seed": incomplete[0]}, 0, lib)
+    obj = spec.meta()["objects"][0]
+    assert spec.meta()["dropped"] == [] and len(spec.fragments) == obj["pieces"] and attempt >= 0
