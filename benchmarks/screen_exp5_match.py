@@ -62,7 +62,8 @@ def parse_variant(text: str) -> tuple[str, list[str], MatchConfig]:
 # What building an object runs: the simulator, the tactile reconstruction, the fusion and the face
 # patches; not the matcher or the planner, so that screening a matcher edit reuses the built objects.
 # tests/reassembly_bench/test_rbench_screen_cache.py checks that building loads no other project module.
-BUILD_SOURCES = ("core", "datagen", "simworld", "reassembly/tactile", "reassembly/__init__.py",
+BUILD_SOURCES = ("core", "datagen/__init__.py", "datagen/geometry", "datagen/placement.py", "datagen/tactile_sim",
+                 "simworld", "reassembly/tactile", "reassembly/__init__.py",
                  "reassembly/_validate.py", "reassembly/contour.py", "reassembly/edge_sampling.py",
                  "reassembly/face_match.py", "reassembly/geometry.py", "reassembly/icp.py", "reassembly/types.py")
 
