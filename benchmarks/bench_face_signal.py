@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import RESULTS, bootstrap_auc, write_result  # noqa: E402
 from core.materials import MATERIALS  # noqa: E402
-from reassembly.face_match import best_free_agreement, face_score  # noqa: E402
+from reassembly.face_agreement import best_free_agreement, face_score  # noqa: E402
 from simworld.face_presses import FacePressConfig, sample_face_presses  # noqa: E402
 from simworld.scenes import break_object, gt_pair_transform, true_neighbours  # noqa: E402
 

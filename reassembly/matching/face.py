@@ -14,15 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reassembly.face_match import (
-    FaceConfig,
-    FacePatch,
-    FaceScore,
-    any_facing,
-    face_score,
-    facing_transform,
-    patch_agreement,
-)
+from reassembly.face_agreement import FaceScore, any_facing, face_score, facing_transform, patch_agreement
+from reassembly.face_match import FaceConfig, FacePatch
 
 
 @dataclass

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from datagen.geometry.relief import FaceRelief
-from reassembly.face_match import FaceConfig, FacePatch, best_free_agreement, face_score, facing_transform
+from reassembly.face_agreement import best_free_agreement, face_score, facing_transform
+from reassembly.face_match import FaceConfig, FacePatch
 from reassembly.geometry import make_transform
 
 STEP = 0.125
@@ -172,7 +173,7 @@ def test_refine_fixes_the_pose_across_the_face_from_the_recess() -> None:
 
 def test_face_score_prefilter_keeps_every_facing_pair() -> None:
     """face_score skips pairs that cannot face (``_may_face``); the answers equal comparing every pair."""
-    from reassembly.face_match import patch_agreement
+    from reassembly.face_agreement import patch_agreement
 
     rng = np.random.default_rng(12)
     T = make_transform(0.3, 4.0, 1.0)
@@ -250,7 +251,7 @@ def test_the_winner_takes_a_refinement_that_lowers_the_misfit_even_if_the_face_s
     # the old rule (face score within 0.02) keeps the pose 0.6 mm / 0.9 mm off.
     from dataclasses import replace
 
-    from reassembly.face_match import FaceScore
+    from reassembly.face_agreement import FaceScore
     from reassembly.matching.config import MatchConfig
     from reassembly.matching.edgeset import EdgeSet
     from reassembly.matching.face import FaceEvidence

@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from reassembly.face_match import face_score
+from reassembly.face_agreement import face_score
 from reassembly.geometry import make_transform
 from simworld.face_presses import FacePressConfig, sample_face_presses
 from simworld.scenes import break_object, gt_pair_transform, true_neighbours
