@@ -49,12 +49,28 @@ def _demo(args: list[str], log: Path) -> None:
         raise SystemExit(f"error: demo run failed (exit {rc}), see {log}")
 
 
-def run_one(work: Path, name: str, seed: int, mode: str, demo_args: list[str]) -> dict[str, Any]:
-    """The report of one demo run (``WORK/NAME/MODE/sN``), reused when it exists with the same arguments."""
+def check_scene_args(work: Path, scene_args: list[str]) -> None:
+    """WORK's scenes are made with one set of ``--scene-arg``s: record it, or refuse another."""
+    stamp = work / "scenes" / "scene_args.json"
+    if stamp.is_file():
+        made = json.loads(stamp.read_text())
+    else:  # scenes made before the stamp existed were made without arguments
+        made = [] if any((work / "scenes").glob("s*/scene")) else scene_args
+    if made != scene_args:
+        raise SystemExit(f"error: --work {work}: its scenes were made with --scene-arg {made}, not {scene_args}; "
+                         "use another --work")
+    stamp.parent.mkdir(parents=True, exist_ok=True)
+    stamp.write_text(json.dumps(scene_args))
+
+
+def run_one(work: Path, name: str, seed: int, mode: str, demo_args: list[str],
+            scene_args: list[str] | None = None) -> dict[str, Any]:
+    """The report of one demo run (``WORK/NAME/MODE/sN``), reused when it exists with the same arguments.
+    ``scene_args``: passed to the run that makes the seed's scene (``check_scene_args`` keeps WORK to one set)."""
     scene = work / "scenes" / f"s{seed}"
     if not (scene / "scene").is_dir() or not (scene / "report.json").is_file():
         shutil.rmtree(scene, ignore_errors=True)  # a killed run's half folder: the demo wants a fresh database
-        _demo(["--seed", str(seed), "--out", str(scene)], work / "scenes" / f"s{seed}.log")
+        _demo(["--seed", str(seed), "--out", str(scene), *(scene_args or [])], work / "scenes" / f"s{seed}.log")
     out = work / name / mode / f"s{seed}"
     args = ["--dataset", str(scene / "scene"), "--seed", str(seed), "--out", str(out), *MODES[mode], *demo_args]
     stamp = out / "bench_args.json"
@@ -190,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--name", default="demo_seeds", help="result file name (benchmarks/results/<name>.json)")
     ap.add_argument("--demo-arg", action="append", default=[], dest="demo_args",
                     help="passed to every demo run, e.g. --demo-arg=--match-set --demo-arg=face_propose_slide_mm=6")
+    ap.add_argument("--scene-arg", action="append", default=[], dest="scene_args",
+                    help="passed to the run that makes each seed's scene, e.g. --scene-arg=--fragments "
+                         "--scene-arg=5 --scene-arg=9 (a WORK holds scenes of one set only)")
     ap.add_argument("--boot-seed", type=int, default=0, help="the bootstrap's generator")
     ap.add_argument("--pool", nargs="+", metavar="NAME",
                     help="run nothing: pool the runs of these earlier results (e.g. one per relief draw) into "
@@ -202,10 +221,11 @@ def main(argv: list[str] | None = None) -> int:
         seeds = parse_seeds(a.seeds)
         a.work = a.work.resolve()  # the demo runs from the repository root
         rows = {m: {} for m in a.modes}
+        check_scene_args(a.work, a.scene_args)
         jobs = [(s, m) for s in seeds for m in a.modes]
         for s, m in tqdm(jobs, desc="demo runs", unit="run"):
-            rows[m][s] = seed_row(run_one(a.work, a.name, s, m, a.demo_args))
-        source = {"demo_args": a.demo_args, "runs": str(a.work / a.name)}
+            rows[m][s] = seed_row(run_one(a.work, a.name, s, m, a.demo_args, a.scene_args))
+        source = {"demo_args": a.demo_args, "scene_args": a.scene_args, "runs": str(a.work / a.name)}
     rng = np.random.default_rng(a.boot_seed)
     figures: dict[str, Any] = {"seeds": seeds, **source, "boot_seed": a.boot_seed, "tolerance": "1 mm / 2 deg",
                                "modes": {m: {"demo_flags": MODES[m], **summarise(rows[m], rng)} for m in a.modes}}

@@ -74,6 +74,25 @@ def test_runs_resume_and_rerun_when_their_arguments_change(tmp_path: Path, monke
     assert len(calls) == 4 and not (run / "rig").exists()  # redone in a fresh folder
 
 
+def test_scene_args_reach_the_scene_run_and_one_work_folder_holds_one_set(tmp_path: Path, monkeypatch,
+                                                                           bench_module) -> None:
+    ex = bench_module("bench_demo_seeds")
+    calls: list[list[str]] = []
+    monkeypatch.setattr(ex, "_demo", _fake_demo(calls))
+    ex.check_scene_args(tmp_path, ["--fragments", "5", "9"])
+    ex.run_one(tmp_path, "a", 1, "clean", [], ["--fragments", "5", "9"])
+    assert calls[0][-3:] == ["--fragments", "5", "9"] and "--fragments" not in calls[1]  # the scene run only
+    ex.check_scene_args(tmp_path, ["--fragments", "5", "9"])  # the same set again: fine
+    with pytest.raises(SystemExit, match="--scene-arg"):
+        ex.check_scene_args(tmp_path, [])
+    # Scenes made before the stamp existed count as made without arguments.
+    old = tmp_path / "old"
+    (old / "scenes" / "s0" / "scene").mkdir(parents=True)
+    ex.check_scene_args(old, [])
+    with pytest.raises(SystemExit, match="--scene-arg"):
+        ex.check_scene_args(old, ["--fragments", "5", "9"])
+
+
 def test_main_writes_the_figures_per_mode_and_the_contact_sheet(tmp_path: Path, monkeypatch, bench_module) -> None:
     monkeypatch.setenv("TRANSFRAG_BENCH_RESULTS", str(tmp_path / "results"))
     ex = bench_module("bench_demo_seeds")
