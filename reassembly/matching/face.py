@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reassembly.face_agreement import FaceScore, any_facing, face_score, facing_transform, patch_agreement
+from reassembly.face_agreement import FaceScore, any_facing, face_score, facing_transform, patch_agreements
 from reassembly.face_match import FaceConfig, FacePatch
 
 
@@ -96,9 +96,11 @@ class FaceEvidence:
     def _propose(self) -> list[np.ndarray]:
         found: list[tuple[float, np.ndarray]] = []
         for pa in self.a:
-            for pb in self.b:
-                T = facing_transform(pa, pb)
-                ag = patch_agreement(pa, pb, T, self.config, search_s_mm=self.propose_slide_mm)
+            # One A patch against all of B's in one batch (``patch_agreements``: the FFT shape is A's, so
+            # its pairs share their FFT calls; the agreements are those of comparing pair by pair).
+            partners = [(pb, facing_transform(pa, pb)) for pb in self.b]
+            ags = patch_agreements(pa, partners, self.config, search_s_mm=self.propose_slide_mm)
+            for (_, T), ag in zip(partners, ags, strict=True):
                 if ag is None or ag.ncc < self.propose_min_ncc:
                     continue
                 T = T.copy()

@@ -306,3 +306,179 @@ def test_face_proposals_reach_mates_whose_presses_lie_half_a_pad_apart() -> None
     old = [transform_error(T, np.eye(3), at=np.zeros(2))
            for T in FaceEvidence([pa], [pb], propose_slide_mm=6.0).hypotheses()]
     assert all(r + t > 1.0 for r, t in old)
+
+
+def _reference_agreement(pa: FacePatch, pb: FacePatch, T_ab: np.ndarray, cfg: FaceConfig,
+                         search_s_mm: float | None = None):
+    """``patch_agreement`` as it was before the batching: one pair, one rfft2 over B's stacked planes, one
+    irfft2 over the six stacked products, B's recess resampled on the whole widened grid."""
+    import cv2
+    from scipy import fft as sfft
+
+    from reassembly.face_agreement import PatchAgreement, _a_side, _face_gap, _n_valid
+
+    T = np.asarray(T_ab, dtype=np.float64)
+    R, t = T[:2, :2], T[:2, 2]
+    flip = float(np.linalg.det(R)) < 0
+    axis_b, normal_b = R @ pb.axis, R @ pb.normal
+    cos_a = float(axis_b @ pa.axis)
+    if float(normal_b @ pa.normal) > -np.cos(np.radians(cfg.max_axis_deg)):
+        return None
+    centre_b = R @ pb.centre_mm + t
+    if float(abs((centre_b - pa.centre_mm) @ pa.normal)) > cfg.max_gap_mm:
+        return None
+    a = float(np.sign(cos_a)) if abs(cos_a) > 1e-6 else 1.0
+    b = float((pa.centre_mm - centre_b) @ axis_b)
+    if abs(b) > 0.5 * (pa.relief.shape[1] * pa.step_mm + pb.relief.shape[1] * pb.step_mm) - 1.0:
+        return None
+    min_n = int(cfg.min_overlap_mm2 / pa.step_mm**2)
+    if _n_valid(pa) < min_n or (pb.step_mm == pa.step_mm and _n_valid(pb) < min_n):
+        return None
+    k_max = int(np.ceil((cfg.search_s_mm if search_s_mm is None else search_s_mm) / pa.step_mm))
+    k_z = int(np.floor(cfg.search_z_mm / pa.step_mm + 1e-9))
+    spec = _a_side(pa, flip, k_max, k_z)
+    if spec is None or spec.n_valid < min_n:
+        return None
+    col_b = ((a * spec.s_ext + b) - pb.s0_mm) / pb.step_mm
+    row_b = (((-1.0 if flip else 1.0) * spec.z_ext) - pb.z0_mm) / pb.step_mm
+    if (col_b.max() < 0 or col_b.min() > pb.relief.shape[1] - 1 or row_b.max() < 0
+            or row_b.min() > pb.relief.shape[0] - 1):
+        return None
+    shape = (len(row_b), len(col_b))
+    map_x = np.ascontiguousarray(np.broadcast_to(col_b[None, :].astype(np.float32), shape))
+    map_y = np.ascontiguousarray(np.broadcast_to(row_b[:, None].astype(np.float32), shape))
+    remap = lambda img: cv2.remap(img.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR,  # noqa: E731
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+    rb = remap(-pb.relief)
+    m_b = np.isfinite(rb)
+    y_b = np.where(m_b, rb, 0.0).astype(np.float64)
+    fb = sfft.rfft2(np.stack([m_b.astype(np.float64), y_b, y_b * y_b]), spec.shape)
+    fa = spec.fa
+    prods = np.stack([fa[0] * fb[0], fa[1] * fb[0], fa[0] * fb[1], fa[2] * fb[0], fa[0] * fb[2], fa[1] * fb[1]])
+    n, sx, sy, sxx, syy, sxy = sfft.irfft2(prods, spec.shape)[:, :2 * k_z + 1, :2 * k_max + 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = (sxx - sx * sx / n) * (syy - sy * sy / n)
+        ncc = np.where((n >= min_n - 0.5) & (var > 0), (sxy - sx * sy / n) / np.sqrt(np.maximum(var, 1e-30)),
+                       -np.inf)
+    kz, ks = np.unravel_index(int(np.argmax(ncc)), ncc.shape)
+    if not np.isfinite(ncc[kz, ks]):
+        return None
+    ag = PatchAgreement(float(ncc[kz, ks]), float(round(n[kz, ks])) * pa.step_mm**2,
+                        float((ks - k_max) * pa.step_mm), float((kz - k_z) * pa.step_mm))
+    if spec.recess is not None and pb.recess is not None:
+        rows, cols = spec.recess.shape
+        _face_gap(ag, spec, remap(pb.recess)[kz:kz + rows, ks:ks + cols], int(ks), k_max, a, b, T, pa, pb)
+    return ag
+
+
+_AG_FIELDS = ("ncc", "overlap_mm2", "shift_s_mm", "shift_z_mm", "gap_mm", "gap_slope", "s_mid_mm")
+
+
+def _assert_same_agreement(got, want) -> None:
+    assert (got is None) == (want is None)
+    if want is None:
+        return
+    for name in _AG_FIELDS:
+        g, w = getattr(got, name), getattr(want, name)
+        assert (g is None) == (w is None), name
+        assert w is None or abs(g - w) <= 1e-12, (name, g, w)
+
+
+def _patch_zoo():
+    """Constructed patches and partner transforms: mates with and without recess, slid, the other way up,
+    turned away, too far across, too small to compare, and partners of another size and step."""
+    rng = np.random.default_rng(21)
+    T1 = make_transform(0.7, 12.0, -5.0)
+    pa, pb = _pair(rng, T1)  # no recess
+    T2 = make_transform(-0.5, 2.0, 7.0)
+    qa, qb = _slanted_pair(T2)  # with recess
+    ra, rb = _offset_pair(4.0)
+    tiny = FacePatch(np.full((24, 120), np.nan), STEP, pb.s0_mm, pb.z0_mm, pb.centre_mm, pb.axis, pb.normal)
+    tiny.relief[10:14, 50:60] = 0.01  # 40 cells < the minimum overlap
+    narrow = FacePatch(qb.relief[:, 20:90].copy(), STEP, qb.s0_mm + 20 * STEP, qb.z0_mm, qb.centre_mm, qb.axis,
+                       qb.normal, recess=qb.recess[:, 20:90].copy())
+    coarse = FacePatch(pb.relief[::2, ::2].copy(), 2 * STEP, pb.s0_mm, pb.z0_mm, pb.centre_mm, pb.axis, pb.normal)
+
+    def jitter(T: np.ndarray, k: int) -> np.ndarray:
+        return make_transform(np.radians(rng.normal(0, 1.5)), *rng.normal(0, 0.6, 2)) @ T if k else T
+
+    cases = []
+    for A, mates, T in ((pa, [pb, coarse, tiny], T1), (qa, [qb, narrow, pb], T2), (ra, [rb, qb], np.eye(3))):
+        partners = []
+        for k in range(6):
+            for B in mates:
+                partners.append((B, jitter(T, k)))
+                partners.append((B, facing_transform(A, B, reflect=bool(k % 2))))  # face to face, both ways up
+        partners.append((mates[0], make_transform(np.pi / 2, 0.0, 0.0) @ T))  # turned away: normals not opposed
+        partners.append((mates[0], make_transform(0.0, *(5.0 * A.normal)) @ T))  # 5 mm across the face
+        partners.append((mates[0], make_transform(0.0, *(40.0 * A.axis)) @ T))  # past the end along it
+        cases.append((A, partners))
+    return cases
+
+
+@pytest.mark.parametrize("batch", [None, 3])
+@pytest.mark.parametrize("search_s_mm", [None, 9.0])
+def test_batched_agreements_equal_pair_by_pair_ones(batch: int | None, search_s_mm: float | None,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """``patch_agreements`` gives each partner what comparing that pair alone gives, field by field, None
+    included; and both equal the unbatched computation (``_reference_agreement``)."""
+    import reassembly.face_agreement as fa
+    from reassembly.face_agreement import patch_agreement, patch_agreements
+
+    if batch is not None:  # batches that split the partners, and the flips within them
+        monkeypatch.setattr(fa, "_BATCH", batch)
+    cfg = FaceConfig()
+    kinds = {"none": 0, "gap": 0, "flip": 0}
+    for A, partners in _patch_zoo():
+        batched = patch_agreements(A, partners, cfg, search_s_mm)
+        assert len(batched) == len(partners)
+        for (B, T), got in zip(partners, batched, strict=True):
+            alone = patch_agreement(A, B, T, cfg, search_s_mm)
+            _assert_same_agreement(got, alone)
+            _assert_same_agreement(got, _reference_agreement(A, B, T, cfg, search_s_mm))
+            kinds["none"] += got is None
+            kinds["gap"] += got is not None and got.gap_mm is not None
+            kinds["flip"] += got is not None and np.linalg.det(T[:2, :2]) < 0
+    # The zoo reaches every branch: partners that do not compare, agreements with a gap, the other way up.
+    assert all(v >= 3 for v in kinds.values()), kinds
+    assert patch_agreements(A, [], cfg) == []
+
+
+@pytest.mark.parametrize("contradiction_mm", [0.0, 3.0])
+def test_face_score_equals_the_pair_by_pair_score(contradiction_mm: float) -> None:
+    """``face_score`` (A's patches each batched against B's) equals scoring pair by pair with the unbatched
+    agreement, the contradiction branch included."""
+    from reassembly.face_agreement import PatchAgreement, _colocated
+
+    rng = np.random.default_rng(22)
+    T = make_transform(0.3, 4.0, 1.0)
+    pa, pb = _pair(rng, T)
+    qa, qb = _slanted_pair(T)
+    A, B = [pa, qa, pa], [pb, qb, qb, pb]
+    cfg = FaceConfig(contradiction_mm=contradiction_mm)
+    seen = 0
+    for k in range(24):
+        Tk = make_transform(np.radians(rng.normal(0, 8)), *rng.normal(0, 1.5, 2)) @ T if k % 3 else T
+        if k % 4 == 3:
+            Tk = make_transform(np.pi / 2, 0.0, 0.0) @ Tk  # turned: the contradiction branch, if on
+        want = []
+        for i, a in enumerate(A):
+            for j, b in enumerate(B):
+                ag = _reference_agreement(a, b, Tk, cfg)
+                if ag is not None:
+                    want.append((i, j, ag))
+                elif contradiction_mm > 0 and _colocated(a, b, Tk, contradiction_mm):
+                    want.append((i, j, PatchAgreement(0.0, 0.5 * min(a.area_mm2(), b.area_mm2()), 0.0, 0.0)))
+        fs = face_score(A, B, Tk, cfg)
+        assert [(i, j) for i, j, _ in fs.agreements] == [(i, j) for i, j, _ in want]
+        for (_, _, got), (_, _, ref) in zip(fs.agreements, want, strict=True):
+            _assert_same_agreement(got, ref)
+        if want:
+            w = np.array([ag.overlap_mm2 for _, _, ag in want])
+            c = np.array([ag.ncc for _, _, ag in want])
+            assert abs(fs.score - max(0.0, (w * c).sum() / w.sum())) <= 1e-12
+            assert fs.n_pairs == len(want) and abs(fs.overlap_mm2 - w.sum()) <= 1e-9
+            seen += 1
+        else:
+            assert np.isnan(fs.score) and fs.n_pairs == 0
+    assert seen >= 8
