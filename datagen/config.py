@@ -102,6 +102,7 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     _positive(cfg, "render.purge_every", integer=True)
     _bool(cfg, "render.caustics")
     _bool(cfg, "finalize")
+    _bool(cfg, "fragments.require_complete")
     _positive(cfg, "prefetch", integer=True, allow_zero=True)
     validate.one_of("render.denoiser", get_path(cfg, "render.denoiser"), DENOISERS, error=ConfigError)
     for key in ("max_bounces", "transmission_bounces", "glossy_bounces", "transparent_max_bounces"):

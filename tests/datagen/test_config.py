@@ -19,6 +19,7 @@ def test_default_and_presets_validate(make_cfg):
         ("lights.count=[3,1]", "lights.count: min 3 > max 1"),
         ("camera.distance=[0.9,0.2]", "camera.distance: min 0.9 > max 0.2"),
         ("fragments.per_image=[5,2]", "fragments.per_image: min 5 > max 2"),
+        ("fragments.require_complete=maybe", "fragments.require_complete"),
         ("materials.glass.ior=[1.6,1.4]", "materials.glass.ior: min 1.6 > max 1.4"),
         ("+objects.kinds.teapot=1.0", "objects.kinds: unknown name 'teapot'"),
         ("+materials.weights.wood=1.0", "materials.weights: unknown name 'wood'"),
