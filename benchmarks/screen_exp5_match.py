@@ -88,11 +88,13 @@ def parse_shard(text: str) -> tuple[int, int]:
     return shard, count
 
 
-def load_or_build(cache: Path, seed: int, k: int, kinds: list[str], mm_per_px: float) -> tuple[str, BuiltObject]:
-    """Object ``k``, from the cache when this code built it there (the file name carries the build sources'
-    fingerprint, as the benchmark's checkpoints do, so an edit to the simulator or the fusion rebuilds it)."""
+def load_or_build(cache: Path, seed: int, k: int, kinds: list[str], mm_per_px: float,
+                  code: str) -> tuple[str, BuiltObject]:
+    """Object ``k``, from the cache when this code built it there: the file name carries ``code``, the build
+    sources' fingerprint (``build_fingerprint``), as the benchmark's checkpoints do, so an edit to the simulator
+    or the fusion rebuilds it. Taken once per run, so that a source edited mid-run does not split one run's
+    objects between two keys."""
     name, material, kind = object_name(k, kinds)
-    code = build_fingerprint()[:12]
     path = cache / f"seed{seed}_k{k}_{name}_mm{mm_per_px:g}_{code}.pkl"
     if path.is_file():
         try:
@@ -128,8 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     cache = a.cache or ROOT / "outputs" / "exp5_objects"
     rows: dict[str, dict[str, list[dict]]] = {n: {"clean": [], "noisy": []} for n, _, _ in variants}
     names: list[str] = []
+    code = build_fingerprint()[:12]
     for k in tqdm([k for k in range(a.objects) if k % n_shards == shard], desc="objects", unit="obj"):
-        name, b = load_or_build(cache, a.seed, k, kinds, a.mm_per_px)
+        name, b = load_or_build(cache, a.seed, k, kinds, a.mm_per_px, code)
         names.append(name)
         for vname, _, cfg in variants:
             res, _, _ = evaluate_object(b.obj, b.fused, b.fused_use, b.faces, cfg)
